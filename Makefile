@@ -1,0 +1,48 @@
+# manip_learning_ros: `make demo` and `make test` set everything up from a fresh clone (see README.md).
+SHELL := /bin/bash
+.SHELLFLAGS := -eo pipefail -c
+PYTHON ?= python3
+VENV := .venv
+# DDS traffic never leaves this machine; each checkout can pick its own domain.
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+export ROS_DOMAIN_ID ?= 57
+ENV := source scripts/env.sh &&
+COLCON_ARGS := --cmake-args -DBUILD_TESTING=OFF -DPython3_EXECUTABLE=$(CURDIR)/$(VENV)/bin/python
+
+MSG_SOURCES := $(shell find msg_defs -type f)
+PKG_SOURCES := setup.py setup.cfg package.xml $(shell find config launch models data resource -type f 2>/dev/null)
+
+.PHONY: setup demo test bench evidence clean
+
+setup: install/.pkg.stamp
+
+$(VENV)/.requirements.stamp: requirements.txt scripts/fix_ros_wheel_cmake.py
+	test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
+	touch $(VENV)/COLCON_IGNORE
+	$(VENV)/bin/python -m pip install -q --disable-pip-version-check -r requirements.txt
+	$(VENV)/bin/python scripts/fix_ros_wheel_cmake.py $(VENV)
+	touch $@
+
+install/.msgs.stamp: $(VENV)/.requirements.stamp $(MSG_SOURCES)
+	$(ENV) colcon build --packages-select manip_learning_msgs $(COLCON_ARGS)
+	touch $@
+
+install/.pkg.stamp: install/.msgs.stamp $(PKG_SOURCES)
+	$(ENV) colcon build --symlink-install --packages-select manip_learning_ros $(COLCON_ARGS)
+	touch $@
+
+demo: setup
+	$(ENV) python scripts/demo.py
+
+test: setup
+	$(ENV) python -m pytest test
+
+bench: setup
+	$(VENV)/bin/python -m pip install -q --disable-pip-version-check -r requirements-bench.txt
+	$(ENV) for s in scripts/bench_*.py; do echo "== $$s"; python $$s; done
+
+evidence: setup
+	$(ENV) for s in scripts/evidence_*.py; do echo "== $$s"; python $$s; done
+
+clean:
+	rm -rf build install log report

@@ -1,0 +1,4 @@
+# The manip_learning_ros node graph: every node that `ros2 launch manip_learning_ros pipeline.launch.py`
+# and `make demo` start, with its parameter file(s) from this folder. `simulation: true` marks the nodes
+# that stand in for the real robot (left out with use_sim:=false / --no-sim).
+nodes: []

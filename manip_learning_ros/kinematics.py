@@ -1,0 +1,186 @@
+"""Baxter left-arm kinematics: pinocchio FK/Jacobian, damped-least-squares IK and a casadi FK.
+
+The model is the example-robot-data Baxter URDF reduced to the seven left-arm joints (all other joints
+locked at zero). The end effector is the `left_gripper` frame (electric gripper tip), expressed in the
+URDF root `base`. The casadi FK (E(y) of thesis eq. 3.10/3.18, used by the MPC adapter) is built from
+the same model's joint placements and axes, so it agrees with pinocchio to machine precision.
+"""
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+import pinocchio as pin
+
+from manip_learning_ros.paths import baxter_urdf_path
+
+LEFT_ARM_JOINTS = ['left_s0', 'left_s1', 'left_e0', 'left_e1', 'left_w0', 'left_w1', 'left_w2']
+RIGHT_ARM_JOINTS = [name.replace('left_', 'right_') for name in LEFT_ARM_JOINTS]
+_AXES = {'JointModelRX': (1.0, 0.0, 0.0), 'JointModelRY': (0.0, 1.0, 0.0), 'JointModelRZ': (0.0, 0.0, 1.0)}
+
+
+@dataclass
+class IKResult:
+    """Outcome of an IK query: success flag, joint solution, residual errors and a reason on failure."""
+
+    success: bool
+    q: np.ndarray
+    position_error: float
+    orientation_error: float
+    reason: str = ''
+
+
+def _rotation_sym(axis, angle):
+    """Rodrigues rotation about a fixed unit axis, as a casadi 3x3 expression."""
+    k = ca.DM(axis)
+    kx = ca.skew(k)
+    return ca.DM.eye(3) + ca.sin(angle) * kx + (1 - ca.cos(angle)) * (kx @ kx)
+
+
+class BaxterArm:
+    """Kinematic model of one Baxter arm (left by default) built from the URDF with pinocchio."""
+
+    def __init__(self, limb='left', urdf_path=None):
+        if limb not in ('left', 'right'):
+            raise ValueError(f"limb must be 'left' or 'right', got {limb!r}")
+        self.limb = limb
+        self.joint_names = list(LEFT_ARM_JOINTS if limb == 'left' else RIGHT_ARM_JOINTS)
+        self.frame_name = f'{limb}_gripper'
+        full = pin.buildModelFromUrdf(urdf_path or baxter_urdf_path())
+        locked = [full.getJointId(n) for n in full.names[1:] if n not in self.joint_names]
+        self.model = pin.buildReducedModel(full, locked, pin.neutral(full))
+        self.data = self.model.createData()
+        order = [self.model.names[i] for i in range(1, self.model.njoints)]
+        if order != self.joint_names:
+            raise RuntimeError(f'unexpected joint order in reduced model: {order}')
+        self.frame_id = self.model.getFrameId(self.frame_name)
+        self.lower = np.array(self.model.lowerPositionLimit, dtype=float)
+        self.upper = np.array(self.model.upperPositionLimit, dtype=float)
+        self.velocity_limits = np.array(self.model.velocityLimit, dtype=float)
+        self.effort_limits = np.array(self.model.effortLimit, dtype=float)
+        self._casadi_fk = None
+
+    @property
+    def dof(self):
+        return len(self.joint_names)
+
+    def check_configuration(self, q):
+        """Return q as a float array of shape (7,), raising ValueError on wrong length or non-finite values."""
+        q = np.asarray(q, dtype=float).reshape(-1)
+        if q.shape != (self.dof,):
+            raise ValueError(f'expected {self.dof} joint values, got {q.shape[0]}')
+        if not np.all(np.isfinite(q)):
+            raise ValueError('joint values contain NaN or infinity')
+        return q
+
+    def within_limits(self, q, margin=0.0):
+        q = self.check_configuration(q)
+        return bool(np.all(q >= self.lower + margin) and np.all(q <= self.upper - margin))
+
+    def fk(self, q):
+        """Gripper position (3,) and rotation (3,3) in the base frame."""
+        q = self.check_configuration(q)
+        pin.framesForwardKinematics(self.model, self.data, q)
+        placement = self.data.oMf[self.frame_id]
+        return placement.translation.copy(), placement.rotation.copy()
+
+    def fk_position(self, q):
+        return self.fk(q)[0]
+
+    def fk_positions(self, trajectory):
+        """Gripper positions (N,3) of a joint trajectory (N,7)."""
+        trajectory = np.asarray(trajectory, dtype=float)
+        return np.array([self.fk_position(q) for q in trajectory])
+
+    def jacobian(self, q):
+        """6x7 Jacobian of the gripper frame (linear; angular), axes aligned with the base frame."""
+        q = self.check_configuration(q)
+        pin.computeJointJacobians(self.model, self.data, q)
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return pin.getFrameJacobian(self.model, self.data, self.frame_id, pin.LOCAL_WORLD_ALIGNED).copy()
+
+    def random_configuration(self, rng, margin=0.05):
+        return rng.uniform(self.lower + margin, self.upper - margin)
+
+    def ik(self, position, orientation=None, q0=None, tol=1e-4, rot_tol=1e-3, max_iter=200, damping=1e-2,
+           restarts=20, rng=None):
+        """Damped least squares IK within joint limits; random restarts when a start does not converge.
+
+        Solves for the gripper `position` (and `orientation` as a 3x3 rotation when given). Returns an
+        IKResult; success is False with the reason when the pose is not reached within tolerance.
+        """
+        target_p = np.asarray(position, dtype=float).reshape(-1)
+        if target_p.shape != (3,) or not np.all(np.isfinite(target_p)):
+            return IKResult(False, np.full(self.dof, np.nan), np.inf, np.inf,
+                            'target position must be 3 finite numbers')
+        target_R = None
+        if orientation is not None:
+            target_R = np.asarray(orientation, dtype=float)
+            if target_R.shape != (3, 3) or not np.all(np.isfinite(target_R)):
+                return IKResult(False, np.full(self.dof, np.nan), np.inf, np.inf,
+                                'target orientation must be a finite 3x3 rotation matrix')
+        rng = rng if rng is not None else np.random.default_rng(0)
+        mid = 0.5 * (self.lower + self.upper)
+        seeds = [np.clip(self.check_configuration(q0), self.lower, self.upper)] if q0 is not None else []
+        seeds += [mid] + [self.random_configuration(rng) for _ in range(restarts)]
+        best = None
+        for seed in seeds:
+            result = self._dls(seed, target_p, target_R, tol, rot_tol, max_iter, damping)
+            if result.success:
+                return result
+            if best is None or result.position_error + result.orientation_error < \
+                    best.position_error + best.orientation_error:
+                best = result
+        best.reason = (f'pose not reachable within joint limits: best position error '
+                       f'{best.position_error:.4f} m, orientation error {best.orientation_error:.4f} rad')
+        return best
+
+    def _dls(self, q, target_p, target_R, tol, rot_tol, max_iter, damping):
+        q = q.copy()
+        rows = 6 if target_R is not None else 3
+        for _ in range(max_iter):
+            p, R = self.fk(q)
+            err = np.zeros(rows)
+            err[:3] = target_p - p
+            rot_err = 0.0
+            if target_R is not None:
+                err[3:] = R @ pin.log3(R.T @ target_R)
+                rot_err = float(np.linalg.norm(err[3:]))
+            pos_err = float(np.linalg.norm(err[:3]))
+            if pos_err < tol and rot_err < rot_tol:
+                return IKResult(True, q, pos_err, rot_err)
+            J = self.jacobian(q)[:rows]
+            dq = J.T @ np.linalg.solve(J @ J.T + damping ** 2 * np.eye(rows), err)
+            step = np.linalg.norm(dq)
+            if step > 0.5:
+                dq *= 0.5 / step
+            q = np.clip(q + dq, self.lower, self.upper)
+        p, R = self.fk(q)
+        rot_err = float(np.linalg.norm(pin.log3(R.T @ target_R))) if target_R is not None else 0.0
+        return IKResult(False, q, float(np.linalg.norm(target_p - p)), rot_err)
+
+    def casadi_fk_position(self, q):
+        """Symbolic gripper position E(q) (casadi 3x1) for a casadi 7x1 q (SX or MX)."""
+        return self.casadi_fk_function()(q)
+
+    def casadi_fk_function(self):
+        """casadi Function fk(q[7]) -> p[3], built once from the joint placements and axes."""
+        if self._casadi_fk is None:
+            q = ca.SX.sym('q', self.dof)
+            self._casadi_fk = ca.Function('fk', [q], [self._fk_expression(q)], ['q'], ['p'])
+        return self._casadi_fk
+
+    def _fk_expression(self, q):
+        R_world = {0: ca.SX.eye(3)}
+        p_world = {0: ca.SX.zeros(3)}
+        for j in range(1, self.model.njoints):
+            parent = self.model.parents[j]
+            placement = self.model.jointPlacements[j]
+            shortname = self.model.joints[j].shortname()
+            if shortname not in _AXES:
+                raise RuntimeError(f'unsupported joint type {shortname} for the casadi FK')
+            R_parent, p_parent = R_world[parent], p_world[parent]
+            p_world[j] = p_parent + R_parent @ ca.DM(placement.translation)
+            R_world[j] = R_parent @ ca.DM(placement.rotation) @ _rotation_sym(_AXES[shortname], q[j - 1])
+        frame = self.model.frames[self.frame_id]
+        joint = frame.parentJoint
+        return p_world[joint] + R_world[joint] @ ca.DM(frame.placement.translation)

@@ -1,0 +1,6 @@
+# A contact between a robot link and a scene object.
+builtin_interfaces/Time stamp
+string robot_link
+string object_name
+geometry_msgs/Point position
+float64 normal_force

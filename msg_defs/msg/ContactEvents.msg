@@ -1,0 +1,3 @@
+# Contacts seen in one publishing period.
+std_msgs/Header header
+ContactEvent[] events

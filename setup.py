@@ -1,0 +1,38 @@
+"""ament_python package manip_learning_ros (see README.md)."""
+import glob
+import os
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'manip_learning_ros'
+
+# Executables: one per node that exists (ros2 run manip_learning_ros <name>).
+NODES = {
+}
+
+
+def tree(folder):
+    """data_files entries that install every file under folder to share/<package>/folder."""
+    entries = {}
+    for path in glob.glob(os.path.join(folder, '**', '*'), recursive=True):
+        if os.path.isfile(path):
+            entries.setdefault(os.path.join('share', PACKAGE, os.path.dirname(path)), []).append(path)
+    return sorted(entries.items())
+
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
+        ('share/' + PACKAGE, ['package.xml']),
+    ] + tree('launch') + tree('config') + tree('models') + tree('data'),
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='manip_learning_ros maintainers',
+    maintainer_email='maintainers@manip-learning-ros.org',
+    description='Baxter skill learning from demonstrations and practice as a ROS 2 node graph.',
+    license='Apache-2.0',
+    entry_points={'console_scripts': [f'{name} = {target}' for name, target in NODES.items()]},
+)

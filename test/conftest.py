@@ -1,0 +1,5 @@
+"""Test set-up: DDS stays on this machine and on this run's own domain."""
+import os
+
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.setdefault('ROS_DOMAIN_ID', str(100 + os.getpid() % 100))

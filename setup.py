@@ -6,8 +6,10 @@ from setuptools import find_packages, setup
 
 PACKAGE = 'manip_learning_ros'
 
-# Executables: one per node that exists (ros2 run manip_learning_ros <name>).
+# Executables (ros2 run manip_learning_ros <name>): one per node, and the operator tool.
 NODES = {
+    'baxter_sim': 'manip_learning_ros.baxter_sim_node:main',
+    'hand_tracker_ingest': 'manip_learning_ros.hand_tracker_ingest_node:main',
 }
 
 

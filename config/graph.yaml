@@ -1,4 +1,6 @@
 # The manip_learning_ros node graph: every node that `ros2 launch manip_learning_ros pipeline.launch.py`
 # and `make demo` start, with its parameter file(s) from this folder. `simulation: true` marks the nodes
 # that stand in for the real robot (left out with use_sim:=false / --no-sim).
-nodes: []
+nodes:
+  - {name: baxter_sim, executable: baxter_sim, parameters: [baxter_sim.yaml], simulation: true}
+  - {name: hand_tracker_ingest, executable: hand_tracker_ingest, parameters: [hand_tracker_ingest.yaml]}

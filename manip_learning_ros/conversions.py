@@ -155,6 +155,9 @@ def task_context_to_dict(msg):
         if not np.isfinite(ob.radius) or ob.radius <= 0:
             raise ValueError(f'obstacle {ob.name!r}: radius must be a positive number, got {ob.radius}')
         obstacles.append({'name': ob.name, 'center': point_to_array(ob.center), 'radius': float(ob.radius)})
+    if len(msg.object_joint_names) != len(msg.object_joint_positions):
+        raise ValueError(f'{len(msg.object_joint_names)} object joint names for '
+                         f'{len(msg.object_joint_positions)} positions')
     if len(msg.object_names) != len(msg.object_poses):
         raise ValueError(f'{len(msg.object_names)} object names for {len(msg.object_poses)} object poses')
     objects = {}
@@ -171,7 +174,15 @@ def task_context_to_dict(msg):
         'goal_position': point_to_array(msg.goal_position),
         'object_type': msg.object_type,
         'objects': objects,
+        'object_joints': dict(zip(msg.object_joint_names, finite_array(msg.object_joint_positions,
+                                                                        'object joint positions'))),
     }
+
+
+def obstacle_array(msg):
+    """Obstacles of a TaskContext as (K, 4) rows [x, y, z, radius] (thesis {O_k, d_k})."""
+    obstacles = task_context_to_dict(msg)['obstacles'] if msg.obstacles else []
+    return np.array([np.r_[ob['center'], ob['radius']] for ob in obstacles]).reshape(-1, 4)
 
 
 def dict_to_task_context(ctx):
@@ -188,6 +199,9 @@ def dict_to_task_context(ctx):
     for name, (position, quaternion) in ctx.get('objects', {}).items():
         msg.object_names.append(name)
         msg.object_poses.append(arrays_to_pose(position, quaternion))
+    for name, value in ctx.get('object_joints', {}).items():
+        msg.object_joint_names.append(name)
+        msg.object_joint_positions.append(float(value))
     return msg
 
 
@@ -207,15 +221,106 @@ def arrays_to_pose(position, quaternion):
     return pose
 
 
-def reward_weights_to_dict(msg):
-    return {'object_type': msg.object_type, 'iteration': int(msg.iteration),
-            'imitation': finite_array(msg.imitation, 'imitation weights'),
-            'control': float(finite_array(msg.control, 'control weight')),
-            'response': finite_array(msg.response, 'response weights')}
+def weights_to_msg(layout, w, object_type='', iteration=0):
+    """RewardWeights message of a reward_features.WeightLayout vector w = [w_D, w_C, w_E]."""
+    w = layout.check(w)
+    return RewardWeights(object_type=object_type, iteration=int(iteration), imitation=w[layout.D].tolist(),
+                         control=float(w[layout.C]), response=w[layout.E].tolist())
 
 
-def dict_to_reward_weights(w):
-    return RewardWeights(object_type=w.get('object_type', ''), iteration=int(w.get('iteration', 0)),
-                         imitation=np.asarray(w['imitation'], dtype=float).tolist(),
-                         control=float(w['control']),
-                         response=np.asarray(w['response'], dtype=float).tolist())
+def msg_to_weights(layout, msg):
+    """Weight vector of a RewardWeights message; ValueError on wrong lengths, NaN or values outside C."""
+    if len(msg.imitation) != layout.d:
+        raise ValueError(f'imitation weights: expected {layout.d}, got {len(msg.imitation)}')
+    n_e = layout.size - layout.d - 1
+    if len(msg.response) != n_e:
+        raise ValueError(f'response weights: expected {n_e}, got {len(msg.response)}')
+    w = layout.check(np.r_[msg.imitation, msg.control, msg.response])
+    if np.any(w < layout.lower) or np.any(w > layout.upper):
+        raise ValueError('weights outside the feasible set C')
+    return w
+
+
+def hand_demonstration_to_msg(demo, task=''):
+    """Demonstration message of an accepted tracker_processing.Demonstration (robot frame)."""
+    from manip_learning_msgs.msg import Demonstration as DemonstrationMsg
+    msg = DemonstrationMsg(name=demo.name, task=task, source=str(demo.source.get('path', demo.source))
+                           if isinstance(demo.source, dict) else str(demo.source))
+    msg.header.frame_id = 'base'
+    msg.times = np.asarray(demo.stamps - demo.stamps[0], dtype=float).tolist()
+    msg.palm = array_to_points(demo.palm)
+    msg.thumb_tip = array_to_points(demo.thumb)
+    msg.index_tip = array_to_points(demo.index)
+    msg.finger_gap = np.asarray(demo.finger_gap, dtype=float).tolist()
+    return msg
+
+
+def msg_to_hand_demonstration(msg):
+    """(name, task, times (N,), palm (N,3), finger_gap (N,)) of a hand Demonstration; ValueError if malformed."""
+    times = finite_array(msg.times, 'times')
+    n = times.shape[0]
+    if n < 3:
+        raise ValueError(f'demonstration {msg.name!r} has {n} samples')
+    if np.any(np.diff(times) <= 0):
+        raise ValueError(f'demonstration {msg.name!r}: times must be strictly increasing')
+    palm = points_to_array(msg.palm, 'palm')
+    gap = finite_array(msg.finger_gap, 'finger_gap')
+    if palm.shape != (n, 3) or gap.shape != (n,):
+        raise ValueError(f'demonstration {msg.name!r}: {n} times, {palm.shape[0]} palm points, '
+                         f'{gap.shape[0]} finger gaps')
+    return msg.name, msg.task, times, palm, gap
+
+
+def hand_skill_to_msg(skill, version, task=''):
+    """SkillModel message of a hand_skill.HandSkill (thesis section 2.3.4)."""
+    from manip_learning_msgs.msg import DmpSegment, SkillModel
+    msg = SkillModel(name=skill.name, version=int(version), task=task, motion_weight=float(skill.lam),
+                     dt=float(skill.dt), finger_gap=float(skill.grasp_gap),
+                     error_reach=float(skill.errors['j_reach']), error_manipulation=float(skill.errors['j_mani']),
+                     error_withdraw=float(skill.errors['j_withdraw']), error_total=float(skill.errors['j_whole']))
+    msg.header.frame_id = 'base'
+    msg.key_times = np.asarray(skill.key_times, dtype=float).tolist()
+    msg.key_points = array_to_points(skill.key_positions)
+    msg.motion_vectors = array_to_vectors(skill.motion_vectors)
+    bounds = np.concatenate([[0.0], skill.key_times, [skill.duration]])
+    labels = ['reach'] + [f'manipulation_{i}' for i in range(len(skill.dmps) - 2)] + ['withdraw']
+    for i, (dmp, label) in enumerate(zip(skill.dmps, labels)):
+        msg.segments.append(DmpSegment(
+            label=label, start_index=int(round(bounds[i] / skill.dt)), end_index=int(round(bounds[i + 1] / skill.dt)),
+            duration=float(dmp.tau), start=dmp.y0.tolist(), goal=dmp.goal.tolist(), n_basis=int(dmp.n_basis),
+            weights=dmp.weights.T.ravel().tolist()))
+    return msg
+
+
+def joint_state_positions(msg, joint_names):
+    """Positions of joint_names (in that order) from a sensor_msgs/JointState; ValueError if any is missing."""
+    names = list(msg.name)
+    if len(msg.position) != len(names):
+        raise ValueError(f'joint state has {len(names)} names and {len(msg.position)} positions')
+    index = {n: i for i, n in enumerate(names)}
+    missing = [n for n in joint_names if n not in index]
+    if missing:
+        raise ValueError(f'joint state lacks joints {missing}')
+    return finite_array([msg.position[index[n]] for n in joint_names], 'joint positions')
+
+
+def path_markers(namespace, positions, rgb, frame_id='base', width=0.01, variance_radius=None):
+    """visualization_msgs/MarkerArray with a line strip through positions (N,3); with variance_radius (N,)
+    also spheres of that radius along the path (the ProMP variance band)."""
+    from visualization_msgs.msg import Marker, MarkerArray
+    line = Marker(ns=namespace, id=0, type=Marker.LINE_STRIP, action=Marker.ADD)
+    line.header.frame_id = frame_id
+    line.scale.x = width
+    line.color.r, line.color.g, line.color.b, line.color.a = float(rgb[0]), float(rgb[1]), float(rgb[2]), 1.0
+    line.pose.orientation.w = 1.0
+    line.points = array_to_points(positions)
+    markers = MarkerArray(markers=[line])
+    if variance_radius is not None:
+        band = Marker(ns=namespace + '_variance', id=1, type=Marker.SPHERE_LIST, action=Marker.ADD)
+        band.header.frame_id = frame_id
+        band.pose.orientation.w = 1.0
+        band.scale.x = band.scale.y = band.scale.z = float(2 * np.max(variance_radius))
+        band.color.r, band.color.g, band.color.b, band.color.a = float(rgb[0]), float(rgb[1]), float(rgb[2]), 0.2
+        band.points = array_to_points(positions)
+        markers.markers.append(band)
+    return markers

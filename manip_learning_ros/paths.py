@@ -46,3 +46,11 @@ def baxter_description_dir():
 def baxter_urdf_path():
     """The Baxter URDF shipped by example-robot-data, loadable by pinocchio and pybullet."""
     return os.path.join(baxter_description_dir(), 'urdf', 'baxter.urdf')
+
+
+def data_home(*parts):
+    """Where learned things live unless a node parameter says otherwise: $MANIP_LEARNING_HOME, else
+    $ROS_HOME/manip_learning_ros, else ~/.ros/manip_learning_ros."""
+    base = os.environ.get('MANIP_LEARNING_HOME') or os.path.join(
+        os.environ.get('ROS_HOME', os.path.join(os.path.expanduser('~'), '.ros')), 'manip_learning_ros')
+    return os.path.join(base, *parts)

@@ -25,6 +25,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/GripperState.msg"
   "msg/ContactEvent.msg"
   "msg/ContactEvents.msg"
+  "msg/AdaptedTrajectory.msg"
   "srv/GenerateMovement.srv"
   "srv/ImitateMovement.srv"
   "srv/AdaptMovement.srv"
@@ -32,6 +33,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/LearnSubgoals.srv"
   "srv/PlanSequence.srv"
   "srv/ResetScene.srv"
+  "srv/SetObjectPose.srv"
+  "srv/ReplaySession.srv"
   "action/ExecuteJointTrajectory.action"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs trajectory_msgs
 )

@@ -11,3 +11,6 @@ geometry_msgs/Point goal_position
 string object_type
 string[] object_names
 geometry_msgs/Pose[] object_poses
+# joint state of articulated objects, e.g. "microwave/door_hinge"
+string[] object_joint_names
+float64[] object_joint_positions

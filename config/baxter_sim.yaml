@@ -1,0 +1,13 @@
+# PyBullet Baxter (stands in for the robot's joint interface).
+baxter_sim:
+  ros__parameters:
+    scene: table_bowl              # a file of config/scenes/ (name or path); reset/switch with ~/reset_scene
+    gui: false                     # true: open the pybullet window
+    seed: 0
+    physics_rate: 300.0            # Hz of sim time (a multiple of publish_rate)
+    publish_rate: 100.0            # /robot/joint_states, Hz of sim time
+    command_timeout: 0.2           # s without JointCommand before a limb holds
+    real_time_factor: 1.0          # 0: as fast as possible
+    task_context_rate: 10.0
+    perception_position_std: 0.0   # noise of the perceived object poses (m)
+    perception_yaw_std: 0.0        # (rad)

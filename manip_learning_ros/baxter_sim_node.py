@@ -1,0 +1,263 @@
+"""baxter_sim: the PyBullet Baxter behind the Baxter SDK's topic names (baxter_interface semantics).
+
+Publishes /robot/joint_states (100 Hz of sim time), /clock, gripper states, contact events and the
+perceived task context; takes JointCommand and gripper commands per limb and a joint-trajectory action
+per limb; resets or switches scenes and moves objects by service. The physics runs in its own thread at
+`real_time_factor` times real time (0: as fast as the machine allows).
+"""
+import threading
+import time
+
+import numpy as np
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectoryPoint
+
+from manip_learning_msgs.action import ExecuteJointTrajectory
+from manip_learning_msgs.msg import (ContactEvent, ContactEvents, GripperCommand, GripperState, JointCommand,
+                                     ObstacleSphere, TaskContext)
+from manip_learning_msgs.srv import ResetScene, SetObjectPose
+from manip_learning_ros import conversions as cv
+from manip_learning_ros.baxter_simulation import LIMBS, BaxterSimulation, TrajectoryRejected
+from manip_learning_ros.kinematics import BaxterArm
+from manip_learning_ros.node_tools import Status, declare, spin
+
+TOPIC_PREFIX = '/robot'
+
+
+class BaxterSimNode(Node):
+    def __init__(self):
+        super().__init__('baxter_sim')
+        self.scene_name = declare(self, 'scene', 'empty', 'scene in config/scenes/ (name or YAML path)')
+        gui = declare(self, 'gui', False, 'open the pybullet GUI window')
+        seed = declare(self, 'seed', 0, 'seed of the perception noise', 0, 2 ** 31 - 1)
+        physics_rate = declare(self, 'physics_rate', 300.0, 'physics steps per second of sim time (a multiple of '
+                               'publish_rate)', 240.0, 2000.0)
+        publish_rate = declare(self, 'publish_rate', 100.0, 'joint-state rate in Hz of sim time', 1.0, 500.0)
+        timeout = declare(self, 'command_timeout', 0.2, 'a limb without command for this long holds (s)',
+                          0.01, 10.0)
+        self.rtf = declare(self, 'real_time_factor', 1.0, 'sim seconds per wall second; 0 = as fast as possible',
+                           0.0, 1000.0)
+        context_rate = declare(self, 'task_context_rate', 10.0, 'task-context rate in Hz of sim time', 0.1, 100.0)
+        self.position_std = declare(self, 'perception_position_std', 0.0, 'perception noise on positions (m)',
+                                    0.0, 0.1)
+        self.yaw_std = declare(self, 'perception_yaw_std', 0.0, 'perception noise on yaw (rad)', 0.0, 0.5)
+        self.status = Status(self)
+        self.lock = threading.RLock()
+        self.sim = BaxterSimulation(scene=self.scene_name, gui=gui, time_step=1.0 / physics_rate, seed=seed,
+                                    command_timeout=timeout)
+        self.arms = {limb: BaxterArm(limb) for limb in LIMBS}
+        self.steps_per_publish = max(1, int(round(physics_rate / publish_rate)))
+        if abs(self.steps_per_publish * publish_rate - physics_rate) > 1e-6:
+            self.get_logger().warning(f'physics_rate {physics_rate} is not a multiple of publish_rate {publish_rate}: '
+                                      f'publishing at {physics_rate / self.steps_per_publish:.1f} Hz')
+        self.publishes_per_context = max(1, int(round(publish_rate / context_rate)))
+
+        self.clock_pub = self.create_publisher(Clock, '/clock', 10)
+        self.joint_pub = self.create_publisher(JointState, f'{TOPIC_PREFIX}/joint_states', 10)
+        self.contact_pub = self.create_publisher(ContactEvents, f'{TOPIC_PREFIX}/contacts', 50)
+        self.context_pub = self.create_publisher(TaskContext, '/perception/task_context', 10)
+        self.gripper_pubs = {limb: self.create_publisher(
+            GripperState, f'{TOPIC_PREFIX}/end_effector/{limb}_gripper/state', 10) for limb in LIMBS}
+        group = ReentrantCallbackGroup()
+        for limb in LIMBS:
+            self.create_subscription(JointCommand, f'{TOPIC_PREFIX}/limb/{limb}/joint_command',
+                                     lambda msg, limb=limb: self.on_joint_command(limb, msg), 10)
+            self.create_subscription(GripperCommand, f'{TOPIC_PREFIX}/end_effector/{limb}_gripper/command',
+                                     lambda msg, limb=limb: self.on_gripper_command(limb, msg), 10)
+            ActionServer(self, ExecuteJointTrajectory, f'{TOPIC_PREFIX}/limb/{limb}/follow_joint_trajectory',
+                         execute_callback=lambda handle, limb=limb: self.execute(limb, handle),
+                         goal_callback=lambda _goal: GoalResponse.ACCEPT,
+                         cancel_callback=lambda _handle: CancelResponse.ACCEPT, callback_group=group)
+        self.create_service(ResetScene, '~/reset_scene', self.on_reset_scene)
+        self.create_service(SetObjectPose, '~/set_object_pose', self.on_set_object_pose)
+        self.running = True
+        self.thread = threading.Thread(target=self.physics_loop, daemon=True)
+        self.thread.start()
+        self.status.report('ok', f'simulating scene {self.sim.scene.name}', physics_rate=physics_rate,
+                           real_time_factor=self.rtf)
+
+    # ---------------------------------------------------------------- physics thread
+    def physics_loop(self):
+        wall0, sim0, count = time.monotonic(), self.sim.sim_time, 0
+        while self.running and self.context.ok():
+            with self.lock:
+                self.sim.step(self.steps_per_publish)
+                t = self.sim.sim_time
+                try:
+                    self.publish_state(context=count % self.publishes_per_context == 0)
+                except Exception as exc:  # noqa: BLE001 - a publishing bug must not stop the physics
+                    self.get_logger().error(f'publishing the sim state failed: {exc!r}', throttle_duration_sec=5.0)
+            count += 1
+            if self.rtf > 0:
+                delay = wall0 + (t - sim0) / self.rtf - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+                elif delay < -1.0:  # fell behind (machine busy): do not try to catch up in a burst
+                    wall0, sim0 = time.monotonic(), t
+            else:
+                time.sleep(0)
+
+    def publish_state(self, context):
+        stamp = cv.sec_to_time(self.sim.sim_time)
+        self.clock_pub.publish(Clock(clock=stamp))
+        js = self.sim.joint_state()
+        msg = JointState(name=js['name'], position=js['position'].tolist(), velocity=js['velocity'].tolist(),
+                         effort=js['effort'].tolist())
+        msg.header.stamp = stamp
+        self.joint_pub.publish(msg)
+        for limb in LIMBS:
+            g = self.sim.gripper_state(limb)
+            state = GripperState(position=g['position'], gripping=bool(g['gripping']),
+                                 moving=bool(abs(g['command'] - g['position']) > 2.0 and not g['gripping']),
+                                 gripped_object=g['object'] or '' if g['gripping'] else '')
+            state.header.stamp = stamp
+            self.gripper_pubs[limb].publish(state)
+        if self.sim.contacts:
+            events = ContactEvents()
+            events.header.stamp = stamp
+            for ev in self.sim.contacts:
+                events.events.append(ContactEvent(stamp=cv.sec_to_time(ev.time), robot_link=ev.robot_link,
+                                                  object_name=ev.object_name, position=cv.array_to_point(ev.position),
+                                                  normal_force=ev.normal_force))
+            self.sim.clear_contacts()
+            self.contact_pub.publish(events)
+        if context:
+            self.context_pub.publish(self.task_context_msg(stamp))
+
+    def task_context_msg(self, stamp):
+        ctx = self.sim.task_context(self.position_std, self.yaw_std)
+        msg = TaskContext()
+        msg.header.stamp = stamp
+        msg.header.frame_id = 'base'
+        table = ctx['table']
+        if table:
+            msg.table_border_left = cv.array_to_point([0.0, table['y_left'], 0.0])
+            msg.table_border_right = cv.array_to_point([0.0, table['y_right'], 0.0])
+            msg.table_surface = cv.array_to_point([0.0, 0.0, table['surface_z']])
+        for name, (center, radius) in self.sim.obstacle_spheres().items():
+            msg.obstacles.append(ObstacleSphere(name=name, center=cv.array_to_point(center), radius=radius))
+        for name, obj in ctx['objects'].items():
+            msg.object_names.append(name)
+            msg.object_poses.append(cv.arrays_to_pose(obj['position'], obj['orientation']))
+            link = obj.get('grasp_link')
+            if link:
+                msg.object_names.append(f"{name}/{link['name']}")
+                msg.object_poses.append(cv.arrays_to_pose(link['position'], yaw_quaternion(link['yaw'])))
+            for joint, value in obj.get('joints', {}).items():
+                msg.object_joint_names.append(f'{name}/{joint}')
+                msg.object_joint_positions.append(float(value))
+        return msg
+
+    # ---------------------------------------------------------------- commands
+    def on_joint_command(self, limb, msg):
+        try:
+            with self.lock:
+                self.sim.set_joint_command(limb, msg.mode, list(msg.names), list(msg.command))
+        except ValueError as exc:
+            self.get_logger().warning(f'{limb} joint_command rejected: {exc}', throttle_duration_sec=1.0)
+
+    def on_gripper_command(self, limb, msg):
+        try:
+            with self.lock:
+                self.sim.command_gripper(limb, msg.position, msg.force if msg.force > 0 else None)
+        except ValueError as exc:
+            self.get_logger().warning(f'{limb} gripper command rejected: {exc}', throttle_duration_sec=1.0)
+
+    def execute(self, limb, handle):
+        """FollowJointTrajectory-like execution: validate, track, feed back, honour cancellation."""
+        result = ExecuteJointTrajectory.Result()
+        try:
+            names, times, positions, velocities = cv.joint_trajectory_to_arrays(handle.request.trajectory)
+            tolerance = handle.request.goal_time_tolerance if handle.request.goal_time_tolerance > 0 else 1.0
+            with self.lock:
+                goal_id = self.sim.start_trajectory(limb, names, times, positions, velocities,
+                                                    goal_time_tolerance=tolerance)
+        except TrajectoryRejected as exc:
+            return self.abort(handle, result, exc.error_code, str(exc))
+        except ValueError as exc:
+            return self.abort(handle, result, ExecuteJointTrajectory.Result.INVALID_GOAL, str(exc))
+        arm, errors = self.arms[limb], []
+        while True:
+            with self.lock:
+                if handle.is_cancel_requested:
+                    self.sim.cancel_trajectory(limb)
+                    handle.canceled()
+                    result.error_string = 'canceled'
+                    return result
+                st = self.sim.trajectory_status(limb)
+                if st.goal_id != goal_id:
+                    return self.abort(handle, result, ExecuteJointTrajectory.Result.INVALID_GOAL,
+                                      'preempted by a newer goal or a scene reset')
+                if st.desired is not None and st.actual is not None:
+                    errors.append(np.linalg.norm(arm.fk_position(st.desired) - arm.fk_position(st.actual)))
+                    handle.publish_feedback(self.feedback(st))
+                if st.done:
+                    break
+            time.sleep(0.01)
+        result.error_code, result.error_string = int(st.error_code), st.error_string
+        result.rms_error = float(np.sqrt(np.mean(np.square(errors)))) if errors else 0.0
+        if st.state == 'succeeded':
+            handle.succeed()
+        else:
+            handle.abort()
+        return result
+
+    def feedback(self, st):
+        fb = ExecuteJointTrajectory.Feedback(joint_names=list(st.joint_names))
+        fb.header.stamp = cv.sec_to_time(self.sim.sim_time)
+        fb.desired = JointTrajectoryPoint(positions=np.asarray(st.desired).tolist())
+        fb.actual = JointTrajectoryPoint(positions=np.asarray(st.actual).tolist())
+        fb.error = JointTrajectoryPoint(positions=(np.asarray(st.desired) - np.asarray(st.actual)).tolist())
+        return fb
+
+    def abort(self, handle, result, code, reason):
+        self.status.report('warn', f'trajectory goal rejected: {reason}')
+        result.error_code, result.error_string = int(code), reason
+        handle.abort()
+        return result
+
+    # ---------------------------------------------------------------- services
+    def on_reset_scene(self, request, response):
+        try:
+            with self.lock:
+                self.sim.load_scene(request.scene or self.scene_name)
+                if request.scene:
+                    self.scene_name = request.scene
+            response.success, response.message = True, f'scene {self.sim.scene.name} reset'
+            self.status.report('ok', response.message)
+        except (ValueError, FileNotFoundError) as exc:
+            response.success, response.message = False, f'cannot load scene {request.scene!r}: {exc}'
+            self.status.report('warn', response.message)
+        return response
+
+    def on_set_object_pose(self, request, response):
+        try:
+            position, quaternion = cv.pose_to_arrays(request.pose)
+            with self.lock:
+                self.sim.set_object_pose(request.name, position, quaternion)
+            response.success, response.message = True, f'{request.name} moved'
+        except (ValueError, KeyError) as exc:
+            response.success, response.message = False, str(exc)
+        return response
+
+    def close(self):
+        self.running = False
+        self.thread.join(timeout=2.0)
+        with self.lock:
+            self.sim.close()
+
+
+def yaw_quaternion(yaw):
+    return np.array([0.0, 0.0, np.sin(yaw / 2.0), np.cos(yaw / 2.0)])
+
+
+def main(args=None):
+    spin(BaxterSimNode, args, threads=4)
+
+
+if __name__ == '__main__':
+    main()

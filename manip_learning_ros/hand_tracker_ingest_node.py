@@ -1,0 +1,110 @@
+"""hand_tracker_ingest: markerless hand-tracker frames in, one Demonstration message per demonstration out.
+
+Thesis section 2.3.1 (manip_learning_ros.tracker_processing): camera-to-base transform, positions relative
+to the demonstrator's body centre, moving-average smoothing, finger gap; dropouts repaired, unrepairable
+demonstrations rejected with the reason on /diagnostics. Live frames (/hand_tracker/frames) are grouped by
+demonstration index and closed when the index changes or no frame arrives for `end_of_demo_timeout`;
+recorded sessions (CSV, JSON, MCAP) are replayed by the ~/replay_session service.
+"""
+import threading
+import time
+
+from rclpy.node import Node
+
+from manip_learning_msgs.msg import Demonstration, HandTrackerFrame
+from manip_learning_msgs.srv import ReplaySession
+from manip_learning_ros import conversions as cv
+from manip_learning_ros.node_tools import Status, declare, spin
+from manip_learning_ros.paths import share_path
+from manip_learning_ros.tracker_processing import ProcessingParams, process_session
+from manip_learning_ros.tracker_sessions import NO_DEMO_INDEX, load_demonstrations, read_setup_yaml, \
+    session_from_messages
+
+
+class HandTrackerIngestNode(Node):
+    def __init__(self):
+        super().__init__('hand_tracker_ingest')
+        self.setup_file = declare(self, 'setup_file', '', 'YAML with the Kinect extrinsics and the demonstrator '
+                                  'body frame (empty: the one shipped with the demonstrations)') or \
+            share_path('data', 'demonstrations', 'kinect_extrinsics.yaml')
+        self.params = ProcessingParams(
+            rate=declare(self, 'rate', 30.0, 'nominal tracker frame rate (Hz)', 1.0, 240.0),
+            smoothing_window=declare(self, 'smoothing_window', 5, 'moving-average window (odd, frames)', 1, 61),
+            max_gap=declare(self, 'max_gap', 0.2, 'longest dropout repaired by interpolation (s)', 0.0, 5.0),
+            split_gap=declare(self, 'split_gap', 1.0, 'pause that separates two demonstrations (s)', 0.01, 60.0),
+            min_duration=declare(self, 'min_duration', 1.0, 'shortest accepted demonstration (s)', 0.1, 600.0))
+        self.task = declare(self, 'task', '', 'task label given to live demonstrations (e.g. chop)')
+        self.timeout = declare(self, 'end_of_demo_timeout', 1.0, 'live: no frame for this long ends a demo (s)',
+                               0.1, 60.0)
+        self.status = Status(self)
+        self.extrinsics, self.body = read_setup_yaml(self.setup_file)
+        self.pub = self.create_publisher(Demonstration, '/demonstrations', 10)
+        self.create_subscription(HandTrackerFrame, '/hand_tracker/frames', self.on_frame, 1000)
+        self.create_service(ReplaySession, '~/replay_session', self.on_replay)
+        self.create_timer(0.1, self.check_timeout)
+        self.lock = threading.Lock()
+        self.buffer, self.last_frame = [], None
+        self.status.report('ok', 'waiting for tracker frames', setup=self.setup_file)
+
+    def on_frame(self, msg):
+        with self.lock:
+            if self.buffer and msg.demonstration_index != self.buffer[-1].demonstration_index \
+                    and msg.demonstration_index != NO_DEMO_INDEX:
+                frames, self.buffer = self.buffer, []
+            else:
+                frames = None
+            self.buffer.append(msg)
+            self.last_frame = time.monotonic()
+        if frames:
+            self.ingest_live(frames)
+
+    def check_timeout(self):
+        with self.lock:
+            if not self.buffer or time.monotonic() - self.last_frame < self.timeout:
+                return
+            frames, self.buffer = self.buffer, []
+        self.ingest_live(frames)
+
+    def ingest_live(self, frames):
+        try:
+            results = process_session(session_from_messages(frames, name='live'), self.extrinsics, self.body,
+                                      self.params)
+        except ValueError as exc:
+            self.status.report('warn', f'live frames rejected: {exc}', frames=len(frames))
+            return
+        self.publish(results, self.task)
+
+    def on_replay(self, request, response):
+        try:
+            results = load_demonstrations(request.path, self.setup_file, self.params)
+        except (OSError, ValueError) as exc:
+            response.success, response.message = False, f'cannot replay {request.path}: {exc}'
+            self.status.report('warn', response.message)
+            return response
+        response.accepted, reasons = self.publish(results, request.task)
+        response.rejected, response.rejection_reasons = len(reasons), reasons
+        response.success = response.accepted > 0
+        response.message = f'{response.accepted} demonstration(s) published, {response.rejected} rejected'
+        return response
+
+    def publish(self, results, task):
+        """Publish every accepted demonstration; report every rejection. Returns (accepted, reasons)."""
+        accepted, reasons = 0, []
+        for result in results:
+            if result.ok:
+                self.pub.publish(cv.hand_demonstration_to_msg(result, task))
+                accepted += 1
+                self.status.report('ok', f'demonstration {result.name} published', samples=len(result.stamps),
+                                   duration=f'{result.duration:.2f}s')
+            else:
+                reasons.append(f'{result.name}: {result.reason}')
+                self.status.report('warn', f'demonstration {result.name} rejected: {result.reason}')
+        return accepted, reasons
+
+
+def main(args=None):
+    spin(HandTrackerIngestNode, args)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,74 @@
+"""What every node of the graph shares: described, range-checked parameters; a diagnostics status topic;
+latched QoS; and a main() that spins until Ctrl-C and shuts down cleanly."""
+import sys
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
+# /reward_weights keeps the last set of every manipulated-object type for late joiners
+WEIGHTS_QOS = QoSProfile(depth=20, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def declare(node, name, default, description, low=None, high=None, read_only=False):
+    """Declare a parameter with a description and (for numbers) an enforced range; return its value."""
+    descriptor = ParameterDescriptor(description=description, read_only=read_only)
+    if low is not None or high is not None:
+        if isinstance(default, bool) or not isinstance(default, (int, float)):
+            raise TypeError(f'range given for non-numeric parameter {name}')
+        if isinstance(default, int):
+            descriptor.integer_range = [IntegerRange(from_value=int(low), to_value=int(high), step=0)]
+        else:
+            descriptor.floating_point_range = [FloatingPointRange(from_value=float(low), to_value=float(high),
+                                                                  step=0.0)]
+    return node.declare_parameter(name, default, descriptor).value
+
+
+class Status:
+    """Publishes the node's state on /diagnostics (diagnostic_msgs) and logs changes of it."""
+
+    LEVELS = {'ok': DiagnosticStatus.OK, 'warn': DiagnosticStatus.WARN, 'error': DiagnosticStatus.ERROR}
+
+    def __init__(self, node):
+        self.node = node
+        self.pub = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
+
+    def report(self, level, message, **values):
+        status = DiagnosticStatus(level=self.LEVELS[level], name=self.node.get_name(), message=message,
+                                  hardware_id='manip_learning_ros',
+                                  values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        self.pub.publish(msg)
+        text = message + (' ' + ' '.join(f'{k}={v}' for k, v in values.items()) if values else '')
+        # one call site per severity: rclpy refuses a call site whose severity changes
+        if level == 'ok':
+            self.node.get_logger().info(text)
+        elif level == 'warn':
+            self.node.get_logger().warning(text)
+        else:
+            self.node.get_logger().error(text)
+
+
+def spin(node_class, args=None, threads=2):
+    """Create the node, spin it on a multi-threaded executor until Ctrl-C, then shut down cleanly."""
+    rclpy.init(args=args if args is not None else sys.argv)
+    node = None
+    try:
+        node = node_class()
+        executor = MultiThreadedExecutor(num_threads=threads)
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            close = getattr(node, 'close', None)
+            if close:
+                close()
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()

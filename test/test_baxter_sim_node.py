@@ -1,0 +1,180 @@
+"""baxter_sim as a separate process, driven over real topics, services and the trajectory action."""
+import time
+
+import numpy as np
+import pytest
+from rclpy.action import ActionClient
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from manip_learning_msgs.action import ExecuteJointTrajectory
+from manip_learning_msgs.msg import ContactEvents, GripperState, JointCommand, TaskContext
+from manip_learning_msgs.srv import ResetScene, SetObjectPose
+from manip_learning_ros import conversions as cv
+from manip_learning_ros.kinematics import LEFT_ARM_JOINTS, BaxterArm
+from ros_harness import Client, NodeProcess, wait_until
+
+pytestmark = pytest.mark.integration
+Result = ExecuteJointTrajectory.Result
+
+
+@pytest.fixture(scope='module')
+def sim():
+    node = NodeProcess('baxter_sim', 'sim_under_test', {'scene': 'table_bowl', 'real_time_factor': 3.0})
+    client = Client('sim_test_client')
+    client.states = client.collect(JointState, '/robot/joint_states')
+    client.contacts = client.collect(ContactEvents, '/robot/contacts')
+    client.contexts = client.collect(TaskContext, '/perception/task_context')
+    client.clock = client.collect(Clock, '/clock')
+    client.grippers = client.collect(GripperState, '/robot/end_effector/left_gripper/state')
+    client.commands = client.node.create_publisher(JointCommand, '/robot/limb/left/joint_command', 10)
+    client.action = ActionClient(client.node, ExecuteJointTrajectory, '/robot/limb/left/follow_joint_trajectory')
+    try:
+        wait_until(lambda: len(client.states) > 5, 60.0, 'no joint states from baxter_sim')
+        assert client.action.wait_for_server(timeout_sec=30.0)
+        yield client
+    finally:
+        client.close()
+        alive = node.alive()
+        code = node.stop()
+        assert alive and code == 0, f'baxter_sim crashed or did not shut down cleanly:\n{node.output()[-3000:]}'
+
+
+def left_positions(state):
+    index = {n: i for i, n in enumerate(state.name)}
+    return np.array([state.position[index[n]] for n in LEFT_ARM_JOINTS])
+
+
+def send(sim, names, times, positions, timeout=60.0, feedback=None):
+    goal = ExecuteJointTrajectory.Goal(trajectory=cv.arrays_to_joint_trajectory(names, times, positions))
+    future = sim.action.send_goal_async(goal, feedback_callback=feedback)
+    wait_until(future.done, timeout, 'goal not answered')
+    handle = future.result()
+    result_future = handle.get_result_async()
+    return handle, result_future
+
+
+def result_of(result_future, timeout=60.0):
+    wait_until(result_future.done, timeout, 'no result')
+    return result_future.result().result
+
+
+def test_joint_states_clock_and_task_context(sim):
+    state = sim.states[-1]
+    assert set(LEFT_ARM_JOINTS) <= set(state.name) and len(state.velocity) == len(state.name)
+    stamps = [cv.time_to_sec(s.header.stamp) for s in sim.states[-20:]]
+    assert np.all(np.diff(stamps) > 0) and np.median(np.diff(stamps)) == pytest.approx(0.01, abs=1e-3)  # 100 Hz
+    assert sim.clock and cv.time_to_sec(sim.clock[-1].clock) > 0
+    wait_until(lambda: sim.contexts, 10.0, 'no task context')
+    ctx = sim.contexts[-1]
+    assert 'bowl' in ctx.object_names and any(o.name == 'bowl' and o.radius > 0.03 for o in ctx.obstacles)
+    assert ctx.table_surface.z == pytest.approx(-0.1)
+
+
+def test_trajectory_is_tracked_with_feedback(sim):
+    start = left_positions(sim.states[-1])
+    target = start + np.array([0.3, -0.2, 0.1, 0.2, 0.0, -0.2, 0.3])
+    times = np.linspace(0.5, 3.0, 6)
+    path = start + (target - start) * ((times - 0.0) / 3.0)[:, None]
+    feedback = []
+    _, future = send(sim, LEFT_ARM_JOINTS, times, path, feedback=feedback.append)
+    result = result_of(future)
+    assert result.error_code == Result.SUCCESSFUL, result.error_string
+    assert feedback, 'no feedback'
+    print(f'gripper RMS tracking error over the action: {result.rms_error * 1000:.2f} mm')
+    assert result.rms_error < 0.01
+    time.sleep(0.3)
+    assert np.allclose(left_positions(sim.states[-1]), target, atol=0.02)
+
+
+def test_invalid_trajectories_are_rejected_with_reasons(sim):
+    start = left_positions(sim.states[-1])
+    beyond = start.copy()
+    beyond[3] = 3.0  # left_e1 upper limit is 2.618
+    _, future = send(sim, LEFT_ARM_JOINTS, [2.0], [beyond])
+    result = result_of(future)
+    assert result.error_code == Result.INVALID_GOAL and 'left_e1' in result.error_string
+    _, future = send(sim, LEFT_ARM_JOINTS[:6] + ['left_w9'], [2.0], [start])
+    result = result_of(future)
+    assert result.error_code == Result.INVALID_JOINTS and 'left_w9' in result.error_string
+    too_fast = start.copy()
+    too_fast[0] += 1.0
+    _, future = send(sim, LEFT_ARM_JOINTS, [0.1], [too_fast])  # 10 rad/s > 1.5 rad/s
+    result = result_of(future)
+    assert result.error_code == Result.INVALID_GOAL and 'velocity' in result.error_string
+    assert np.allclose(left_positions(sim.states[-1]), start, atol=0.01)
+
+
+def test_cancel_stops_the_arm(sim):
+    start = left_positions(sim.states[-1])
+    target = start.copy()
+    target[0] -= 0.8
+    handle, future = send(sim, LEFT_ARM_JOINTS, [6.0], [target])
+    time.sleep(0.5)
+    cancel = handle.cancel_goal_async()
+    wait_until(cancel.done, 10.0, 'cancel not answered')
+    result_of(future)
+    stopped = left_positions(sim.states[-1])
+    time.sleep(0.5)
+    assert np.allclose(left_positions(sim.states[-1]), stopped, atol=0.01)
+    assert abs(stopped[0] - target[0]) > 0.2
+
+
+def test_joint_commands_move_then_hold_and_malformed_ones_are_ignored(sim):
+    start = left_positions(sim.states[-1])
+    goal = start.copy()
+    goal[0] += 0.2
+    for _ in range(150):  # 1.5 s of commands at 100 Hz (wall)
+        sim.commands.publish(JointCommand(mode=JointCommand.POSITION_MODE, names=LEFT_ARM_JOINTS,
+                                          command=goal.tolist()))
+        time.sleep(0.01)
+    time.sleep(0.5)
+    reached = left_positions(sim.states[-1])
+    assert np.allclose(reached, goal, atol=0.03)
+    for bad in (JointCommand(mode=1, names=LEFT_ARM_JOINTS, command=[float('nan')] * 7),
+                JointCommand(mode=1, names=LEFT_ARM_JOINTS, command=[0.0] * 6),
+                JointCommand(mode=1, names=['left_q0'] + LEFT_ARM_JOINTS[1:], command=[0.0] * 7),
+                JointCommand(mode=9, names=LEFT_ARM_JOINTS, command=[0.0] * 7)):
+        sim.commands.publish(bad)
+    time.sleep(1.0)  # command timeout passed: the arm holds where it is
+    assert np.allclose(left_positions(sim.states[-1]), reached, atol=0.01)
+
+
+def test_contact_with_the_bowl_is_reported_only_when_driven_into_it(sim):
+    sim.call(ResetScene, '/sim_under_test/reset_scene', ResetScene.Request())
+    time.sleep(0.5)
+    del sim.contacts[:]
+    arm = BaxterArm()
+    start = left_positions(sim.states[-1])
+    bowl = next(o for o in sim.contexts[-1].obstacles if o.name == 'bowl')
+    above = arm.ik(cv.point_to_array(bowl.center) + [0.0, 0.0, 0.30], q0=start)
+    into = arm.ik(cv.point_to_array(bowl.center) + [0.0, 0.0, 0.0], q0=above.q)
+    assert above.success and into.success
+    _, future = send(sim, LEFT_ARM_JOINTS, [3.0], [above.q])
+    assert result_of(future).error_code == Result.SUCCESSFUL
+    time.sleep(0.3)
+    assert not [e for c in sim.contacts for e in c.events if e.object_name == 'bowl']
+    _, future = send(sim, LEFT_ARM_JOINTS, [3.0], [into.q])
+    result_of(future)
+    wait_until(lambda: [e for c in sim.contacts for e in c.events if e.object_name == 'bowl'], 5.0,
+               'no contact event with the bowl')
+
+
+def test_scene_services(sim):
+    bad = sim.call(ResetScene, '/sim_under_test/reset_scene', ResetScene.Request(scene='no_such_scene'))
+    assert not bad.success and 'no_such_scene' in bad.message
+    ok = sim.call(ResetScene, '/sim_under_test/reset_scene', ResetScene.Request(scene='microwave'))
+    assert ok.success, ok.message
+    del sim.contexts[:]
+    wait_until(lambda: sim.contexts and 'microwave/door_hinge' in sim.contexts[-1].object_joint_names, 10.0,
+               'microwave state missing from the task context')
+    moved = sim.call(SetObjectPose, '/sim_under_test/set_object_pose', SetObjectPose.Request(
+        name='microwave', pose=cv.arrays_to_pose([0.85, 0.25, -0.1], [0.0, 0.0, 0.0, 1.0])))
+    assert moved.success, moved.message
+    del sim.contexts[:]
+    wait_until(lambda: sim.contexts, 10.0, 'no task context')
+    ctx = sim.contexts[-1]
+    pose = ctx.object_poses[list(ctx.object_names).index('microwave')]
+    assert pose.position.x == pytest.approx(0.85, abs=1e-3)
+    unknown = sim.call(SetObjectPose, '/sim_under_test/set_object_pose', SetObjectPose.Request(name='nothing'))
+    assert not unknown.success and 'nothing' in unknown.message

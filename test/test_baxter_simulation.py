@@ -1,0 +1,329 @@
+"""Tests of the pybullet Baxter stand-in: commands, timeout, trajectories, limits, gripper, contacts, microwave."""
+import numpy as np
+import pytest
+
+from manip_learning_ros import baxter_simulation as bs
+from manip_learning_ros.baxter_simulation import BaxterSimulation, TrajectoryRejected
+from manip_learning_ros.kinematics import BaxterArm
+
+R_DOWN = np.diag([-1.0, 1.0, -1.0])  # left_gripper z axis pointing down, fingers closing along y
+R_FORWARD = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # z along +x, fingers close along y
+
+
+@pytest.fixture(scope='module')
+def sim():
+    s = BaxterSimulation('empty', seed=3)
+    yield s
+    s.close()
+
+
+@pytest.fixture(scope='module')
+def arm():
+    return BaxterArm('left')
+
+
+def _ik_path(arm, points, rotations, q0):
+    qs, q = [], q0
+    for p, rot in zip(points, rotations):
+        res = arm.ik(p, rot, q0=q)
+        assert res.success, res.reason
+        q = res.q
+        qs.append(q)
+    return np.array(qs)
+
+
+def _move(sim, arm, points, rotation, duration):
+    rotations = rotation if isinstance(rotation, list) else [rotation] * len(points)
+    qs = _ik_path(arm, points, rotations, sim.joint_positions('left'))
+    times = np.linspace(duration / len(qs), duration, len(qs))
+    return sim.execute_trajectory('left', sim.joint_names['left'], times, qs)
+
+
+def test_gripper_frame_agrees_with_pinocchio(sim, arm):
+    sim.reset()
+    for q in (sim.joint_positions('left'), np.array([0.3, -0.2, 0.4, 1.0, -0.5, 0.8, 0.2])):
+        sim.reset(arm_positions={'left': q})
+        p, _ = sim.endpoint_state("left")
+        p_ref, _ = arm.fk(q)
+        assert np.linalg.norm(p - p_ref) < 1e-5
+
+
+def test_joint_state_lists_both_limbs(sim):
+    sim.reset()
+    js = sim.joint_state()
+    for limb in bs.LIMBS:
+        for name in bs.ARM_JOINTS[limb] + list(bs.GRIPPER_JOINTS[limb]):
+            assert name in js['name']
+    assert js['position'].shape == js['velocity'].shape == js['effort'].shape == (len(js['name']),)
+
+
+@pytest.mark.parametrize('mode', [bs.POSITION_MODE, bs.RAW_POSITION_MODE])
+def test_position_command_reaches_target(sim, mode):
+    sim.reset()
+    target = sim.joint_positions('left') + np.array([0.3, 0.2, -0.3, 0.3, 0.4, -0.3, 0.5])
+    for _ in range(40):  # 4 s, re-sent every 0.1 s like a 10 Hz publisher
+        sim.set_joint_command('left', mode, sim.joint_names['left'], target)
+        sim.run(0.1)
+    assert np.max(np.abs(sim.joint_positions('left') - target)) < 0.01
+    right = sim.joint_positions('right')
+    assert np.allclose(right, sim._home['right'], atol=1e-3)  # the other limb held
+
+
+def test_position_mode_speed_ratio_is_slower_than_raw(sim):
+    moved = {}
+    for mode in (bs.POSITION_MODE, bs.RAW_POSITION_MODE):
+        sim.reset()
+        q0 = sim.joint_positions('left')
+        target = q0 + np.array([0.6, 0, 0, 0, 0, 0, 0])
+        for _ in range(2):
+            sim.set_joint_command('left', mode, sim.joint_names['left'], target)
+            sim.run(0.1)
+        moved[mode] = sim.joint_positions('left')[0] - q0[0]
+    assert 0 < moved[bs.POSITION_MODE] < 0.5 * moved[bs.RAW_POSITION_MODE]
+    assert moved[bs.RAW_POSITION_MODE] <= 1.5 * 0.2 + 0.01  # never faster than the URDF velocity limit
+
+
+def test_command_timeout_holds_position(sim):
+    sim.reset()
+    q0 = sim.joint_positions('left')
+    sim.set_joint_command('left', bs.VELOCITY_MODE, ['left_s0'], [0.5])
+    sim.run(1.0)
+    q1 = sim.joint_positions('left')
+    moved = q1[0] - q0[0]
+    assert 0.5 * 0.15 < moved < 0.5 * 0.3  # moved for about the 0.2 s timeout, then stopped
+    sim.run(1.0)
+    assert abs(sim.joint_positions('left')[0] - q1[0]) < 2e-3
+    assert abs(sim.joint_state()['velocity'][0]) < 1e-2
+
+
+def test_velocity_mode_stops_at_joint_limit(sim):
+    sim.reset()
+    for _ in range(40):
+        sim.set_joint_command('left', bs.VELOCITY_MODE, ['left_w2'], [4.0])
+        sim.run(0.1)
+    assert sim.joint_positions('left')[6] <= sim.upper['left'][6] + 1e-3
+    assert sim.joint_positions('left')[6] > sim.upper['left'][6] - 0.02
+
+
+def test_torque_mode_with_gravity_compensation(sim):
+    sim.reset()
+    q0 = sim.joint_positions('left')
+    for _ in range(5):
+        sim.set_joint_command('left', bs.TORQUE_MODE, sim.joint_names['left'], np.zeros(7))
+        sim.run(0.1)
+    assert np.max(np.abs(sim.joint_positions("left") - q0)) < 0.15  # zero torque + gravity comp: no collapse
+    for _ in range(3):
+        sim.set_joint_command('left', bs.TORQUE_MODE, ['left_w2'], [1.0])
+        sim.run(0.1)
+    assert sim.joint_positions('left')[6] - q0[6] > 0.1
+
+
+@pytest.mark.parametrize('mode,names,command,match', [
+    (bs.POSITION_MODE, ['left_s0'], [2.0], 'outside its limits'),
+    (bs.POSITION_MODE, ['left_s0'], [float('nan')], 'NaN'),
+    (bs.POSITION_MODE, ['left_s0', 'left_s1'], [0.1], 'shape'),
+    (bs.POSITION_MODE, ['right_s0'], [0.1], 'unknown joint'),
+    (bs.POSITION_MODE, ['left_s0', 'left_s0'], [0.1, 0.1], 'unique'),
+    (bs.VELOCITY_MODE, ['left_w0'], [4.5], 'exceeds the limit'),
+    (bs.TORQUE_MODE, ['left_s0'], [60.0], 'exceeds the limit'),
+    (7, ['left_s0'], [0.1], 'mode'),
+])
+def test_malformed_commands_rejected(sim, mode, names, command, match):
+    with pytest.raises(ValueError, match=match):
+        sim.set_joint_command('left', mode, names, command)
+
+
+def test_gripper_and_limb_arguments_rejected(sim):
+    with pytest.raises(ValueError, match='limb'):
+        sim.set_joint_command('middle', bs.POSITION_MODE, ['left_s0'], [0.0])
+    with pytest.raises(ValueError, match=r'\[0, 100\]'):
+        sim.command_gripper('left', 120.0)
+    with pytest.raises(ValueError, match='NaN'):
+        sim.command_gripper('left', float('nan'))
+
+
+def _smooth(q0, q1, duration, n=30):
+    times = np.linspace(duration / n, duration, n)
+    s = times / duration
+    s = 10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5
+    return times, q0 + s[:, None] * (q1 - q0)
+
+
+def test_trajectory_tracking_accuracy(sim):
+    sim.reset()
+    q0 = sim.joint_positions('left')
+    times, pos = _smooth(q0, q0 + np.array([0.5, 0.3, -0.4, 0.5, 0.6, -0.4, 0.8]), 3.0)
+    status, tracking = sim.execute_trajectory('left', sim.joint_names['left'], times, pos)
+    assert status.state == 'succeeded' and status.error_code == bs.SUCCESSFUL
+    rms = tracking.gripper_rms_error
+    print(f'\ngripper-path RMS tracking error: {1000 * rms:.2f} mm (max {1000 * tracking.gripper_max_error:.2f} mm,'
+          f' path length {1000 * np.sum(np.linalg.norm(np.diff(tracking.gripper_desired, axis=0), axis=1)):.0f} mm)')
+    assert rms < 0.004
+    assert np.max(np.abs(sim.joint_positions('left') - pos[-1])) < 0.02
+    assert tracking.q_desired.shape == tracking.q_actual.shape and tracking.time.shape[0] == tracking.q_actual.shape[0]
+    assert status.desired.shape == status.actual.shape == status.error.shape == (7,)
+
+
+def test_trajectory_with_velocities_partial_joints(sim):
+    sim.reset()
+    q0 = sim.joint_positions('left')
+    names = ['left_e1', 'left_w1']
+    pos = np.array([[q0[3] + 0.2, q0[5] - 0.2], [q0[3] + 0.4, q0[5] - 0.4]])
+    vel = np.array([[0.2, -0.2], [0.0, 0.0]])
+    status, tracking = sim.execute_trajectory('left', names, [1.0, 2.0], pos, vel)
+    assert status.state == 'succeeded'
+    q = sim.joint_positions('left')
+    assert abs(q[3] - pos[-1, 0]) < 0.02 and abs(q[5] - pos[-1, 1]) < 0.02
+    assert abs(q[0] - q0[0]) < 0.01  # unnamed joints held
+    print(f'\nHermite trajectory gripper RMS error: {1000 * tracking.gripper_rms_error:.2f} mm')
+
+
+@pytest.mark.parametrize('names,times,positions,velocities,code,match', [
+    (['left_s0', 'right_s0'], [1.0], [[0.0, 0.0]], None, bs.INVALID_JOINTS, 'unknown joint'),
+    (['left_s0'], [1.0], [[1.9]], None, bs.INVALID_GOAL, 'outside its limits'),
+    (['left_s0'], [1.0, 1.1], [[0.5], [-0.5]], None, bs.INVALID_GOAL, 'velocity'),
+    (['left_s0'], [0.5], [[1.2]], None, bs.INVALID_GOAL, 'velocity'),
+    (['left_s0'], [1.0], [[float('nan')]], None, bs.INVALID_GOAL, 'NaN'),
+    (['left_s0'], [1.0, 2.0], [[0.1]], None, bs.INVALID_GOAL, 'shape'),
+    (['left_s0'], [2.0, 1.0], [[0.1], [0.2]], None, bs.INVALID_GOAL, 'increasing'),
+    (['left_s0'], [1.0], [[0.1]], [[5.0]], bs.INVALID_GOAL, 'exceeds the limit'),
+    (['left_w1'], [1.5, 2.0], [[-1.5], [-1.5]], [[-3.0], [0.0]], bs.INVALID_GOAL, 'interpolated position'),
+])
+def test_invalid_trajectories_rejected(sim, names, times, positions, velocities, code, match):
+    sim.reset()
+    q_before = sim.joint_positions('left')
+    with pytest.raises(TrajectoryRejected, match=match) as info:
+        sim.start_trajectory('left', names, times, positions, velocities)
+    assert info.value.error_code == code
+    sim.step(24)
+    assert np.max(np.abs(sim.joint_positions('left') - q_before)) < 1e-3
+
+
+def test_old_header_timestamp(sim):
+    sim.reset()
+    sim.run(2.0)
+    with pytest.raises(TrajectoryRejected) as info:
+        sim.start_trajectory('left', ['left_s0'], [0.5], [[0.1]], start_time=1.0)
+    assert info.value.error_code == bs.OLD_HEADER_TIMESTAMP
+
+
+def test_cancel_trajectory_holds(sim):
+    sim.reset()
+    q0 = sim.joint_positions('left')
+    times, pos = _smooth(q0, q0 + np.array([0.6, 0, 0, 0, 0, 0, 0]), 2.0)
+    goal = sim.start_trajectory('left', sim.joint_names['left'], times, pos)
+    sim.run(1.0)
+    assert sim.trajectory_status('left').state == 'active' and sim.trajectory_status('left').goal_id == goal
+    assert sim.cancel_trajectory('left')
+    sim.run(0.3)
+    q_stop = sim.joint_positions('left')
+    sim.run(1.0)
+    assert sim.trajectory_status('left').state == 'canceled'
+    assert 0.1 < q_stop[0] - q0[0] < 0.5
+    assert abs(sim.joint_positions('left')[0] - q_stop[0]) < 2e-3
+    assert not sim.cancel_trajectory('left')
+
+
+def test_reset_is_deterministic(sim):
+    finals = []
+    for _ in range(2):
+        sim.reset()
+        q0 = sim.joint_positions('left')
+        times, pos = _smooth(q0, q0 + np.array([0.3, 0.2, 0.1, 0.2, 0.3, 0.1, 0.2]), 1.0)
+        sim.execute_trajectory('left', sim.joint_names['left'], times, pos)
+        finals.append(sim.joint_positions('left'))
+    assert np.array_equal(finals[0], finals[1])
+
+
+def test_contacts_only_when_driven_into_obstacle(sim, arm):
+    sim.load_scene('table_bowl')
+    bowl = sim.object_pose('bowl')[0]
+    above = [bowl + np.array([0.0, 0.0, 0.2]), bowl + np.array([0.075, 0.0, 0.15])]
+    status, _ = _move(sim, arm, above, R_DOWN, 3.0)
+    assert status.state == 'succeeded'
+    assert sim.contact_events() == []  # free motion above the bowl: no contact
+    start = sim.sim_time
+    into_wall = [bowl + np.array([0.075, 0.0, z]) for z in np.linspace(0.13, -0.01, 8)]
+    qs = _ik_path(arm, into_wall, [R_DOWN] * 8, sim.joint_positions('left'))
+    status, _ = sim.execute_trajectory('left', sim.joint_names['left'], np.linspace(0.25, 2.0, 8), qs,
+                                       path_tolerance=0.1, goal_time_tolerance=0.5)
+    events = sim.contact_events(since=start, objects=['bowl'])
+    assert events, 'driving the gripper into the bowl wall must report contacts'
+    assert all(e.limb == 'left' for e in events)
+    assert max(e.normal_force for e in events) > 1.0
+    assert status.error_code in (bs.PATH_TOLERANCE_VIOLATED, bs.GOAL_TOLERANCE_VIOLATED)
+    print(f'\n{len(events)} contact events with the bowl, links {sorted({e.robot_link for e in events})}, '
+          f'result {status.error_code}: {status.error_string}')
+
+
+def test_gripper_grasps_and_transports_cube(sim, arm):
+    sim.load_scene('table_bowl')
+    cube = sim.object_pose('cube')[0]
+    center = cube + np.array([0.0, 0.0, 0.015])
+    _move(sim, arm, [center + np.array([0.0, 0.0, 0.15])], R_DOWN, 3.0)
+    _move(sim, arm, [center + np.array([0.0, 0.0, z]) for z in np.linspace(0.13, 0.0, 8)], R_DOWN, 1.6)
+    assert not sim.gripper_state('left')['gripping']
+    sim.command_gripper('left', 0.0)
+    sim.run(0.6)
+    state = sim.gripper_state('left')
+    assert state['gripping'] and state['object'] == 'cube' and state['attached']
+    assert 40 < state['position'] < 75  # stopped by the 4 cm cube, far from closed
+    _move(sim, arm, [center + np.array([0.0, 0.0, z]) for z in np.linspace(0.03, 0.2, 8)], R_DOWN, 2.0)
+    assert sim.object_pose('cube')[0][2] > cube[2] + 0.15
+    touched = {e.object_name for e in sim.contact_events()}
+    assert touched == {'cube'}  # the planned contact only: no table, no bowl
+    sim.command_gripper('left', 100.0)
+    sim.run(1.0)
+    assert not sim.gripper_state('left')['gripping']
+    assert sim.object_pose('cube')[0][2] < cube[2] + 0.01  # dropped back onto the table
+
+
+def test_gripper_closing_on_nothing_is_missed(sim):
+    sim.load_scene('empty')
+    sim.command_gripper('left', 0.0)
+    sim.run(0.6)
+    state = sim.gripper_state('left')
+    assert not state['gripping'] and state['missed'] and state['position'] < 2.0
+
+
+def test_microwave_door_opens_when_handle_pulled(sim, arm):
+    sim.load_scene('microwave')
+    assert sim.door_angle() == pytest.approx(0.0, abs=1e-6)
+    handle = sim.task_context()['objects']['microwave']['grasp_link']
+    hp = np.asarray(handle['position'])
+    approach = R_FORWARD[:, 2]
+    _move(sim, arm, [hp - 0.12 * approach], R_FORWARD, 3.0)
+    _move(sim, arm, [hp + approach * (0.005 - 0.12 + 0.125 * s) for s in np.linspace(0, 1, 8)[1:]], R_FORWARD, 1.5)
+    sim.command_gripper('left', 0.0)
+    sim.run(0.6)
+    state = sim.gripper_state('left')
+    assert state['gripping'] and state['object'] == 'microwave'
+    mw_pos = sim.object_pose('microwave')[0]
+    hinge = mw_pos + np.array([-0.16, 0.23, 0.0])
+    rel = sim.endpoint_state('left')[0] - hinge
+
+    def rz(a):
+        return np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+    angles = np.linspace(0, 0.8, 17)[1:]
+    status, tracking = _move(sim, arm, [hinge + rz(-a) @ rel for a in angles], [rz(-a) @ R_FORWARD for a in angles],
+                             4.0)
+    assert status.state == 'succeeded'
+    assert sim.door_angle() == pytest.approx(0.8, abs=0.05)
+    sim.command_gripper('left', 100.0)
+    sim.run(0.5)
+    assert sim.door_angle() == pytest.approx(0.8, abs=0.05)  # friction keeps the door where it was left
+    assert sim.task_context()['objects']['microwave']['joints']['door_hinge'] == pytest.approx(0.8, abs=0.05)
+    print(f'\ndoor pulled to {sim.door_angle():.3f} rad, gripper RMS error on the arc '
+          f'{1000 * tracking.gripper_rms_error:.2f} mm')
+
+
+def test_scene_switch_and_reset(sim):
+    sim.load_scene('pick_place')
+    assert set(sim.scene.objects) == {'bottle', 'cube'}
+    p0 = sim.object_pose('bottle')[0]
+    sim.run(0.5)
+    assert np.linalg.norm(sim.object_pose('bottle')[0] - p0) < 2e-3  # resting on the table
+    sim.load_scene('knife_fragile')
+    assert set(sim.scene.objects) == {'knife', 'duck'}
+    sim.reset()
+    assert sim.sim_time == 0.0 and sim.contact_events() == []

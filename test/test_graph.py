@@ -1,0 +1,52 @@
+"""The graph registry (config/graph.yaml) agrees with setup.py's executables and the parameter files."""
+import ast
+import os
+
+import pytest
+import yaml
+
+from manip_learning_ros.graph import load_graph
+from manip_learning_ros.graph_runner import node_command, select
+from manip_learning_ros.paths import share_path
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def setup_py_nodes():
+    tree = ast.parse(open(os.path.join(ROOT, 'setup.py')).read())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Assign) and any(getattr(t, 'id', None) == 'NODES' for t in node.targets):
+            return ast.literal_eval(node.value)
+    raise AssertionError('setup.py has no NODES table')
+
+
+def test_every_graph_node_has_an_executable_and_its_own_parameter_block():
+    nodes = setup_py_nodes()
+    for spec in load_graph():
+        assert spec.executable in nodes, spec.executable
+        for path in spec.parameter_files:
+            doc = yaml.safe_load(open(path))
+            assert list(doc) == [spec.name] and 'ros__parameters' in doc[spec.name], path
+
+
+def test_every_executable_points_at_a_main_function():
+    import importlib
+    for name, target in setup_py_nodes().items():
+        module, func = target.split(':')
+        assert callable(getattr(importlib.import_module(module), func)), name
+
+
+def test_every_config_file_belongs_to_a_node():
+    names = {s.name for s in load_graph()} | set(setup_py_nodes())
+    for fname in os.listdir(share_path('config')):
+        if fname.endswith('.yaml') and fname not in ('graph.yaml',):
+            assert fname[:-5] in names, f'config/{fname} configures no node'
+
+
+def test_runner_selection_and_command_line():
+    specs = load_graph()
+    assert all(not s.simulation for s in select(specs, no_sim=True))
+    with pytest.raises(SystemExit, match='unknown'):
+        select(specs, only=['no_such_node'])
+    cmd = node_command(specs[0])
+    assert cmd[1:4] == ['--ros-args', '-r', f'__node:={specs[0].name}'] and '--params-file' in cmd

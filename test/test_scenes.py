@@ -1,0 +1,115 @@
+"""Tests of the scene files, models and task context (pybullet DIRECT without the robot: fast)."""
+import numpy as np
+import pybullet as pb
+import pytest
+
+from manip_learning_ros import scenes
+
+
+@pytest.fixture()
+def client():
+    cid = pb.connect(pb.DIRECT)
+    pb.setGravity(0, 0, -9.81, physicsClientId=cid)
+    pb.setTimeStep(1 / 240, physicsClientId=cid)
+    yield cid
+    pb.disconnect(physicsClientId=cid)
+
+
+def test_shipped_scenes_present():
+    assert {'empty', 'table_bowl', 'knife_fragile', 'microwave', 'pick_place'} <= set(scenes.scene_names())
+
+
+@pytest.mark.parametrize('name', ['empty', 'table_bowl', 'knife_fragile', 'microwave', 'pick_place'])
+def test_scene_builds_and_objects_rest(client, name):
+    scene = scenes.Scene(scenes.load_scene_spec(name), client)
+    start = {n: scene.object_pose(n)[0] for n in scene.objects}
+    for _ in range(240):
+        pb.stepSimulation(physicsClientId=client)
+    for n, p0 in start.items():
+        assert np.linalg.norm(scene.object_pose(n)[0] - p0) < 3e-3, f'{n} moved on its own'
+    if scene.table is not None:
+        top = scene.table_ids[0]
+        assert pb.getAABB(top, physicsClientId=client)[1][2] == pytest.approx(scene.table['surface_z'], abs=1e-6)
+    scene.remove()
+
+
+def test_table_borders_configurable(client):
+    spec = scenes.load_scene_spec('table_bowl', {'table': {'surface_z': -0.05, 'y_left': 0.6, 'y_right': -0.2}})
+    scene = scenes.Scene(spec, client)
+    lo, hi = pb.getAABB(scene.table_ids[0], physicsClientId=client)
+    assert hi[1] == pytest.approx(0.6) and lo[1] == pytest.approx(-0.2) and hi[2] == pytest.approx(-0.05)
+    assert scene.object_pose('cube')[0][2] == pytest.approx(-0.05)  # objects without z rest on the top
+
+
+def test_table_reachable_region_and_heights():
+    spec = scenes.load_scene_spec('table_bowl')
+    table = spec['table']
+    assert -0.1 <= table['surface_z'] <= 0.0
+    assert table['x_min'] <= 0.5 and table['x_max'] >= 0.9 and table['y_right'] <= -0.2 and table['y_left'] >= 0.6
+
+
+def test_microwave_model(client):
+    spec = scenes.load_scene_spec('microwave', {'objects': {'microwave': {'position': [0.9, 0.3, 0.1], 'yaw': 0.5}}})
+    scene = scenes.Scene(spec, client)
+    mw = scene.objects['microwave']
+    assert mw.link_names[-1] == 'microwave_body' and mw.link_names[mw.grasp_link] == 'handle'
+    info = pb.getJointInfo(mw.body_id, mw.joints['door_hinge'], physicsClientId=client)
+    assert info[2] == pb.JOINT_REVOLUTE and info[8] == 0.0 and info[9] == pytest.approx(1.9)
+    assert scene.joint_position('microwave', 'door_hinge') == 0.0
+    pos, quat = scene.object_pose('microwave')
+    assert np.allclose(pos, [0.9, 0.3, 0.1], atol=1e-6)
+    assert pb.getEulerFromQuaternion(quat.tolist())[2] == pytest.approx(0.5, abs=1e-6)
+    h_closed = scene.link_pose('microwave', 'handle')[0]
+    pb.resetJointState(mw.body_id, mw.joints['door_hinge'], 0.8, physicsClientId=client)
+    h_open = scene.link_pose('microwave', 'handle')[0]
+    forward = np.array([np.cos(0.5), np.sin(0.5), 0.0])  # into the oven
+    assert np.dot(h_open - h_closed, forward) < -0.1  # opening brings the handle towards the robot
+    assert scene.task_context()['objects']['microwave']['joints']['door_hinge'] == pytest.approx(0.8)
+    scene.reset()
+    assert scene.joint_position('microwave', 'door_hinge') == 0.0
+
+
+def test_door_friction_keeps_angle(client):
+    scene = scenes.Scene(scenes.load_scene_spec('microwave'), client)
+    mw = scene.objects['microwave']
+    pb.resetJointState(mw.body_id, mw.joints['door_hinge'], 0.6, physicsClientId=client)
+    for _ in range(240):
+        pb.stepSimulation(physicsClientId=client)
+    assert scene.joint_position('microwave', 'door_hinge') == pytest.approx(0.6, abs=1e-3)
+
+
+def test_task_context_noise_is_seeded(client):
+    scene = scenes.Scene(scenes.load_scene_spec('pick_place'), client)
+    exact = scene.task_context()
+    assert np.allclose(exact['objects']['bottle']['position'], scene.object_pose('bottle')[0])
+    a = scene.task_context(position_std=0.01, yaw_std=0.05, seed=7)
+    b = scene.task_context(position_std=0.01, yaw_std=0.05, seed=7)
+    c = scene.task_context(position_std=0.01, yaw_std=0.05, seed=8)
+    assert np.array_equal(a['objects']['bottle']['position'], b['objects']['bottle']['position'])
+    assert not np.array_equal(a['objects']['bottle']['position'], c['objects']['bottle']['position'])
+    errors = np.array([scene.task_context(position_std=0.01, seed=s)['objects']['cube']['position']
+                       - scene.object_pose('cube')[0] for s in range(300)])
+    assert np.std(errors) == pytest.approx(0.01, rel=0.15)
+    assert a['table']['surface_z'] == -0.1 and a['objects']['cube']['role'] == 'graspable'
+
+
+@pytest.mark.parametrize('spec,match', [
+    ('no_such_scene', 'unknown scene'),
+    ({'objects': [{'name': 'x', 'model': 'nope.urdf'}]}, 'not found'),
+    ({'objects': [{'name': 'x', 'model': 'cube.urdf', 'position': [0.5, 0.1]}]}, 'needs z'),
+    ({'objects': [{'name': 'x', 'model': 'cube.urdf', 'position': [0.5, 0.1, float('nan')]}]}, 'finite'),
+    ({'objects': [{'name': 'x', 'model': 'cube.urdf', 'position': [0, 0, 0], 'role': 'magic'}]}, 'role'),
+    ({'objects': [{'name': 'x', 'model': 'cube.urdf', 'position': [0, 0, 0]},
+                  {'name': 'x', 'model': 'cube.urdf', 'position': [0, 0, 0]}]}, 'duplicate'),
+    ({'table': {'x_min': 1.0, 'x_max': 0.5}}, 'borders'),
+    ({'table': {'height': 1.0}}, 'unknown table fields'),
+    ({'noise': {'position_std': -1}}, '>= 0'),
+])
+def test_invalid_specs_rejected(spec, match):
+    with pytest.raises(ValueError, match=match):
+        scenes.load_scene_spec(spec)
+
+
+def test_override_unknown_object_rejected():
+    with pytest.raises(ValueError, match='unknown object'):
+        scenes.load_scene_spec('microwave', {'objects': {'oven': {'yaw': 0.1}}})

@@ -10,6 +10,11 @@ PACKAGE = 'manip_learning_ros'
 NODES = {
     'baxter_sim': 'manip_learning_ros.baxter_sim_node:main',
     'hand_tracker_ingest': 'manip_learning_ros.hand_tracker_ingest_node:main',
+    'segmenter_dmp_learner': 'manip_learning_ros.segmenter_dmp_learner_node:main',
+    'promp_imitator': 'manip_learning_ros.promp_imitator_node:main',
+    'mpc_adapter': 'manip_learning_ros.mpc_adapter_node:main',
+    'coactive_feedback': 'manip_learning_ros.coactive_feedback_node:main',
+    'feedback_tool': 'manip_learning_ros.feedback_tool:main',
 }
 
 

@@ -4,3 +4,7 @@
 nodes:
   - {name: baxter_sim, executable: baxter_sim, parameters: [baxter_sim.yaml], simulation: true}
   - {name: hand_tracker_ingest, executable: hand_tracker_ingest, parameters: [hand_tracker_ingest.yaml]}
+  - {name: segmenter_dmp_learner, executable: segmenter_dmp_learner, parameters: [segmenter_dmp_learner.yaml]}
+  - {name: promp_imitator, executable: promp_imitator, parameters: [promp_imitator.yaml]}
+  - {name: mpc_adapter, executable: mpc_adapter, parameters: [mpc_adapter.yaml]}
+  - {name: coactive_feedback, executable: coactive_feedback, parameters: [coactive_feedback.yaml]}

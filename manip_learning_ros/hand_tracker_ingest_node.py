@@ -85,6 +85,8 @@ class HandTrackerIngestNode(Node):
         response.rejected, response.rejection_reasons = len(reasons), reasons
         response.success = response.accepted > 0
         response.message = f'{response.accepted} demonstration(s) published, {response.rejected} rejected'
+        if response.accepted and not self.pub.get_subscription_count():
+            response.message += ' (warning: nobody subscribes to /demonstrations)'
         return response
 
     def publish(self, results, task):

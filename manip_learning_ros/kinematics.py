@@ -102,11 +102,12 @@ class BaxterArm:
         return rng.uniform(self.lower + margin, self.upper - margin)
 
     def ik(self, position, orientation=None, q0=None, tol=1e-4, rot_tol=1e-3, max_iter=200, damping=1e-2,
-           restarts=20, rng=None):
+           restarts=20, rng=None, limit_margin=0.0):
         """Damped least squares IK within joint limits; random restarts when a start does not converge.
 
-        Solves for the gripper `position` (and `orientation` as a 3x3 rotation when given). Returns an
-        IKResult; success is False with the reason when the pose is not reached within tolerance.
+        Solves for the gripper `position` (and `orientation` as a 3x3 rotation when given), keeping every
+        joint `limit_margin` rad inside its limits. Returns an IKResult; success is False with the reason
+        when the pose is not reached within tolerance.
         """
         target_p = np.asarray(position, dtype=float).reshape(-1)
         if target_p.shape != (3,) or not np.all(np.isfinite(target_p)):
@@ -119,12 +120,13 @@ class BaxterArm:
                 return IKResult(False, np.full(self.dof, np.nan), np.inf, np.inf,
                                 'target orientation must be a finite 3x3 rotation matrix')
         rng = rng if rng is not None else np.random.default_rng(0)
+        lower, upper = self.lower + limit_margin, self.upper - limit_margin
         mid = 0.5 * (self.lower + self.upper)
-        seeds = [np.clip(self.check_configuration(q0), self.lower, self.upper)] if q0 is not None else []
-        seeds += [mid] + [self.random_configuration(rng) for _ in range(restarts)]
+        seeds = [np.clip(self.check_configuration(q0), lower, upper)] if q0 is not None else []
+        seeds += [mid] + [self.random_configuration(rng, margin=max(limit_margin, 0.05)) for _ in range(restarts)]
         best = None
         for seed in seeds:
-            result = self._dls(seed, target_p, target_R, tol, rot_tol, max_iter, damping)
+            result = self._dls(seed, target_p, target_R, tol, rot_tol, max_iter, damping, lower, upper)
             if result.success:
                 return result
             if best is None or result.position_error + result.orientation_error < \
@@ -134,7 +136,7 @@ class BaxterArm:
                        f'{best.position_error:.4f} m, orientation error {best.orientation_error:.4f} rad')
         return best
 
-    def _dls(self, q, target_p, target_R, tol, rot_tol, max_iter, damping):
+    def _dls(self, q, target_p, target_R, tol, rot_tol, max_iter, damping, lower, upper):
         q = q.copy()
         rows = 6 if target_R is not None else 3
         for _ in range(max_iter):
@@ -153,7 +155,7 @@ class BaxterArm:
             step = np.linalg.norm(dq)
             if step > 0.5:
                 dq *= 0.5 / step
-            q = np.clip(q + dq, self.lower, self.upper)
+            q = np.clip(q + dq, lower, upper)
         p, R = self.fk(q)
         rot_err = float(np.linalg.norm(pin.log3(R.T @ target_R))) if target_R is not None else 0.0
         return IKResult(False, q, float(np.linalg.norm(target_p - p)), rot_err)

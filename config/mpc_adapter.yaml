@@ -1,0 +1,7 @@
+# MPC movement adaptation (thesis section 3.4.2).
+mpc_adapter:
+  ros__parameters:
+    horizon: 11                    # T_p
+    max_obstacles: 3
+    compiled: true                 # C code of the NLP compiled once with gcc, cached
+    cache_dir: ''                  # '' = $MANIP_LEARNING_HOME/casadi_cache

@@ -1,0 +1,52 @@
+"""Cartesian hand paths to Baxter joint trajectories (thesis section 2.4.3: the generated hand movement
+controls the gripper), and the finger gap to gripper-opening mapping.
+
+The gripper keeps a fixed orientation during the movement ("we assumed the robot gripper would have a
+fixed orientation", section 2.3.1): pointing down by default. Every sample is solved by damped least
+squares IK seeded with the previous solution, so the joint path is continuous; a sample that is not
+reachable, or a joint step that would exceed the URDF velocity limits, is reported as a failure.
+"""
+import numpy as np
+
+from manip_learning_ros.baxter_simulation import GRIPPER_STROKE
+
+GRIPPER_DOWN = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
+GRIPPER_MAX_OPENING = 2 * GRIPPER_STROKE  # m between the fingers when fully open
+
+
+class PathNotExecutable(ValueError):
+    """A Cartesian path that cannot become a joint trajectory, with the reason."""
+
+
+def cartesian_to_joint_path(arm, positions, q0, orientation=GRIPPER_DOWN, tol=2e-3, limit_margin=0.05):
+    """Joint positions (N,7) reaching each gripper position (N,3) with a fixed orientation, every joint
+    limit_margin rad inside its limits (the trajectory's interpolation must not touch a limit)."""
+    positions = np.asarray(positions, dtype=float)
+    if positions.ndim != 2 or positions.shape[1] != 3 or not np.all(np.isfinite(positions)):
+        raise PathNotExecutable('path must be finite positions of shape (N, 3)')
+    q = arm.check_configuration(q0)
+    out = np.empty((len(positions), arm.dof))
+    for i, p in enumerate(positions):
+        result = arm.ik(p, orientation, q0=q, tol=tol * 0.1, rot_tol=0.01, restarts=2 if i else 20,
+                        limit_margin=limit_margin)
+        if not result.success:
+            raise PathNotExecutable(f'sample {i} at {np.round(p, 3).tolist()} not reachable: {result.reason}')
+        if i and np.max(np.abs(result.q - q)) > 0.5:
+            raise PathNotExecutable(f'sample {i}: IK jumped to another arm configuration')
+        q = out[i] = result.q
+    return out
+
+
+def check_joint_velocities(arm, times, joint_path, margin=0.9):
+    """Raise PathNotExecutable if a step between samples needs more than margin x the velocity limit."""
+    speed = np.abs(np.diff(joint_path, axis=0)) / np.diff(times)[:, None]
+    ratio = speed / (margin * arm.velocity_limits)
+    if np.any(ratio > 1.0):
+        i, j = np.unravel_index(np.argmax(ratio), ratio.shape)
+        raise PathNotExecutable(f'{arm.joint_names[j]} would move at {speed[i, j]:.2f} rad/s at t={times[i]:.2f} s '
+                                f'(limit {arm.velocity_limits[j]:.2f}): give the movement more time')
+
+
+def gap_to_gripper_percent(gap):
+    """Finger gap (m) to the Baxter electric gripper opening in percent (0 closed, 100 fully open)."""
+    return np.clip(100.0 * np.asarray(gap, dtype=float) / GRIPPER_MAX_OPENING, 0.0, 100.0)

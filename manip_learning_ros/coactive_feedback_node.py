@@ -1,0 +1,100 @@
+"""coactive_feedback: the service an operator tool calls with a feedback trajectory (thesis Algorithm 2).
+
+Keeps one coactive learner per manipulated-object type (manip_learning_ros.coactive_learning), each with
+its weights and full update history persisted atomically in `weights_dir`, so a restart loses nothing.
+The robot's last adapted trajectory comes from /adapted_trajectory; ~/submit compares the operator's
+feedback y_bar with it, updates w with alpha = 1/sqrt(i), projects onto C and publishes the new weights on
+/reward_weights, which the MPC adapter uses from its next step. Malformed feedback changes nothing.
+"""
+import os
+import re
+import threading
+
+import numpy as np
+from rclpy.node import Node
+
+from manip_learning_msgs.msg import AdaptedTrajectory, RewardWeights
+from manip_learning_msgs.srv import SubmitFeedback
+from manip_learning_ros import conversions as cv
+from manip_learning_ros.coactive_learning import CoactiveLearner
+from manip_learning_ros.kinematics import BaxterArm
+from manip_learning_ros.node_tools import LATCHED, WEIGHTS_QOS, Status, declare, spin
+from manip_learning_ros.paths import data_home
+from manip_learning_ros.reward_features import WeightLayout
+
+_TYPE_RE = re.compile(r'^[A-Za-z0-9_\-]*$')
+
+
+class CoactiveFeedbackNode(Node):
+    def __init__(self):
+        super().__init__('coactive_feedback')
+        self.directory = declare(self, 'weights_dir', '', 'where weights and their history persist (empty: '
+                                 '$MANIP_LEARNING_HOME/coactive)') or data_home('coactive')
+        n_obstacles = declare(self, 'max_obstacles', 3, 'obstacle slots of the weight vector', 1, 10)
+        self.status = Status(self)
+        self.arm = BaxterArm('left')
+        self.layout = WeightLayout(self.arm.dof, n_obstacles)
+        self.lock = threading.Lock()
+        self.learners = {}
+        self.pub = self.create_publisher(RewardWeights, '/reward_weights', WEIGHTS_QOS)
+        self.create_subscription(AdaptedTrajectory, '/adapted_trajectory', self.on_adapted, LATCHED)
+        self.create_service(SubmitFeedback, '~/submit', self.on_submit)
+        os.makedirs(self.directory, exist_ok=True)
+        for fname in sorted(os.listdir(self.directory)):
+            if fname.endswith('.json'):
+                learner = self.learner(fname[:-5] if fname != '_default.json' else '')
+                self.publish(learner, fname[:-5])
+        self.status.report('ok', 'ready', object_types=len(self.learners), weights_dir=self.directory)
+
+    def learner(self, object_type):
+        if not _TYPE_RE.match(object_type):
+            raise ValueError(f'object type must match {_TYPE_RE.pattern}, got {object_type!r}')
+        if object_type not in self.learners:
+            path = os.path.join(self.directory, f'{object_type or "_default"}.json')
+            self.learners[object_type] = CoactiveLearner(path, self.arm, self.layout)
+        return self.learners[object_type]
+
+    def publish(self, learner, object_type):
+        self.pub.publish(cv.weights_to_msg(self.layout, learner.weights, object_type, learner.iteration))
+
+    def on_adapted(self, msg):
+        try:
+            _, _, y_D, sigma_D = cv.trajectory_with_variance_to_arrays(msg.imitation, self.arm.joint_names)
+            _, _, y, _ = cv.joint_trajectory_to_arrays(msg.adapted, self.arm.joint_names)
+            obstacles = cv.obstacle_array(msg.context)
+            with self.lock:
+                self.learner(msg.context.object_type).set_adapted(
+                    y, y_D, np.zeros_like(y_D) if sigma_D is None else sigma_D, obstacles)
+        except ValueError as exc:
+            self.status.report('warn', f'adapted trajectory ignored: {exc}')
+
+    def on_submit(self, request, response):
+        object_type = request.context.object_type
+        try:
+            _, _, y_bar, _ = cv.joint_trajectory_to_arrays(request.feedback, self.arm.joint_names)
+            with self.lock:
+                learner = self.learner(object_type)
+                record = learner.feedback(y_bar)
+        except ValueError as exc:
+            response.success, response.message = False, f'feedback rejected: {exc}'
+            self.status.report('warn', response.message)
+            return response
+        response.success = True
+        response.iteration = int(record['iteration'])
+        response.learning_error = float(record['error'])
+        response.weights_before = cv.weights_to_msg(self.layout, record['weights_before'], object_type,
+                                                    record['iteration'] - 1)
+        response.weights_after = cv.weights_to_msg(self.layout, record['weights_after'], object_type,
+                                                   record['iteration'])
+        response.message = f'iteration {record["iteration"]}: e = {record["error"]:.4f}'
+        self.pub.publish(response.weights_after)
+        self.status.report('ok', f'weights for {object_type or "default"} updated: {response.message}')
+        return response
+
+
+def main(args=None):
+    spin(CoactiveFeedbackNode, args)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,329 @@
+"""Movement adaptation by model predictive control (thesis Sec. 3.4.2, Eqs. 3.6-3.12).
+
+Linear "trajectory dynamics" z(t+1) = A z(t) + B a(t), y = C z with A = 0.9 I, B = C = I (Sec. 3.5.2).
+At step i the MPC maximises sum_{t=i+1}^{i+T_p} f_t(y(t)) (Eq. 3.12, f_t of Eq. 3.13 with the reward
+features of reward_features) subject to joint limits L <= y(t) <= U (Eq. 3.9), obstacle spheres
+||E(y(t)) - O_k||^2 >= d_k^2 (Eq. 3.10, symbolic Baxter FK) and y(T) = y_D(T) (Eq. 3.11); only the first
+action is applied.
+
+Implementation choices:
+
+* Because B = C = I is invertible, the decision variables are the predicted states y(i+1..i+T_p)
+  themselves (multiple-shooting form with the dynamics eliminated); the actions follow as
+  a(t) = y(t+1) - A y(t) and are returned.  This is the same optimum and gives a sparser NLP.
+* The NLP (casadi SX, ipopt, exact Hessian) is built ONCE; per step only parameters change: current
+  state, y_D / exp(-Sigma_D) / E(y_D) windows, N_max = 3 obstacle slots [x, y, z, radius] (unused slots
+  sit 10 m away with zero reward weights) and the weight vector.  Warm start: the previous solution
+  shifted by one step, with its multipliers.  ipopt options for speed: print_level 0, warm start with
+  small bound pushes, mu_init 1e-3 with the adaptive barrier strategy, tol 1e-6.
+* compiled=True generates C code of the NLP functions (objective, constraints, gradients, exact
+  Hessian), compiles it once with gcc -O1 (about 20-30 s) and caches the library by content hash
+  under $MANIP_LEARNING_CACHE or ~/.cache/manip_learning_ros; without a compiler it falls back to
+  casadi's SX virtual machine (compile_status tells which).  Compiled evaluation is about 2.5x faster
+  per step.  casadi's sqpmethod + qrqp was measured too and rejected: faster on free-space steps but
+  it fails ("Search_Direction_Becomes_Too_Small") and takes long near active obstacle constraints.
+* Terminal constraint: a window slot whose time index is >= T is fixed to y_D(T) through its variable
+  bounds (lbx = ubx), so Eq. 3.11 is enforced exactly as soon as the window reaches T; slots past T add
+  only constant reward.  The adapted trajectory therefore has T + 1 points with y(T) = y_D(T).
+* The solver keeps the obstacle distance with a small safety margin (default 1 mm); the returned
+  trajectory is checked afterwards with numpy FK against the unpadded constraints.  A failed or
+  violating step ends the adaptation with success=False and the reason; no violating trajectory is
+  returned as a success.
+"""
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from manip_learning_ros.reward_features import WeightLayout, casadi_step_reward, check_obstacles
+
+A_SYS = 0.9
+FAR_CENTRE = np.array([10.0, 10.0, 10.0])
+
+
+class AdaptationContext:
+    """Imitation y_D (T+1, d), variance Sigma_D (T+1, d) and obstacles (K, 4), with FK precomputed."""
+
+    def __init__(self, arm, y_D, sigma_D, obstacles, n_max, p_D=None):
+        y_D = np.asarray(y_D, dtype=float)
+        sigma_D = np.asarray(sigma_D, dtype=float)
+        if y_D.ndim != 2 or y_D.shape[1] != arm.dof or y_D.shape[0] < 2:
+            raise ValueError(f'y_D must be (T+1, {arm.dof}), got {y_D.shape}')
+        if sigma_D.shape != y_D.shape:
+            raise ValueError(f'Sigma_D must have the shape of y_D {y_D.shape}, got {sigma_D.shape}')
+        if not (np.all(np.isfinite(y_D)) and np.all(np.isfinite(sigma_D))):
+            raise ValueError('y_D / Sigma_D contain NaN or inf')
+        if np.any(sigma_D < 0):
+            raise ValueError('Sigma_D must be non-negative')
+        self.y_D, self.sigma_D = y_D, sigma_D
+        self.T = y_D.shape[0] - 1
+        self.exp_neg_var = np.exp(-sigma_D)
+        self.p_D = arm.fk_positions(y_D) if p_D is None else np.asarray(p_D, dtype=float)
+        self.obstacles = check_obstacles(obstacles, n_max)
+        self._arm, self._n_max = arm, n_max
+
+    def with_obstacles(self, obstacles):
+        """Same imitation, new obstacles (cheap: reuses E(y_D))."""
+        return AdaptationContext(self._arm, self.y_D, self.sigma_D, obstacles, self._n_max, self.p_D)
+
+
+@dataclass
+class StepResult:
+    """One MPC step: next state y(t+1), predicted window, solver time and status."""
+
+    t: int
+    y_next: np.ndarray
+    action: np.ndarray
+    plan: np.ndarray
+    solve_time: float
+    success: bool
+    reason: str = ''
+    iterations: int = 0
+
+
+@dataclass
+class AdaptationResult:
+    """Adapted trajectory y (T+1, d; fewer rows when a step failed), actions a(t) = y(t+1) - A y(t),
+    per-step solve times [s] and ipopt iterations, numpy-FK minimum clearance to every obstacle of the
+    last step's context (distance to the centre minus radius, m) and the constraint checks."""
+
+    success: bool
+    y: np.ndarray
+    actions: np.ndarray
+    solve_times: np.ndarray
+    min_clearance: np.ndarray
+    reason: str = ''
+    checks: dict = field(default_factory=dict)
+    iterations: list = field(default_factory=list)
+
+    @property
+    def total_time(self):
+        return float(np.sum(self.solve_times))
+
+
+class MPCAdapter:
+    """MPC movement adaptation with a prebuilt parametric NLP (Sec. 3.4.2.2)."""
+
+    def __init__(self, arm, horizon=11, n_obstacles=3, layout=None, margin=1e-3, tol=1e-6, max_iter=200,
+                 compiled=False, cache_dir=None):
+        self.arm = arm
+        self.d = arm.dof
+        self.Tp = int(horizon)
+        self.n_max = int(n_obstacles)
+        self.layout = layout or WeightLayout(self.d, self.n_max)
+        if self.layout.n_obstacles != self.n_max or self.layout.d != self.d:
+            raise ValueError('weight layout does not match the arm dof / obstacle slots')
+        self.margin = float(margin)
+        self.lower, self.upper = arm.lower.copy(), arm.upper.copy()
+        self.compile_status = 'not requested'
+        self._build(tol, max_iter, compiled, cache_dir)
+        self._warm = None
+
+    # ------------------------------------------------------------------ NLP (built once)
+    def _build(self, tol, max_iter, compiled, cache_dir):
+        d, Tp, K = self.d, self.Tp, self.n_max
+        Y = ca.SX.sym('Y', d, Tp)
+        y0 = ca.SX.sym('y0', d)
+        yD = ca.SX.sym('yD', d, Tp)
+        ev = ca.SX.sym('ev', d, Tp)
+        pD = ca.SX.sym('pD', 3, Tp)
+        obs = ca.SX.sym('obs', K, 4)
+        w = ca.SX.sym('w', self.layout.size)
+        fk = self.arm.casadi_fk_function()
+        f, g = 0, []
+        for j in range(Tp):
+            p = fk(Y[:, j])
+            prev = y0 if j == 0 else Y[:, j - 1]
+            f += casadi_step_reward(Y[:, j], prev, yD[:, j], ev[:, j], p, pD[:, j], obs, w, self.layout)
+            for k in range(K):
+                diff = p - obs[k, :3].T
+                g.append(ca.dot(diff, diff) - (obs[k, 3] + self.margin) ** 2)
+        params = ca.vertcat(y0, ca.vec(yD), ca.vec(ev), ca.vec(pD), ca.vec(obs), w)
+        nlp = {'x': ca.vec(Y), 'p': params, 'f': -f, 'g': ca.vertcat(*g)}
+        opts = {'print_time': False,
+                'ipopt': {'print_level': 0, 'sb': 'yes', 'tol': tol, 'acceptable_tol': 1e-4,
+                          'max_iter': max_iter, 'warm_start_init_point': 'yes',
+                          'warm_start_bound_push': 1e-6, 'warm_start_mult_bound_push': 1e-6,
+                          'mu_init': 1e-3, 'mu_strategy': 'adaptive', 'bound_relax_factor': 0.0,
+                          'constr_viol_tol': 1e-7, 'linear_solver': 'mumps'}}
+        self.solver = ca.nlpsol('mpc', 'ipopt', nlp, opts)
+        if compiled:
+            library = self._compiled_library(cache_dir)
+            if library is not None:
+                self.solver = ca.nlpsol('mpc', 'ipopt', library, opts)
+
+    def _compiled_library(self, cache_dir):
+        """C code of the NLP functions compiled once (gcc -O1) and cached by content hash."""
+        cache_dir = cache_dir or os.environ.get(
+            'MANIP_LEARNING_CACHE', os.path.join(os.path.expanduser('~'), '.cache', 'manip_learning_ros'))
+        os.makedirs(cache_dir, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=cache_dir) as tmp:
+            cwd = os.getcwd()
+            try:
+                os.chdir(tmp)
+                self.solver.generate_dependencies('mpc_nlp.c')
+            finally:
+                os.chdir(cwd)
+            source = os.path.join(tmp, 'mpc_nlp.c')
+            with open(source, 'rb') as fh:
+                digest = hashlib.sha256(fh.read()).hexdigest()[:16]
+            library = os.path.join(cache_dir, f'mpc_nlp_{digest}.so')
+            if os.path.exists(library):
+                self.compile_status = f'cached {library}'
+                return library
+            compiler = shutil.which('gcc') or shutil.which('cc')
+            if compiler is None:
+                self.compile_status = 'no C compiler: using the casadi virtual machine'
+                return None
+            out = os.path.join(tmp, 'lib.so')
+            proc = subprocess.run([compiler, '-O1', '-shared', '-fPIC', source, '-o', out],
+                                  capture_output=True, text=True)
+            if proc.returncode != 0:
+                self.compile_status = f'compilation failed: {proc.stderr.strip()[:200]}'
+                return None
+            os.replace(out, library)
+            self.compile_status = f'compiled {library}'
+            return library
+
+    # ------------------------------------------------------------------ API
+    def make_context(self, y_D, sigma_D, obstacles=None):
+        """AdaptationContext for this adapter's arm and obstacle slots."""
+        return AdaptationContext(self.arm, y_D, sigma_D, obstacles, self.n_max)
+
+    def reset(self):
+        """Forget the warm start (next step starts cold)."""
+        self._warm = None
+
+    def _window(self, arr, t):
+        idx = np.minimum(np.arange(t + 1, t + 1 + self.Tp), arr.shape[0] - 1)
+        return arr[idx]
+
+    def _params(self, t, y_t, ctx, w):
+        obs = np.tile(np.r_[FAR_CENTRE, 1.0], (self.n_max, 1))
+        w_eff = self.layout.check(w).copy()
+        K = ctx.obstacles.shape[0]
+        obs[:K] = ctx.obstacles
+        for k in range(K, self.n_max):
+            w_eff[self.layout.O[k]] = 0.0
+        return np.concatenate([y_t, self._window(ctx.y_D, t).ravel(), self._window(ctx.exp_neg_var, t).ravel(),
+                               self._window(ctx.p_D, t).ravel(), obs.T.ravel(), w_eff])
+
+    def step(self, state, context, weights):
+        """One MPC step from state = (t, y(t)) toward y(t+1) (Eq. 3.12) under `weights` (layout vector).
+
+        Returns StepResult; success=False with the reason when the solver fails or the applied state
+        violates a hard constraint.
+        """
+        t, y_t = state
+        t = int(t)
+        y_t = self.arm.check_configuration(y_t)
+        ctx = context
+        if not isinstance(ctx, AdaptationContext):
+            raise ValueError('context must be an AdaptationContext (see make_context)')
+        if not 0 <= t < ctx.T:
+            raise ValueError(f'step index t={t} outside 0..{ctx.T - 1}')
+        d, Tp = self.d, self.Tp
+        p = self._params(t, y_t, ctx, weights)
+        times = np.arange(t + 1, t + 1 + Tp)
+        lbx = np.tile(self.lower, (Tp, 1))
+        ubx = np.tile(self.upper, (Tp, 1))
+        fixed = times >= ctx.T
+        lbx[fixed] = ctx.y_D[-1]
+        ubx[fixed] = ctx.y_D[-1]
+        if self._warm is not None and self._warm[0] == t - 1:
+            _, x_prev, lam_x_prev, lam_g_prev = self._warm
+            x0 = np.vstack([x_prev[1:], x_prev[-1:]])
+            lam_x0 = np.vstack([lam_x_prev[1:], np.zeros((1, d))])
+            lam_g0 = np.vstack([lam_g_prev[1:], np.zeros((1, self.n_max))])
+        else:
+            x0 = self._window(ctx.y_D, t).copy()
+            x0[0] = 0.5 * (x0[0] + y_t)
+            lam_x0 = np.zeros((Tp, d))
+            lam_g0 = np.zeros((Tp, self.n_max))
+        start = time.perf_counter()
+        sol = self.solver(x0=np.clip(x0, lbx, ubx).ravel(), p=p, lbx=lbx.ravel(), ubx=ubx.ravel(),
+                          lbg=0.0, ubg=np.inf, lam_x0=lam_x0.ravel(), lam_g0=lam_g0.ravel())
+        elapsed = time.perf_counter() - start
+        stats = self.solver.stats()
+        X = np.array(sol['x']).reshape(Tp, d)
+        self._warm = (t, X, np.array(sol['lam_x']).reshape(Tp, d),
+                      np.array(sol['lam_g']).reshape(Tp, self.n_max))
+        self.last_iterations = int(stats.get('iter_count', -1))
+        status = stats.get('return_status', 'unknown')
+        reason = ''
+        if not (stats.get('success') or status == 'Solved_To_Acceptable_Level') or not np.all(np.isfinite(X)):
+            reason = f'step {t}: ipopt failed ({status})'
+        else:
+            viol = self._violations(X[0], ctx, t + 1)
+            if viol:
+                reason = f'step {t}: {viol}'
+        y_next = X[0]
+        return StepResult(t, y_next, y_next - A_SYS * y_t, X, elapsed, not reason, reason,
+                          self.last_iterations)
+
+    def adapt(self, y_D, sigma_D, context=None, weights=None, y0=None, update=None):
+        """Adapt the imitation trajectory y_D (T+1, d) to the obstacles in `context` (Eqs. 3.7-3.12).
+
+        context: obstacles (K, 4) or an AdaptationContext; weights: layout vector (default: initial
+        weights of Sec. 3.5.2); y0: start state (default y_D(0)); update(t, y_t) may return a dict with
+        new 'obstacles' and/or 'weights' that take effect from step t on.
+        """
+        ctx = context if isinstance(context, AdaptationContext) else self.make_context(y_D, sigma_D, context)
+        w = self.layout.initial() if weights is None else self.layout.check(weights)
+        y = np.empty((ctx.T + 1, self.d))
+        y[0] = ctx.y_D[0] if y0 is None else self.arm.check_configuration(y0)
+        actions = np.zeros((ctx.T, self.d))
+        times, iterations = [], []
+        self.reset()
+        reason = self._violations(y[0], ctx, 0)
+        if reason:
+            return self._result(False, y[:1], actions[:0], times, iterations, ctx, 'initial state: ' + reason)
+        for t in range(ctx.T):
+            if update is not None:
+                change = update(t, y[t]) or {}
+                if 'obstacles' in change:
+                    ctx = ctx.with_obstacles(change['obstacles'])
+                if 'weights' in change:
+                    w = self.layout.check(change['weights'])
+            res = self.step((t, y[t]), ctx, w)
+            times.append(res.solve_time)
+            iterations.append(res.iterations)
+            if not res.success:
+                return self._result(False, y[:t + 1], actions[:t], times, iterations, ctx, res.reason)
+            y[t + 1], actions[t] = res.y_next, res.action
+        return self._result(True, y, actions, times, iterations, ctx, '')
+
+    # ------------------------------------------------------------------ verification (numpy)
+    def _violations(self, q, ctx, t):
+        tol = 1e-7
+        msgs = []
+        if np.any(q < self.lower - tol) or np.any(q > self.upper + tol):
+            bad = [self.arm.joint_names[j] for j in np.where((q < self.lower - tol) | (q > self.upper + tol))[0]]
+            msgs.append(f'joint limits violated ({", ".join(bad)})')
+        if ctx.obstacles.shape[0]:
+            p = self.arm.fk_position(q)
+            clear = np.linalg.norm(ctx.obstacles[:, :3] - p, axis=1) - ctx.obstacles[:, 3]
+            for k in np.where(clear < -1e-6)[0]:
+                msgs.append(f'obstacle {k} penetrated by {-clear[k]:.4f} m')
+        if t == ctx.T and np.max(np.abs(q - ctx.y_D[-1])) > 1e-6:
+            msgs.append(f'terminal state misses y_D(T) by {np.max(np.abs(q - ctx.y_D[-1])):.2e} rad')
+        return '; '.join(msgs)
+
+    def _result(self, success, y, actions, times, iterations, ctx, reason):
+        P = self.arm.fk_positions(y)
+        obs = ctx.obstacles
+        clear = (np.min(np.linalg.norm(P[:, None, :] - obs[None, :, :3], axis=2), axis=0) - obs[:, 3]
+                 if obs.shape[0] else np.zeros(0))
+        checks = {'joint_limits': bool(np.all(y >= self.lower - 1e-7) and np.all(y <= self.upper + 1e-7)),
+                  'obstacles': bool(np.all(clear >= -1e-6)),
+                  'terminal': bool(y.shape[0] == ctx.T + 1 and np.max(np.abs(y[-1] - ctx.y_D[-1])) <= 1e-6)}
+        if success and not all(checks.values()):
+            success = False
+            reason = 'constraint check failed: ' + ', '.join(k for k, v in checks.items() if not v)
+        return AdaptationResult(success, y, actions, np.asarray(times), clear, reason, checks, iterations)

@@ -1,0 +1,141 @@
+"""mpc_adapter: adapts the ProMP imitation trajectory around obstacles by MPC with a learned reward.
+
+Thesis section 3.4.2 (manip_learning_ros.mpc_adapter): prediction horizon T_p, joint limits, obstacle
+spheres through the symbolic FK, terminal constraint y(T) = y_D(T). The latest obstacles
+(/perception/task_context) and reward weights (/reward_weights, one set per manipulated-object type) are
+read from topics and take effect at the next MPC step, also while an adaptation is running. Each adapted
+trajectory is returned by ~/adapt and published on /adapted_trajectory with its imitation, context,
+weights, clearances and solve times; a trajectory that breaks a hard constraint is never published.
+"""
+import threading
+
+import numpy as np
+from rclpy.node import Node
+from visualization_msgs.msg import MarkerArray
+
+from manip_learning_msgs.msg import AdaptedTrajectory, RewardWeights, TaskContext, TrajectoryWithVariance
+from manip_learning_msgs.srv import AdaptMovement
+from manip_learning_ros import conversions as cv
+from manip_learning_ros.kinematics import BaxterArm
+from manip_learning_ros.mpc_adapter import MPCAdapter
+from manip_learning_ros.node_tools import LATCHED, WEIGHTS_QOS, Status, declare, spin
+from manip_learning_ros.paths import data_home
+
+
+class MpcAdapterNode(Node):
+    def __init__(self):
+        super().__init__('mpc_adapter')
+        horizon = declare(self, 'horizon', 11, 'MPC prediction horizon T_p (steps)', 2, 100)
+        n_obstacles = declare(self, 'max_obstacles', 3, 'obstacle slots of the NLP', 1, 10)
+        compiled = declare(self, 'compiled', True, 'compile the NLP to C with gcc (cached) for speed')
+        cache = declare(self, 'cache_dir', '', 'where compiled NLPs are cached (empty: '
+                        '$MANIP_LEARNING_HOME/casadi_cache)') or data_home('casadi_cache')
+        self.status = Status(self)
+        self.arm = BaxterArm('left')
+        self.adapter = MPCAdapter(self.arm, horizon=horizon, n_obstacles=n_obstacles, compiled=compiled,
+                                  cache_dir=cache)
+        self.layout = self.adapter.layout
+        self.lock = threading.Lock()
+        self.imitation = None
+        self.perceived = None
+        self.weights = {}
+        self.version = 0
+        self.create_subscription(TrajectoryWithVariance, '/imitation', self.on_imitation, LATCHED)
+        self.create_subscription(TaskContext, '/perception/task_context', self.on_context, 10)
+        self.create_subscription(RewardWeights, '/reward_weights', self.on_weights, WEIGHTS_QOS)
+        self.pub = self.create_publisher(AdaptedTrajectory, '/adapted_trajectory', LATCHED)
+        self.marker_pub = self.create_publisher(MarkerArray, '/visualization/adapted', LATCHED)
+        self.create_service(AdaptMovement, '~/adapt', self.on_adapt)
+        self.status.report('ok', 'ready', compiled=self.adapter.compile_status, horizon=horizon)
+
+    def on_imitation(self, msg):
+        self.imitation = msg
+
+    def on_context(self, msg):
+        try:
+            obstacles = cv.obstacle_array(msg)
+        except ValueError as exc:
+            self.get_logger().warning(f'task context ignored: {exc}', throttle_duration_sec=5.0)
+            return
+        with self.lock:
+            self.perceived, self.version = obstacles, self.version + 1
+
+    def on_weights(self, msg):
+        try:
+            w = cv.msg_to_weights(self.layout, msg)
+        except ValueError as exc:
+            self.status.report('warn', f'reward weights ignored: {exc}')
+            return
+        with self.lock:
+            self.weights[msg.object_type] = w
+            self.version += 1
+        self.status.report('ok', f'reward weights for {msg.object_type or "default"} updated',
+                           iteration=msg.iteration)
+
+    def current(self, object_type, request_obstacles):
+        """(obstacles, weights) now: the request's obstacles if it gave any, else the perceived ones."""
+        with self.lock:
+            obstacles = request_obstacles if len(request_obstacles) else self.perceived
+            w = self.weights.get(object_type, self.weights.get('', self.layout.initial()))
+            return (np.zeros((0, 4)) if obstacles is None else obstacles), w, self.version
+
+    def on_adapt(self, request, response):
+        imitation = request.imitation if request.imitation.trajectory.points else self.imitation
+        try:
+            if imitation is None:
+                raise ValueError('no imitation trajectory: call the ProMP imitator first or pass one')
+            _, times, y_D, sigma_D = cv.trajectory_with_variance_to_arrays(imitation, self.arm.joint_names)
+            if sigma_D is None:
+                sigma_D = np.zeros_like(y_D)
+            context = request.context
+            requested = cv.obstacle_array(context)
+            obstacles, weights, version = self.current(context.object_type, requested)
+            if len(obstacles) > self.adapter.n_max:
+                raise ValueError(f'{len(obstacles)} obstacles, the adapter has {self.adapter.n_max} slots')
+        except ValueError as exc:
+            response.success, response.message = False, str(exc)
+            self.status.report('warn', f'adapt rejected: {exc}')
+            return response
+        seen = {'version': version}
+
+        def update(_t, _y):
+            obs, w, v = self.current(context.object_type, requested)
+            if v == seen['version']:
+                return None
+            seen['version'] = v
+            return {'obstacles': obs, 'weights': w}
+
+        result = self.adapter.adapt(y_D, sigma_D, obstacles, weights, update=update)
+        response.min_clearance = result.min_clearance.tolist()
+        response.mean_step_time = float(np.mean(result.solve_times)) if len(result.solve_times) else 0.0
+        response.max_step_time = float(np.max(result.solve_times)) if len(result.solve_times) else 0.0
+        response.constraints_satisfied = bool(result.success and all(result.checks.values()))
+        obstacles, weights, _ = self.current(context.object_type, requested)  # what the last step used
+        response.weights = cv.weights_to_msg(self.layout, weights, context.object_type)
+        if not response.constraints_satisfied:
+            response.success, response.message = False, f'adaptation failed: {result.reason}'
+            self.status.report('warn', response.message)
+            return response
+        response.adapted = cv.arrays_to_joint_trajectory(self.arm.joint_names, times, result.y)
+        response.success = True
+        response.message = (f'adapted {len(times)} steps, min clearance {np.round(result.min_clearance, 3).tolist()} m, '
+                            f'{response.mean_step_time * 1000:.1f} ms/step')
+        out = AdaptedTrajectory(imitation=imitation, adapted=response.adapted, context=context,
+                                weights=response.weights, min_clearance=response.min_clearance,
+                                mean_step_time=response.mean_step_time, max_step_time=response.max_step_time,
+                                constraints_satisfied=True)
+        out.context.obstacles = cv.dict_to_task_context({'obstacles': [
+            {'name': f'obstacle_{k}', 'center': o[:3], 'radius': o[3]} for k, o in enumerate(obstacles)]}).obstacles
+        out.header.stamp = self.get_clock().now().to_msg()
+        self.pub.publish(out)
+        self.marker_pub.publish(cv.path_markers('adapted', self.arm.fk_positions(result.y), (1.0, 0.5, 0.1)))
+        self.status.report('ok', response.message)
+        return response
+
+
+def main(args=None):
+    spin(MpcAdapterNode, args)
+
+
+if __name__ == '__main__':
+    main()

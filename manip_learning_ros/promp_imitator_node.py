@@ -1,0 +1,122 @@
+"""promp_imitator: a ProMP per skill in the left arm's joint space, conditioned on new start and target.
+
+Thesis section 3.4.1 (manip_learning_ros.promp). The skill's demonstrations are the shipped kinesthetic
+transfer demonstrations (parameter `demonstrations`) plus every /demonstrations message whose task is the
+skill's name: joint-space ones directly, hand (Cartesian) ones from the chapter 2 pipeline through IK.
+The model and its demonstrations are persisted atomically and reloaded on restart. ~/imitate returns the
+imitation trajectory y_D with its per-step variance Sigma_D, which is also published on /imitation.
+"""
+import os
+import threading
+
+import numpy as np
+from rclpy.node import Node
+from visualization_msgs.msg import MarkerArray
+
+from manip_learning_msgs.msg import Demonstration, TrajectoryWithVariance
+from manip_learning_msgs.srv import ImitateMovement
+from manip_learning_ros import conversions as cv
+from manip_learning_ros.arm_motion import PathNotExecutable, cartesian_to_joint_path
+from manip_learning_ros.kinematics import BaxterArm
+from manip_learning_ros.node_tools import LATCHED, Status, declare, spin
+from manip_learning_ros.paths import data_home, share_path
+from manip_learning_ros.promp import ProMP
+from manip_learning_ros.storage import atomic_write_json, read_json
+from manip_learning_ros.transfer_demonstrations import load_demos
+
+
+class PrompImitatorNode(Node):
+    def __init__(self):
+        super().__init__('promp_imitator')
+        self.skill = declare(self, 'skill_name', 'transfer', 'name of the skill this node imitates')
+        self.demo_file = declare(self, 'demonstrations', '', 'JSON file of joint-space demonstrations learned at '
+                                 'start (empty: the shipped transfer demonstrations)') or \
+            share_path('data', 'transfer_demos', 'train.json')
+        self.model_file = declare(self, 'model_file', '', 'where the learned ProMP is persisted (empty: '
+                                  '$MANIP_LEARNING_HOME/promp/<skill>.json)') or \
+            data_home('promp', f'{self.skill}.json')
+        self.n_basis = declare(self, 'n_basis', 10, 'Gaussian basis functions per joint', 2, 100)
+        self.T = declare(self, 'steps', 200, 'trajectories are normalised to T steps', 10, 2000)
+        self.duration = declare(self, 'duration', 6.0, 'duration of the imitation trajectory (s)', 0.5, 120.0)
+        self.sigma_star = declare(self, 'condition_variance', 1e-6, 'Sigma_y* of the start/target (rad^2)',
+                                  1e-12, 1.0)
+        self.status = Status(self)
+        self.arm = BaxterArm('left')
+        self.lock = threading.Lock()
+        self.pub = self.create_publisher(TrajectoryWithVariance, '/imitation', LATCHED)
+        self.marker_pub = self.create_publisher(MarkerArray, '/visualization/imitation', LATCHED)
+        self.create_subscription(Demonstration, '/demonstrations', self.on_demonstration, 10)
+        self.create_service(ImitateMovement, '~/imitate', self.on_imitate)
+        self.demos, self.promp = self.load_or_learn()
+        self.status.report('ok', f'ProMP {self.skill} ready', demonstrations=len(self.demos),
+                           model=self.model_file)
+
+    def load_or_learn(self):
+        if os.path.isfile(self.model_file):
+            try:
+                doc = read_json(self.model_file)
+                demos = [(np.asarray(d['stamps']), np.asarray(d['positions'])) for d in doc['demonstrations']]
+                return demos, ProMP.from_dict(doc['promp'])
+            except (OSError, ValueError, KeyError) as exc:
+                self.status.report('warn', f'stored model unreadable ({exc}); learning again')
+        demos = [(d['stamps'], d['positions']) for d in load_demos(self.demo_file)]
+        return demos, self.learn(demos)
+
+    def learn(self, demos):
+        promp = ProMP(n_basis=self.n_basis, T=self.T, d=self.arm.dof).fit(demos)
+        atomic_write_json(self.model_file, {'skill': self.skill, 'promp': promp.to_dict(), 'demonstrations': [
+            {'stamps': np.asarray(s), 'positions': np.asarray(p)} for s, p in demos]})
+        return promp
+
+    def on_demonstration(self, msg):
+        if msg.task != self.skill:
+            return
+        try:
+            if msg.joint_trajectory.points:
+                _, times, positions, _ = cv.joint_trajectory_to_arrays(msg.joint_trajectory, self.arm.joint_names)
+            else:
+                _, _, times, palm, _ = cv.msg_to_hand_demonstration(msg)
+                q0 = self.promp.prior()[0][0] if self.promp else 0.5 * (self.arm.lower + self.arm.upper)
+                positions = cartesian_to_joint_path(self.arm, palm, q0)
+            with self.lock:
+                demos = self.demos + [(times, positions)]
+                self.promp, self.demos = self.learn(demos), demos
+        except (ValueError, PathNotExecutable) as exc:
+            self.status.report('warn', f'demonstration {msg.name} not used: {exc}')
+            return
+        self.status.report('ok', f'ProMP {self.skill} relearned', demonstrations=len(self.demos))
+
+    def on_imitate(self, request, response):
+        if request.skill_name and request.skill_name != self.skill:
+            response.success, response.message = False, f'this node imitates {self.skill!r}, not ' \
+                f'{request.skill_name!r}'
+            return response
+        try:
+            start = self.arm.check_configuration(request.start_joints)
+            goal = self.arm.check_configuration(request.goal_joints)
+            for name, q in (('start', start), ('goal', goal)):
+                if not self.arm.within_limits(q):
+                    raise ValueError(f'{name} configuration is outside the joint limits')
+            with self.lock:
+                mean, variance = self.promp.condition(start, goal, self.sigma_star)
+        except ValueError as exc:
+            response.success, response.message = False, str(exc)
+            self.status.report('warn', f'imitate failed: {exc}')
+            return response
+        times = np.linspace(0.0, self.duration, mean.shape[0])
+        response.imitation = cv.arrays_to_trajectory_with_variance(self.arm.joint_names, times, mean, variance,
+                                                                    self.skill)
+        response.success, response.message = True, f'{mean.shape[0]} steps'
+        self.pub.publish(response.imitation)
+        radius = np.sqrt(np.max(variance, axis=1)) * 0.3  # ~ lever arm of a rad of joint spread, for display
+        self.marker_pub.publish(cv.path_markers('imitation', self.arm.fk_positions(mean), (0.2, 0.8, 0.2),
+                                                variance_radius=radius))
+        return response
+
+
+def main(args=None):
+    spin(PrompImitatorNode, args)
+
+
+if __name__ == '__main__':
+    main()

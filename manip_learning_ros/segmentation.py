@@ -1,0 +1,345 @@
+"""Automatic segmentation of a hand demonstration into reach / manipulation segments / withdraw
+(thesis Sec. 2.3.3: Eqs. 2.6-2.10 and Algorithm 1).
+
+Pipeline: motion reference trajectories s(t) of the palm per Cartesian dimension (Eq. 2.6) and
+s_gap(t) of the finger gap (Eq. 2.7); GRASP / RELEASE candidates from their extrema (Eq. 2.8); for every
+candidate pair the reach and withdraw phases are fitted by one DMP each and the manipulation phase is
+segmented by Algorithm 1 (Eq. 2.9); the pair minimising J_whole = J_reach + J_mani + J_withdraw wins
+(Eq. 2.10).
+
+Readings chosen where the thesis leaves room (each one needed for the method to work on the data):
+
+* Derivatives are taken per sample (finite differences in units per frame, the tracker runs at a fixed
+  30 fps), then smoothed by a centred moving average.  In SI units the acceleration term of Eq. 2.6
+  dominates s(t) for strokes of a few Hz (|a|/|v| = omega > 1 s^-1), so the minima of s(t) would sit in
+  the middle of each stroke; per frame |a|/|v| = omega * dt < 1 and the minima of s(t) are the stroke
+  turning points, as the thesis' key points ("hand movements may change at the local minima of the
+  velocity and acceleration").  It also gives the lambda dependence of Table 2.1 (lambda = 0 is
+  different, lambda >= 0.2 nearly constant).
+* Local extrema are those of scipy.signal.find_peaks with a prominence of at least `prominence` times
+  the largest value of the signal family (all palm dimensions together for s(t); s_gap for itself).  The
+  raw definition returns every noise wiggle of a resting hand or of a dimension that hardly moves; those
+  wiggles would become spurious key points and GRASP candidates.
+* s_gap (Eq. 2.7) uses a wider smoothing (gap_smoothing = 9 frames) and a larger prominence (0.2 of its
+  maximum): the finger gap is the difference of two noisy fingertips and its real events (pre-shaping,
+  closing, opening, relaxing) are slow.  A hand pre-shapes (opens) during the reach and relaxes during the
+  withdraw, so "the first / last maximum of s_gap" of the literal text is the pre-shaping / relaxing, not
+  the grasp / release.  Following the text ("the GRASP point occurs after the human closes the hand", "the
+  RELEASE point happens before the human opens the hand") the maxima are split by the sign of the gap
+  velocity: grasp anchor = first closing maximum, release anchor = last opening maximum.
+* Eq. 2.8 candidates come from the motion of the palm as a whole, sum_i s^i(t), moving-averaged over the
+  dwell time scale (dwell_window = 17 frames, ~0.55 s): C_grasp = the first up to three of its local minima
+  after the grasp anchor, C_release = the last up to three before the release anchor; pairs need
+  t_grasp < t_release.  Per-dimension minima (the literal reading) fail: a single coordinate has zero
+  velocity wherever it reverses (the arc of a reach, every stroke), and while the hand rests on the
+  object the minimum of an unsmoothed s(t) is wherever the tracker noise is lowest, anywhere in the dwell.
+  Measured on 66 synthetic demonstrations (the shipped six plus 60 other seeds): grasp and release
+  within 3 frames of the dwell centre in 63 (65 with one candidate each, n_candidates=1), stroke count
+  right in 64; per dimension, 0 to 20 of the 60.
+* Algorithm 1 is implemented as written (per dimension the smallest local minimum of s^i after the
+  first local maximum of s^i inside (t_start, t_end); a split is kept when it lowers the error), but
+  memoised: SEGMENT(t_start, t_end) and FITDMP(t_start, t_end) are each computed once.  Extrema are those
+  of the whole-trajectory s(t) that fall inside the segment.  Every segment lasts at least
+  min_segment_time = 0.2 s (7 samples at 30 fps, a short human sub-movement), so a candidate closer than
+  that to a segment end is skipped.  Without it, the noise minimum inside the release dwell splits off a
+  3-4 sample "segment" of resting hand, which always lowers the error a little (measured: 28 of 44
+  synthetic chop / saw label sequences alternate correctly with 3 samples, 40 of 44 with 0.2 s).
+* FITDMP is dmp.segment_fit_error: one DMP fitted to samples t_start..t_end (inclusive) and rolled out
+  with the segment's own start, goal and duration.  Consecutive segments share their boundary sample,
+  whose error is zero (a rollout starts exactly at y0), so no sample is counted twice in J_whole.
+"""
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.signal
+
+from manip_learning_ros.dmp import DEFAULT_N_BASIS, DMP, segment_fit_error
+
+DEFAULT_SMOOTHING = 5
+DEFAULT_PROMINENCE = 0.02
+DEFAULT_MIN_SEGMENT = 3
+DEFAULT_MIN_SEGMENT_TIME = 0.2
+DEFAULT_GAP_SMOOTHING = 9
+DEFAULT_GAP_PROMINENCE = 0.2
+DEFAULT_DWELL_WINDOW = 17
+
+
+def moving_average(y, window):
+    """Centred moving average along axis 0 (edges use the available samples only)."""
+    y = np.asarray(y, dtype=float)
+    window = int(window)
+    if window < 1:
+        raise ValueError(f'moving average window must be >= 1, got {window}')
+    if window == 1:
+        return y.copy()
+    kernel = np.ones(window)
+    flat = y.reshape(y.shape[0], -1)
+    num = np.stack([np.convolve(flat[:, j], kernel, mode='same') for j in range(flat.shape[1])], 1)
+    den = np.convolve(np.ones(y.shape[0]), kernel, mode='same')
+    return (num / den[:, None]).reshape(y.shape)
+
+
+def motion_reference(y, lam=0.5, smoothing=DEFAULT_SMOOTHING):
+    """s(t) = lam v(t)^2 + (1 - lam) a(t)^2 per dimension (Eqs. 2.6, 2.7), derivatives per sample.
+
+    y: (n,) or (n, D).  Returns s with the shape of y.
+    """
+    y = np.asarray(y, dtype=float)
+    if not 0.0 <= lam <= 1.0:
+        raise ValueError(f'lambda must be in [0, 1], got {lam}')
+    if y.shape[0] < 3:
+        raise ValueError('motion reference needs at least 3 samples')
+    if not np.all(np.isfinite(y)):
+        raise ValueError('trajectory contains NaN or inf')
+    v = moving_average(np.gradient(y, axis=0), smoothing)
+    a = moving_average(np.gradient(v, axis=0), smoothing)
+    return lam * v ** 2 + (1.0 - lam) * a ** 2
+
+
+def local_minima(s, min_prominence=0.0):
+    """Indices of the local minima of the 1-D signal s with at least this prominence."""
+    idx, _ = scipy.signal.find_peaks(-np.asarray(s, dtype=float), prominence=max(min_prominence, 0.0))
+    return idx
+
+
+def local_maxima(s, min_prominence=0.0):
+    """Indices of the local maxima of the 1-D signal s with at least this prominence."""
+    idx, _ = scipy.signal.find_peaks(np.asarray(s, dtype=float), prominence=max(min_prominence, 0.0))
+    return idx
+
+
+def palm_extrema(s, prominence=DEFAULT_PROMINENCE):
+    """Per-dimension (minima, maxima) of s (n, D), prominence relative to the largest s of all dims."""
+    scale = float(np.max(s)) if s.size else 0.0
+    p = prominence * scale
+    return ([local_minima(s[:, i], p) for i in range(s.shape[1])],
+            [local_maxima(s[:, i], p) for i in range(s.shape[1])])
+
+
+def gap_events(finger_gap, lam=0.5, smoothing=DEFAULT_GAP_SMOOTHING, prominence=DEFAULT_GAP_PROMINENCE):
+    """(closing, opening): local maxima of s_gap (Eq. 2.7) where the finger gap shrinks / grows."""
+    gap = np.asarray(finger_gap, dtype=float)
+    s_gap = motion_reference(gap, lam, smoothing)
+    maxima = local_maxima(s_gap, prominence * float(np.max(s_gap)))
+    v_gap = moving_average(np.gradient(gap), smoothing)[maxima]
+    return maxima[v_gap < 0], maxima[v_gap > 0]
+
+
+def palm_motion(s_palm, window=DEFAULT_DWELL_WINDOW):
+    """Motion of the palm as a whole: sum of s^i over the Cartesian dimensions, moving-averaged over the
+    dwell time scale (window frames), whose minima are the GRASP / RELEASE candidates."""
+    return moving_average(np.sum(s_palm, axis=1), window)
+
+
+def grasp_release_candidates(motion_minima, closing, opening, count=3):
+    """C_grasp, C_release of Eq. 2.8 (sorted).
+
+    C_grasp: the first `count` local minima of the palm motion after the first closing maximum of s_gap;
+    C_release: the last `count` local minima before the last opening maximum of s_gap.
+    """
+    mins, closing, opening = np.asarray(motion_minima), np.asarray(closing), np.asarray(opening)
+    grasp = mins[mins > closing[0]][:count] if closing.size else mins[:0]
+    release = mins[mins < opening[-1]][-count:] if opening.size else mins[:0]
+    return grasp.astype(int), release.astype(int)
+
+
+class ManipulationSegmenter:
+    """Algorithm 1 (recursive manipulation segmentation) over one palm trajectory.
+
+    With memoize=True every SEGMENT(t_start, t_end) and FITDMP(t_start, t_end) is evaluated once;
+    memoize=False is the literal recursion (exponential, for verification).  fit_calls counts DMP fits.
+    """
+
+    def __init__(self, palm, minima, maxima, memoize=True, min_segment=DEFAULT_MIN_SEGMENT,
+                 n_basis=DEFAULT_N_BASIS, **dmp_kwargs):
+        self.palm = np.asarray(palm, dtype=float)
+        self.minima = [np.asarray(m, dtype=int) for m in minima]
+        self.maxima = [np.asarray(m, dtype=int) for m in maxima]
+        if len(self.minima) != self.palm.shape[1] or len(self.maxima) != self.palm.shape[1]:
+            raise ValueError('need one minima and one maxima array per palm dimension')
+        self.memoize = memoize
+        self.min_segment = max(int(min_segment), 3)
+        self.dmp_kwargs = dict(dmp_kwargs, n_basis=n_basis)
+        self.fit_calls = 0
+        self._fits = {}
+        self._segments = {}
+
+    def fit(self, t_start, t_end):
+        """FITDMP: squared error of one DMP over samples t_start..t_end."""
+        key = (t_start, t_end)
+        if self.memoize and key in self._fits:
+            return self._fits[key]
+        self.fit_calls += 1
+        err = segment_fit_error(self.palm[t_start:t_end + 1], **self.dmp_kwargs)
+        if self.memoize:
+            self._fits[key] = err
+        return err
+
+    def candidates(self, t_start, t_end):
+        """Keys_c of Algorithm 1: per dimension the first minimum after the first maximum in the segment."""
+        lo, hi = t_start + self.min_segment - 1, t_end - self.min_segment + 1
+        keys = []
+        for mins, maxs in zip(self.minima, self.maxima):
+            maxs = maxs[(maxs > t_start) & (maxs < t_end)]
+            if maxs.size == 0:
+                continue
+            after = mins[(mins > maxs[0]) & (mins < t_end)]
+            if after.size and lo <= after[0] <= hi and int(after[0]) not in keys:
+                keys.append(int(after[0]))
+        return keys
+
+    def segment(self, t_start, t_end):
+        """SEGMENT(t_start, t_end) -> (keys tuple, J_error)."""
+        key = (t_start, t_end)
+        if self.memoize and key in self._segments:
+            return self._segments[key]
+        keys, j_error = (), self.fit(t_start, t_end)
+        for t_c in self.candidates(t_start, t_end):
+            j_former = self.fit(t_start, t_c)
+            keys_latter, j_latter = self.segment(t_c, t_end)
+            if j_error > j_former + j_latter:
+                j_error = j_former + j_latter
+                keys = (t_c,) + keys_latter
+        result = (keys, j_error)
+        if self.memoize:
+            self._segments[key] = result
+        return result
+
+
+def count_strokes(key_positions, max_cos=-0.5, min_fraction=0.25):
+    """Strokes (back-and-forth movements) among the manipulation segments between key positions.
+
+    A stroke is a pair of consecutive segments whose displacements point in opposite directions
+    (cosine <= max_cos), each at least min_fraction of the largest segment displacement; pairs are taken
+    greedily from the grasp on.  key_positions: (n + 2, 3) positions y(t_0) .. y(t_{n+1}).
+    """
+    d = np.diff(np.asarray(key_positions, dtype=float), axis=0)
+    norms = np.linalg.norm(d, axis=1)
+    if d.shape[0] < 2 or norms.max() == 0:
+        return 0
+    big = norms >= min_fraction * norms.max()
+    strokes, j = 0, 0
+    while j < d.shape[0] - 1:
+        if big[j] and big[j + 1] and d[j] @ d[j + 1] <= max_cos * norms[j] * norms[j + 1]:
+            strokes += 1
+            j += 2
+        else:
+            j += 1
+    return strokes
+
+
+@dataclass
+class SegmentationResult:
+    """Best GRASP / RELEASE pair, manipulation key points, errors and one DMP per segment."""
+    t_grasp: int
+    t_release: int
+    keys: tuple
+    j_reach: float
+    j_mani: float
+    j_withdraw: float
+    dmps: list
+    bounds: list
+    stamps: np.ndarray
+    key_positions: np.ndarray
+    lam: float
+    grasp_candidates: tuple = ()
+    release_candidates: tuple = ()
+    pair_errors: dict = field(default_factory=dict)
+    fit_calls: int = 0
+
+    @property
+    def j_whole(self):
+        return self.j_reach + self.j_mani + self.j_withdraw
+
+    @property
+    def key_points(self):
+        """t_0 = t_grasp, t_1..t_n, t_{n+1} = t_release (Sec. 2.3.4)."""
+        return (self.t_grasp,) + tuple(self.keys) + (self.t_release,)
+
+    @property
+    def grasp_time(self):
+        return float(self.stamps[self.t_grasp] - self.stamps[0])
+
+    @property
+    def release_time(self):
+        return float(self.stamps[self.t_release] - self.stamps[0])
+
+    @property
+    def n_manipulation_segments(self):
+        return len(self.keys) + 1
+
+    @property
+    def stroke_count(self):
+        return count_strokes(self.key_positions)
+
+
+def check_demonstration(stamps, palm, finger_gap):
+    """Validate and convert one processed demonstration; returns (stamps, palm, finger_gap, dt)."""
+    stamps = np.asarray(stamps, dtype=float)
+    palm = np.asarray(palm, dtype=float)
+    finger_gap = np.asarray(finger_gap, dtype=float)
+    if stamps.ndim != 1 or palm.ndim != 2 or palm.shape[1] != 3 or finger_gap.ndim != 1:
+        raise ValueError(f'need stamps (N,), palm (N, 3), finger_gap (N,); got {stamps.shape}, '
+                         f'{palm.shape}, {finger_gap.shape}')
+    if not stamps.shape[0] == palm.shape[0] == finger_gap.shape[0]:
+        raise ValueError('stamps, palm and finger_gap must have the same length')
+    if stamps.shape[0] < 12:
+        raise ValueError(f'demonstration too short: {stamps.shape[0]} samples')
+    if not (np.all(np.isfinite(stamps)) and np.all(np.isfinite(palm)) and np.all(np.isfinite(finger_gap))):
+        raise ValueError('demonstration contains NaN or inf')
+    steps = np.diff(stamps)
+    if np.any(steps <= 0):
+        raise ValueError('stamps must be strictly increasing')
+    dt = float(np.median(steps))
+    if np.max(np.abs(steps - dt)) > 0.5 * dt:
+        raise ValueError('stamps must be (nearly) uniformly sampled; resample the demonstration first')
+    return stamps, palm, finger_gap, dt
+
+
+def segment_demonstration(stamps, palm, finger_gap, lam=0.5, lam_gap=None, n_basis=DEFAULT_N_BASIS,
+                          smoothing=DEFAULT_SMOOTHING, prominence=DEFAULT_PROMINENCE,
+                          gap_smoothing=DEFAULT_GAP_SMOOTHING, gap_prominence=DEFAULT_GAP_PROMINENCE,
+                          min_segment_time=DEFAULT_MIN_SEGMENT_TIME, dwell_window=DEFAULT_DWELL_WINDOW,
+                          n_candidates=3, **dmp_kwargs):
+    """Segment one demonstration (Sec. 2.3.3) and fit the n + 3 DMPs of the result (Sec. 2.3.4).
+
+    Raises ValueError when no valid GRASP / RELEASE pair exists (e.g. the finger gap never changes).
+    """
+    stamps, palm, finger_gap, dt = check_demonstration(stamps, palm, finger_gap)
+    n = palm.shape[0]
+    s_palm = motion_reference(palm, lam, smoothing)
+    minima, maxima = palm_extrema(s_palm, prominence)
+    closing, opening = gap_events(finger_gap, lam if lam_gap is None else lam_gap, gap_smoothing,
+                                  gap_prominence)
+    motion = palm_motion(s_palm, dwell_window)
+    c_grasp, c_release = grasp_release_candidates(local_minima(motion, prominence * float(np.max(motion))),
+                                                  closing, opening, n_candidates)
+    min_segment = max(DEFAULT_MIN_SEGMENT, int(round(min_segment_time / dt)) + 1)
+    seg = ManipulationSegmenter(palm, minima, maxima, min_segment=min_segment, n_basis=n_basis,
+                                **dmp_kwargs)
+    m = seg.min_segment
+    pair_errors = {}
+    best = None
+    for t_g in c_grasp:
+        for t_r in c_release:
+            if t_g < m - 1 or t_r > n - m or t_r - t_g < m - 1:
+                continue
+            j_reach, j_withdraw = seg.fit(0, t_g), seg.fit(t_r, n - 1)
+            keys, j_mani = seg.segment(t_g, t_r)
+            pair_errors[(int(t_g), int(t_r))] = j_reach + j_mani + j_withdraw
+            if best is None or pair_errors[(int(t_g), int(t_r))] < best[0]:
+                best = (pair_errors[(int(t_g), int(t_r))], int(t_g), int(t_r), keys, j_reach, j_mani,
+                        j_withdraw)
+    if best is None:
+        raise ValueError(f'no valid GRASP/RELEASE pair (grasp candidates {c_grasp.tolist()}, release '
+                         f'candidates {c_release.tolist()}): does the finger gap close and open?')
+    _, t_g, t_r, keys, j_reach, j_mani, j_withdraw = best
+    points = (0, t_g) + tuple(keys) + (t_r, n - 1)
+    bounds = list(zip(points[:-1], points[1:]))
+    dmps = [DMP(3, n_basis=n_basis, **dmp_kwargs).imitate(palm[a:b + 1], dt) for a, b in bounds]
+    return SegmentationResult(t_grasp=t_g, t_release=t_r, keys=tuple(keys), j_reach=j_reach,
+                              j_mani=j_mani, j_withdraw=j_withdraw, dmps=dmps, bounds=bounds,
+                              stamps=stamps, key_positions=palm[list(points[1:-1])].copy(),
+                              lam=float(lam), grasp_candidates=tuple(c_grasp.tolist()),
+                              release_candidates=tuple(c_release.tolist()), pair_errors=pair_errors,
+                              fit_calls=seg.fit_calls)

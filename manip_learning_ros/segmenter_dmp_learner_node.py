@@ -1,0 +1,163 @@
+"""segmenter_dmp_learner: demonstrations in, learned hand skills out; generates and executes movements.
+
+Thesis sections 2.3.2-2.3.4. Each /demonstrations message is segmented into reach / manipulation
+sub-movements / withdraw and modelled with n+3 DMPs (manip_learning_ros.hand_skill); the skill is stored
+as a new version in the skill library and published on /skills. The ~/generate service produces the hand
+path and gripper opening for new start, grasp and release locations, converts it to a left-arm joint
+trajectory by IK (gripper pointing down) and, when asked, executes it on the arm's trajectory action with
+the gripper following the learned finger gap.
+"""
+import threading
+import time
+
+import numpy as np
+from rclpy.action import ActionClient
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from visualization_msgs.msg import MarkerArray
+
+from manip_learning_msgs.action import ExecuteJointTrajectory
+from manip_learning_msgs.msg import Demonstration, GripperCommand, SkillModel
+from manip_learning_msgs.srv import GenerateMovement
+from manip_learning_ros import conversions as cv
+from manip_learning_ros.arm_motion import PathNotExecutable, cartesian_to_joint_path, check_joint_velocities, \
+    gap_to_gripper_percent
+from manip_learning_ros.hand_skill import SkillLibrary, generate, learn_skill
+from manip_learning_ros.kinematics import BaxterArm
+from manip_learning_ros.node_tools import LATCHED, Status, declare, spin
+from manip_learning_ros.paths import data_home
+
+
+class SegmenterDmpLearnerNode(Node):
+    def __init__(self):
+        super().__init__('segmenter_dmp_learner')
+        self.library = SkillLibrary(declare(self, 'skill_library', '', 'directory of the skill library, one file '
+                                            'per skill version (empty: $MANIP_LEARNING_HOME/skills)') or
+                                    data_home('skills'))
+        self.lam = declare(self, 'motion_weight', 0.5, 'lambda of the motion reference s(t), eq. 2.6', 0.0, 1.0)
+        self.n_basis = declare(self, 'n_basis', 30, 'basis functions per DMP, eq. 2.4', 2, 200)
+        self.path_rate = declare(self, 'trajectory_rate', 10.0, 'joint trajectory points per second', 1.0, 100.0)
+        self.status = Status(self)
+        self.arm = BaxterArm('left')
+        group = ReentrantCallbackGroup()
+        self.skill_pub = self.create_publisher(SkillModel, '/skills', LATCHED)
+        self.marker_pub = self.create_publisher(MarkerArray, '/visualization/hand_paths', LATCHED)
+        self.gripper_pub = self.create_publisher(GripperCommand, '/robot/end_effector/left_gripper/command', 10)
+        self.create_subscription(Demonstration, '/demonstrations', self.on_demonstration, 10, callback_group=group)
+        self.create_subscription(JointState, '/robot/joint_states', self.on_joint_state, 10, callback_group=group)
+        self.create_service(GenerateMovement, '~/generate', self.on_generate, callback_group=group)
+        self.action = ActionClient(self, ExecuteJointTrajectory, '/robot/limb/left/follow_joint_trajectory',
+                                   callback_group=group)
+        self.joints = None
+        self.learn_lock = threading.Lock()
+        self.status.report('ok', 'ready', skills=len(self.library.list()), library=self.library.directory)
+
+    def on_joint_state(self, msg):
+        try:
+            self.joints = cv.joint_state_positions(msg, self.arm.joint_names)
+        except ValueError as exc:
+            self.get_logger().warning(f'joint state ignored: {exc}', throttle_duration_sec=5.0)
+
+    def on_demonstration(self, msg):
+        try:
+            name, task, times, palm, gap = cv.msg_to_hand_demonstration(msg)
+        except ValueError as exc:
+            self.status.report('warn', f'demonstration {msg.name!r} rejected: {exc}')
+            return
+        if msg.joint_trajectory.points:
+            return  # joint-space demonstrations are for the ProMP imitator
+        skill_name = task or name
+        with self.learn_lock:
+            started = time.perf_counter()
+            try:
+                skill = learn_skill(times, palm, gap, lam=self.lam, n_basis=self.n_basis, name=skill_name)
+            except ValueError as exc:
+                self.status.report('warn', f'cannot learn {skill_name} from {name}: {exc}')
+                return
+            version = self.library.save(skill)
+        self.skill_pub.publish(cv.hand_skill_to_msg(skill, version, task))
+        self.status.report('ok', f'learned skill {skill_name} v{version} from {name}',
+                           strokes=skill.n_keys, j_whole=f"{skill.errors['j_whole']:.4f}",
+                           seconds=f'{time.perf_counter() - started:.2f}')
+
+    def on_generate(self, request, response):
+        try:
+            skill = self.library.load(request.skill_name, request.version or None)
+            motion = generate(skill, cv.point_to_array(request.start), cv.point_to_array(request.grasp),
+                              cv.point_to_array(request.release), request.duration)
+        except ValueError as exc:
+            response.success, response.message = False, str(exc)
+            self.status.report('warn', f'generate failed: {exc}')
+            return response
+        response.times = motion.times.tolist()
+        response.positions = cv.array_to_points(motion.positions)
+        response.gripper_opening = gap_to_gripper_percent(motion.gripper).tolist()
+        response.phases = list(motion.phases)
+        self.marker_pub.publish(cv.path_markers('generated', motion.positions, (0.1, 0.6, 1.0)))
+        step = max(1, int(round(1.0 / (self.path_rate * skill.dt))))
+        keep = np.unique(np.r_[np.arange(0, len(motion.times), step), motion.key_indices, len(motion.times) - 1])
+        try:
+            q0 = self.joints if self.joints is not None else 0.5 * (self.arm.lower + self.arm.upper)
+            joint_path = cartesian_to_joint_path(self.arm, motion.positions[keep], q0)
+            # start from where the arm is: the first point is reached in a move of its own
+            lead = max(2.0, float(np.max(np.abs(joint_path[0] - q0) / (0.3 * self.arm.velocity_limits))))
+            times = motion.times[keep] + lead
+            check_joint_velocities(self.arm, times, joint_path)
+        except PathNotExecutable as exc:
+            response.success, response.message = False, f'path not executable: {exc}'
+            self.status.report('warn', response.message)
+            return response
+        response.joint_trajectory = cv.arrays_to_joint_trajectory(self.arm.joint_names, times, joint_path)
+        response.success, response.message = True, f'{len(motion.times)} samples generated'
+        if request.execute:
+            gripper_plan = [(lead + t, g) for t, g in zip(motion.times, response.gripper_opening)]
+            response.success, response.message, response.execution_rms_error = self.execute(
+                response.joint_trajectory, gripper_plan)
+        self.status.report('ok' if response.success else 'warn', f'generate {request.skill_name}: '
+                           f'{response.message}')
+        return response
+
+    def execute(self, trajectory, gripper_plan):
+        """Run the trajectory on the arm's action; switch the gripper when the learned opening changes."""
+        if not self.action.wait_for_server(timeout_sec=5.0):
+            return False, 'no trajectory action server (is baxter_sim or the robot running?)', 0.0
+        self.gripper_pub.publish(GripperCommand(position=float(gripper_plan[0][1])))
+        state = {'start': None, 'sent': gripper_plan[0][1]}
+
+        def on_feedback(fb):
+            now = cv.time_to_sec(fb.feedback.header.stamp)
+            state['start'] = now if state['start'] is None else state['start']
+            elapsed = now - state['start']
+            due = [g for t, g in gripper_plan if t <= elapsed]
+            if due and abs(due[-1] - state['sent']) > 1.0:
+                state['sent'] = due[-1]
+                self.gripper_pub.publish(GripperCommand(position=float(due[-1])))
+
+        goal = ExecuteJointTrajectory.Goal(trajectory=trajectory)
+        sent = self.action.send_goal_async(goal, feedback_callback=on_feedback)
+        if not wait(sent, 10.0) or not sent.result().accepted:
+            return False, 'trajectory goal not accepted', 0.0
+        result_future = sent.result().get_result_async()
+        duration = cv.duration_to_sec(trajectory.points[-1].time_from_start)
+        if not wait(result_future, 60.0 + 5.0 * duration):
+            return False, 'trajectory did not finish in time', 0.0
+        result = result_future.result().result
+        if result.error_code != ExecuteJointTrajectory.Result.SUCCESSFUL:
+            return False, f'execution failed ({result.error_code}): {result.error_string}', result.rms_error
+        return True, f'executed, gripper RMS error {result.rms_error * 1000:.1f} mm', result.rms_error
+
+
+def wait(future, timeout):
+    deadline = time.monotonic() + timeout
+    while not future.done() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    return future.done()
+
+
+def main(args=None):
+    spin(SegmenterDmpLearnerNode, args, threads=4)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,103 @@
+"""Kinesthetic-style demonstrations of "transferring an object" on a table without obstacles
+(the offline learning data of thesis Sec. 3.5.1).
+
+Each demonstration moves the left gripper from a start to a target on the table (base frame, metres:
+start x 0.55-0.75, y 0.30-0.50; target x 0.55-0.75, y 0.00-0.20; both z 0.00-0.08), with human-like
+variability: a minimum-jerk (bell-shaped velocity) progress along the straight line with a random
+time warp, a lift arc of random height (0.06-0.15 m, peak at a random phase), a small lateral bulge,
+a random duration (3-5 s) and a few 1e-4 rad of recording noise.  The gripper keeps pointing down
+(carrying an upright object); the Cartesian path is converted to joint space by continuous IK, each
+sample seeded with the previous solution (the first one from a fixed home posture), and recorded at
+25 Hz.  A demo whose path leaves the reachable workspace is drawn again.
+"""
+import numpy as np
+
+from manip_learning_ros import storage
+
+GRIPPER_DOWN = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
+HOME = np.array([-0.3, -0.6, -0.2, 1.4, 0.2, 0.8, 0.0])
+START_BOX = np.array([[0.55, 0.30, 0.00], [0.75, 0.50, 0.08]])
+TARGET_BOX = np.array([[0.55, 0.00, 0.00], [0.75, 0.20, 0.08]])
+RATE = 25.0
+
+
+def cartesian_path(start, target, s, lift, peak, bulge):
+    """Gripper positions (N, 3) at progress s in [0, 1]: line + lift arc + lateral bulge."""
+    start, target = np.asarray(start, float), np.asarray(target, float)
+    delta = target - start
+    lateral = np.array([-delta[1], delta[0], 0.0])
+    lateral /= max(np.linalg.norm(lateral), 1e-9)
+    # arc with zero value at both ends, maximum 1 at phase `peak`
+    gamma = np.log(0.5) / np.log(peak)
+    arc = np.sin(np.pi * np.clip(s, 0.0, 1.0) ** gamma)
+    return (start + delta * s[:, None] + lift * arc[:, None] * np.array([0.0, 0.0, 1.0])
+            + bulge * np.sin(np.pi * s)[:, None] * lateral)
+
+
+def min_jerk(u):
+    return 10 * u ** 3 - 15 * u ** 4 + 6 * u ** 5
+
+
+def make_demo(arm, rng, start=None, target=None, max_tries=20):
+    """One demonstration dict {stamps, joint_names, positions (N,7), start, target, lift_height}."""
+    for _ in range(max_tries):
+        p0 = rng.uniform(*START_BOX) if start is None else np.asarray(start, float)
+        p1 = rng.uniform(*TARGET_BOX) if target is None else np.asarray(target, float)
+        duration = rng.uniform(3.0, 5.0)
+        n = int(round(duration * RATE)) + 1
+        stamps = np.linspace(0.0, duration, n)
+        u = stamps / duration
+        warp = rng.uniform(0.8, 1.25)
+        s = min_jerk(u ** warp)
+        lift, peak, bulge = rng.uniform(0.06, 0.15), rng.uniform(0.4, 0.6), rng.uniform(-0.03, 0.03)
+        path = cartesian_path(p0, p1, s, lift, peak, bulge)
+        q_prev, qs = HOME, []
+        for p in path:
+            res = arm.ik(p, GRIPPER_DOWN, q0=q_prev, restarts=0 if qs else 8)
+            if not res.success or (qs and np.max(np.abs(res.q - q_prev)) > 0.2):
+                break
+            qs.append(res.q)
+            q_prev = res.q
+        if len(qs) == n:
+            q = np.array(qs) + rng.normal(0.0, 1e-4, (n, arm.dof))
+            q = np.clip(q, arm.lower, arm.upper)
+            return {'stamps': stamps, 'joint_names': list(arm.joint_names), 'positions': q,
+                    'start': p0, 'target': p1, 'lift_height': lift}
+        if start is not None and target is not None:
+            break
+    raise ValueError('could not generate a reachable transfer demonstration '
+                     f'(start {start}, target {target})')
+
+
+def make_demos(arm, n, seed=0):
+    """n demonstrations with a reproducible random generator."""
+    rng = np.random.default_rng(seed)
+    return [make_demo(arm, rng) for _ in range(n)]
+
+
+def save_demos(path, demos):
+    storage.atomic_write_json(path, list(demos))
+
+
+def load_demos(path):
+    """List of demos with numpy arrays; validates the fields."""
+    data = storage.read_json(path)
+    if not isinstance(data, list):
+        raise ValueError(f'{path}: expected a list of demonstrations')
+    out = []
+    for k, demo in enumerate(data):
+        try:
+            stamps = np.asarray(demo['stamps'], dtype=float)
+            pos = np.asarray(demo['positions'], dtype=float)
+            names = list(demo['joint_names'])
+        except (KeyError, TypeError) as exc:
+            raise ValueError(f'{path}: demo {k} lacks {exc}') from exc
+        if pos.ndim != 2 or pos.shape[0] != stamps.shape[0] or pos.shape[1] != len(names):
+            raise ValueError(f'{path}: demo {k} has inconsistent shapes {stamps.shape}, {pos.shape}')
+        rec = dict(demo)
+        rec.update(stamps=stamps, positions=pos, joint_names=names)
+        for key in ('start', 'target'):
+            if key in rec:
+                rec[key] = np.asarray(rec[key], dtype=float)
+        out.append(rec)
+    return out

@@ -1,0 +1,88 @@
+"""Chapter 3 over DDS: ProMP imitation, MPC adaptation around a bowl, operator feedback through the
+feedback_tool, and the coactive service keeping what it learned across a restart."""
+import subprocess
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import Point
+
+from manip_learning_msgs.msg import AdaptedTrajectory, ObstacleSphere, RewardWeights, TaskContext
+from manip_learning_msgs.srv import AdaptMovement, ImitateMovement, SubmitFeedback
+from manip_learning_ros import conversions as cv
+from manip_learning_ros.kinematics import BaxterArm
+from manip_learning_ros.node_tools import LATCHED, WEIGHTS_QOS
+from manip_learning_ros.paths import share_path
+from manip_learning_ros.transfer_demonstrations import load_demos
+from ros_harness import Client, NodeProcess, wait_until
+
+pytestmark = pytest.mark.integration
+
+
+@pytest.fixture(scope='module')
+def graph(tmp_path_factory):
+    home = tmp_path_factory.mktemp('ch3')
+    params = {'coactive': {'weights_dir': str(home / 'coactive')}}
+    nodes = {'promp': NodeProcess('promp_imitator', 'ch3_promp', {'model_file': str(home / 'transfer.json')}),
+             'mpc': NodeProcess('mpc_adapter', 'ch3_mpc', {'compiled': False}),
+             'coactive': NodeProcess('coactive_feedback', 'coactive_feedback', params['coactive'])}
+    client = Client('ch3_test_client')
+    client.nodes, client.params = nodes, params
+    client.adapted = client.collect(AdaptedTrajectory, '/adapted_trajectory', LATCHED)
+    client.weights = client.collect(RewardWeights, '/reward_weights', WEIGHTS_QOS)
+    try:
+        yield client
+    finally:
+        client.close()
+        alive = {name: node.alive() for name, node in nodes.items()}
+        codes = {name: node.stop() for name, node in nodes.items()}
+        for name, node in nodes.items():
+            assert alive[name] and codes[name] == 0, f'{name} crashed:\n{node.output()[-3000:]}'
+
+
+def held_out():
+    demo = load_demos(share_path('data', 'transfer_demos', 'held_out.json'))[0]
+    return demo['positions'][0], demo['positions'][-1]
+
+
+def test_imitation_adaptation_feedback_and_restart(graph):
+    start, goal = held_out()
+    reply = graph.call(ImitateMovement, '/ch3_promp/imitate', ImitateMovement.Request(
+        skill_name='transfer', start_joints=start.tolist(), goal_joints=goal.tolist()))
+    assert reply.success, reply.message
+    _, _, mean, variance = cv.trajectory_with_variance_to_arrays(reply.imitation)
+    assert mean.shape == (201, 7) and variance.shape == (201, 7)
+    assert np.allclose(mean[0], start, atol=1e-3) and np.allclose(mean[-1], goal, atol=1e-3)
+
+    arm = BaxterArm()
+    path = arm.fk_positions(mean)
+    bowl = path[len(path) // 2] + [0.0, 0.0, -0.02]
+    context = TaskContext(object_type='bottle', obstacles=[ObstacleSphere(
+        name='bowl', center=Point(x=bowl[0], y=bowl[1], z=bowl[2]), radius=0.08)])
+    adapted = graph.call(AdaptMovement, '/ch3_mpc/adapt', AdaptMovement.Request(
+        imitation=reply.imitation, context=context), timeout=240.0)
+    assert adapted.success and adapted.constraints_satisfied, adapted.message
+    assert min(adapted.min_clearance) >= -1e-6
+    _, _, y, _ = cv.joint_trajectory_to_arrays(adapted.adapted)
+    assert np.allclose(y[-1], mean[-1], atol=1e-5)
+    print(adapted.message)
+    wait_until(lambda: graph.adapted, 10.0, 'no /adapted_trajectory')
+
+    tool = subprocess.run(['feedback_tool', 'nudge', 'around'], capture_output=True, text=True, timeout=120)
+    assert tool.returncode == 0, tool.stdout + tool.stderr
+    assert 'learning error e(i)' in tool.stdout and 'w_O0_dev_y' in tool.stdout
+    wait_until(lambda: any(w.object_type == 'bottle' and w.iteration == 1 for w in graph.weights), 10.0,
+               'no updated weights for the bottle')
+    learned = next(w for w in graph.weights if w.object_type == 'bottle' and w.iteration == 1)
+
+    bad = graph.call(SubmitFeedback, '/coactive_feedback/submit', SubmitFeedback.Request(
+        feedback=cv.arrays_to_joint_trajectory(arm.joint_names[:6], [0.0, 1.0], np.zeros((2, 6))),
+        context=context))
+    assert not bad.success and 'missing joints' in bad.message
+
+    graph.nodes['coactive'].stop()
+    del graph.weights[:]
+    graph.nodes['coactive'] = NodeProcess('coactive_feedback', 'coactive_feedback', graph.params['coactive'])
+    wait_until(lambda: any(w.object_type == 'bottle' for w in graph.weights), 30.0,
+               'restarted coactive_feedback did not republish its weights')
+    restored = next(w for w in graph.weights if w.object_type == 'bottle')
+    assert restored.iteration == 1 and np.allclose(restored.response, learned.response)

@@ -1,0 +1,102 @@
+"""Co-active rewards learning (thesis Algorithm 2): update direction, step size, projection, persistence."""
+import os
+
+import numpy as np
+import pytest
+
+from manip_learning_ros import storage
+from manip_learning_ros.coactive_learning import CoactiveLearner, learning_error
+from manip_learning_ros.kinematics import BaxterArm
+from manip_learning_ros.reward_features import WeightLayout, trajectory_features
+
+
+@pytest.fixture(scope='module')
+def arm():
+    return BaxterArm()
+
+
+@pytest.fixture(scope='module')
+def scene(arm):
+    T = 20
+    q0 = np.array([-0.9, -1.0, 0.6, 1.8, -0.4, 0.9, -2.5])
+    y_D = q0 + np.linspace(0, 1, T + 1)[:, None] * np.array([-0.3, 0.2, 0.0, -0.3, 0.1, 0.1, 0.0])
+    bump = np.sin(np.linspace(0, np.pi, T + 1))[:, None]
+    y = y_D + 0.02 * bump * np.array([0, 1, 0, -1, 0, 0, 0])          # robot's adapted trajectory
+    y_bar = y_D + 0.05 * bump * np.array([1, 0, 0, 0, 0, 0, 0])       # user feedback
+    sigma = np.full(y.shape, 0.01)
+    obstacles = np.array([[*arm.fk_position(y_D[10]), 0.03]])
+    return y, y_bar, y_D, sigma, obstacles
+
+
+def test_update_follows_algorithm_2(arm, scene, tmp_path):
+    y, y_bar, y_D, sigma, obs = scene
+    lay = WeightLayout()
+    w0 = np.clip(np.full(lay.size, 50.0), lay.lower, lay.upper)
+    learner = CoactiveLearner(str(tmp_path / 'w.json'), arm=arm, initial_weights=w0)
+    learner.set_adapted(y, y_D, sigma, obs)
+    phi_bar = trajectory_features(y_bar, y_D, sigma, obs, arm, lay)
+    phi_y = trajectory_features(y, y_D, sigma, obs, arm, lay)
+    rec = learner.feedback(y_bar)
+    assert rec['iteration'] == 1 and rec['alpha'] == 1.0
+    assert np.allclose(learner.weights, lay.project(w0 + (phi_bar - phi_y)))
+    # the feedback's reward relative to the adapted one increases with the update
+    assert learner.weights @ (phi_bar - phi_y) > w0 @ (phi_bar - phi_y)
+    rec2 = learner.feedback(y_bar)
+    assert rec2['alpha'] == pytest.approx(1 / np.sqrt(2))
+    assert np.allclose(rec2['weights_after'], lay.project(rec['weights_after'] + (phi_bar - phi_y) / np.sqrt(2)))
+    assert rec['error'] == pytest.approx(np.sum((y_bar - y) ** 2) / (y.shape[0] - 1))
+    assert learning_error(y, y) == 0
+
+
+def test_projection_clips_to_the_feasible_set(arm, scene):
+    y, y_bar, y_D, sigma, obs = scene
+    lay = WeightLayout()
+    learner = CoactiveLearner(None, arm=arm)
+    learner.set_adapted(y, y_D, sigma, obs)
+    far = y_D + 2.0 * np.sin(np.linspace(0, np.pi, y.shape[0]))[:, None]
+    for _ in range(5):
+        learner.feedback(far)
+    w = learner.weights
+    assert np.all(w >= lay.lower) and np.all(w <= lay.upper)
+    assert np.all(w[lay.D] == 1.0)          # far feedback drives w_D to its lower bound 1
+
+
+def test_state_persists_and_reloads(arm, scene, tmp_path):
+    y, y_bar, y_D, sigma, obs = scene
+    path = str(tmp_path / 'learner.json')
+    learner = CoactiveLearner(path, arm=arm)
+    learner.set_adapted(y, y_D, sigma, obs)
+    learner.feedback(y_bar)
+    again = CoactiveLearner(path, arm=arm)
+    assert again.iteration == 1 and np.allclose(again.weights, learner.weights)
+    assert len(again.history) == 1 and np.allclose(again.history[0]['feedback'], y_bar)
+    assert np.allclose(again.last['y'], y) and again.last['obstacles'].shape == (1, 4)
+    rec = again.feedback(y_bar)                 # continues with i = 2
+    assert rec['iteration'] == 2 and rec['alpha'] == pytest.approx(1 / np.sqrt(2))
+    assert storage.read_json(path)['iteration'] == 2
+
+
+def test_invalid_feedback_is_rejected_without_state_change(arm, scene, tmp_path):
+    y, y_bar, y_D, sigma, obs = scene
+    path = str(tmp_path / 'l.json')
+    learner = CoactiveLearner(path, arm=arm)
+    with pytest.raises(ValueError, match='no adapted trajectory'):
+        learner.feedback(y_bar)
+    assert not os.path.exists(path)
+    learner.set_adapted(y, y_D, sigma, obs)
+    before = open(path, 'rb').read()
+    w_before = learner.weights.copy()
+    nan = y_bar.copy()
+    nan[3, 2] = np.nan
+    for bad, msg in [(y_bar[:, :6], 'joint positions'), (y_bar[:-1], 'steps, expected'), (nan, 'NaN')]:
+        with pytest.raises(ValueError, match=msg):
+            learner.feedback(bad)
+    assert learner.iteration == 0 and learner.history == [] and np.array_equal(learner.weights, w_before)
+    assert open(path, 'rb').read() == before
+
+
+def test_mismatching_file_is_refused(arm, scene, tmp_path):
+    path = str(tmp_path / 'x.json')
+    storage.atomic_write_json(path, {'format': 'something else'})
+    with pytest.raises(ValueError, match='not a co-active learner file'):
+        CoactiveLearner(path, arm=arm)

@@ -1,0 +1,146 @@
+"""Learned hand skill and movement generation (thesis Sec. 2.3.4) and the versioned skill library."""
+import json
+import os
+
+import numpy as np
+import pytest
+
+from manip_learning_ros import hand_skill
+from manip_learning_ros.hand_skill import HandSkill, SkillLibrary, generate, learn_skill
+from manip_learning_ros.segmentation import local_maxima
+from test_segmentation import synthetic   # test/ is on sys.path under pytest's default import mode
+
+
+@pytest.fixture(scope='module')
+def chop():
+    stamps, palm, gap, truth = synthetic('chop', n_strokes=4)
+    return learn_skill(stamps, palm, gap, name='chop'), palm, gap, truth
+
+
+def strokes_in(motion, axis=2, prominence=0.04):
+    mani = motion.positions[[p == 'manipulation' for p in motion.phases], axis]
+    return len(local_maxima(mani, prominence))
+
+
+def test_model_structure(chop):
+    skill, palm, gap, truth = chop
+    n = skill.n_keys
+    assert len(skill.dmps) == n + 3
+    assert skill.key_positions.shape == (n + 2, 3) and skill.motion_vectors.shape == (n, 3)
+    assert np.allclose(skill.motion_vectors, np.diff(skill.key_positions[:-1], axis=0))
+    assert skill.segment_durations.sum() == pytest.approx(skill.duration)
+    assert skill.grasp_gap == pytest.approx(0.035, abs=2e-3)
+    assert skill.open_gap > skill.grasp_gap
+
+
+def test_reproduces_demonstration(chop):
+    skill, palm, gap, truth = chop
+    m = generate(skill, palm[0], skill.key_positions[0], skill.key_positions[-1], skill.duration)
+    assert m.positions.shape == palm.shape
+    assert np.abs(m.positions - palm).max() < 5e-3
+    assert strokes_in(m) == truth['strokes']
+
+
+@pytest.mark.parametrize('offset', [[0.05, 0, 0], [0, 0.10, 0], [0.20, 0.20, 0]])
+def test_generalises_to_shifted_object(chop, offset):
+    skill, palm, gap, truth = chop
+    start = palm[0] + [0.0, -0.05, 0.02]
+    grasp, release = skill.key_positions[0] + offset, skill.key_positions[-1] + offset
+    m = generate(skill, start, grasp, release, 1.2 * skill.duration)
+    assert np.allclose(m.positions[0], start)
+    assert np.linalg.norm(m.positions - grasp, axis=1).min() < 0.01
+    assert np.linalg.norm(m.positions - release, axis=1).min() < 0.01
+    assert np.linalg.norm(m.positions[m.key_indices[0]] - grasp) < 0.01
+    assert np.linalg.norm(m.positions[m.key_indices[-1]] - release) < 0.01
+    assert strokes_in(m) == truth['strokes']
+    assert m.times[-1] == pytest.approx(1.2 * skill.duration, abs=skill.dt)
+    assert np.all(np.isfinite(m.velocities)) and np.abs(np.diff(m.positions, axis=0)).max() < 0.05
+
+
+def test_phase_durations_and_gripper(chop):
+    skill, palm, gap, truth = chop
+    m = generate(skill, palm[0], skill.key_positions[0], skill.key_positions[-1], (2.0, 3.0, 1.5))
+    k_grasp, k_release = m.key_indices[0], m.key_indices[-1]
+    assert m.times[k_grasp] == pytest.approx(2.0, abs=skill.dt)
+    assert m.times[k_release] - m.times[k_grasp] == pytest.approx(3.0, abs=skill.dt)
+    assert m.times[-1] == pytest.approx(6.5, abs=skill.dt)
+    phases = np.array(m.phases)
+    assert set(phases[:k_grasp]) == {'reach'} and set(phases[k_release + 1:]) == {'withdraw'}
+    assert set(phases[k_grasp:k_release + 1]) == {'manipulation'}
+    assert np.all(m.gripper[phases == 'manipulation'] == skill.grasp_gap)
+    assert np.all(m.gripper[phases != 'manipulation'] == skill.open_gap)
+    assert list(np.unique(m.segment)) == list(range(len(skill.dmps)))
+
+
+def test_generate_bad_input(chop):
+    skill, palm, _, _ = chop
+    g, r = skill.key_positions[0], skill.key_positions[-1]
+    with pytest.raises(ValueError):
+        generate(skill, [np.nan, 0, 0], g, r, 5.0)
+    with pytest.raises(ValueError):
+        generate(skill, palm[0], g[:2], r, 5.0)
+    with pytest.raises(ValueError):
+        generate(skill, palm[0], g, r, -1.0)
+    with pytest.raises(ValueError, match='too short'):
+        generate(skill, palm[0], g, r, 0.2)
+    with pytest.raises(ValueError):
+        learn_skill(np.arange(10) / 30.0, palm[:10], np.ones(10), name='x')
+    with pytest.raises(ValueError):
+        learn_skill(*synthetic('chop')[:3], name='../evil')
+
+
+def test_dict_round_trip(chop):
+    skill = chop[0]
+    back = HandSkill.from_dict(json.loads(json.dumps(skill.to_dict())))
+    args = (skill.start, skill.key_positions[0] + 0.05, skill.key_positions[-1] + 0.05, 6.0)
+    assert np.allclose(generate(back, *args).positions, generate(skill, *args).positions)
+    bad = skill.to_dict()
+    bad['dmps'] = bad['dmps'][:-1]
+    with pytest.raises(ValueError):
+        HandSkill.from_dict(bad)
+    with pytest.raises(ValueError):
+        HandSkill.from_dict({'format': 'something else'})
+
+
+def test_library_versions(tmp_path, chop):
+    lib = SkillLibrary(tmp_path / 'skills')
+    skill = chop[0]
+    assert lib.list() == {}
+    assert lib.save(skill) == 1
+    assert lib.save(skill) == 2
+    assert lib.list() == {'chop': [1, 2]}
+    assert sorted(os.listdir(tmp_path / 'skills')) == ['chop.v1.json', 'chop.v2.json']
+    latest = lib.load('chop')
+    assert np.allclose(latest.key_positions, skill.key_positions)
+    assert lib.load('chop', 1).name == 'chop'
+    with pytest.raises(ValueError):
+        lib.load('chop', 7)
+    with pytest.raises(ValueError):
+        lib.load('saw')
+    (tmp_path / 'skills' / 'chop.v3.json').write_text('{"format": "truncated')
+    with pytest.raises(ValueError, match='cannot read'):
+        lib.load('chop')
+    assert lib.save(skill) == 4
+
+
+def test_library_write_is_atomic(tmp_path, chop, monkeypatch):
+    lib = SkillLibrary(tmp_path)
+    skill = chop[0]
+    assert lib.save(skill) == 1
+    before = (tmp_path / 'chop.v1.json').read_bytes()
+
+    def crash(*args, **kwargs):
+        raise OSError('disk full')
+    monkeypatch.setattr(hand_skill.os, 'link', crash)
+    with pytest.raises(OSError):
+        lib.save(skill)
+    assert sorted(os.listdir(tmp_path)) == ['chop.v1.json']    # no partial file, no staging file left
+    assert (tmp_path / 'chop.v1.json').read_bytes() == before
+
+    def bad_dump(obj):
+        raise TypeError('not serialisable')
+    monkeypatch.undo()
+    monkeypatch.setattr(hand_skill, 'atomic_write_json', lambda path, doc: bad_dump(doc))
+    with pytest.raises(TypeError):
+        lib.save(skill)
+    assert sorted(os.listdir(tmp_path)) == ['chop.v1.json']

@@ -1,0 +1,130 @@
+"""MPC movement adaptation (thesis Sec. 3.4.2, Eq. 3.12) on a short horizon T = 40."""
+import numpy as np
+import pytest
+
+from manip_learning_ros.kinematics import BaxterArm
+from manip_learning_ros.mpc_adapter import MPCAdapter
+from manip_learning_ros.paths import share_path
+from manip_learning_ros.promp import ProMP
+from manip_learning_ros.transfer_demonstrations import load_demos
+
+T = 40
+
+
+@pytest.fixture(scope='module')
+def arm():
+    return BaxterArm()
+
+
+@pytest.fixture(scope='module')
+def adapter(arm):
+    return MPCAdapter(arm)
+
+
+@pytest.fixture(scope='module')
+def imitation(arm):
+    demos = load_demos(share_path('data', 'transfer_demos', 'train.json'))
+    promp = ProMP(T=T).fit(demos)
+    held = load_demos(share_path('data', 'transfer_demos', 'held_out.json'))[0]['positions']
+    y_D, sigma_D = promp.condition(held[0], held[-1])
+    return y_D, sigma_D, arm.fk_positions(y_D)
+
+
+def test_without_obstacles_the_adapted_trajectory_follows_the_imitation(adapter, imitation):
+    y_D, sigma_D, _ = imitation
+    res = adapter.adapt(y_D, sigma_D, None)
+    assert res.success, res.reason
+    assert res.y.shape == (T + 1, 7) and res.actions.shape == (T, 7)
+    assert np.max(np.abs(res.y - y_D)) < 0.01
+    assert np.array_equal(res.y[-1], y_D[-1])
+    assert np.allclose(res.actions, res.y[1:] - 0.9 * res.y[:-1])
+
+
+def test_sphere_on_the_imitation_path_is_avoided(arm, adapter, imitation):
+    y_D, sigma_D, P_D = imitation
+    obstacle = np.array([[*P_D[T // 2], 0.06]])
+    assert np.min(np.linalg.norm(P_D - obstacle[0, :3], axis=1)) < 0.06      # imitation collides
+    res = adapter.adapt(y_D, sigma_D, obstacle)
+    assert res.success, res.reason
+    P = arm.fk_positions(res.y)
+    assert np.min(np.linalg.norm(P - obstacle[0, :3], axis=1)) >= 0.06 - 1e-6
+    assert res.min_clearance[0] >= -1e-6 and res.min_clearance[0] < 0.01   # touches the margin only
+    assert np.all(res.y >= arm.lower) and np.all(res.y <= arm.upper)
+    assert np.max(np.abs(res.y[-1] - y_D[-1])) <= 1e-9
+    assert all(res.checks.values())
+
+
+def test_three_obstacles_and_joint_limits(arm, adapter, imitation):
+    y_D, sigma_D, P_D = imitation
+    obstacles = np.array([[*P_D[12], 0.04], [*P_D[20] + [0, 0, 0.02], 0.05], [*P_D[30] + [0.02, 0, 0], 0.04]])
+    res = adapter.adapt(y_D, sigma_D, obstacles)
+    assert res.success, res.reason
+    assert np.all(res.min_clearance >= -1e-6)
+    assert np.all(res.y >= arm.lower - 1e-9) and np.all(res.y <= arm.upper + 1e-9)
+    assert np.mean(res.solve_times) < 0.05
+
+
+def test_preferred_deviation_direction_changes_the_way_around(arm, adapter, imitation):
+    y_D, sigma_D, P_D = imitation
+    obstacle = np.array([[*P_D[T // 2], 0.05]])
+    lay = adapter.layout
+    ups = {}
+    for name, direction in [('up', [0, 0, 100.0]), ('down', [0, 0, -100.0])]:
+        w = lay.initial()
+        w[lay.O[0].start + 1:lay.O[0].stop] = direction
+        res = adapter.adapt(y_D, sigma_D, obstacle, w)
+        assert res.success, res.reason
+        P = arm.fk_positions(res.y)
+        ups[name] = np.max(P[:, 2] - P_D[:, 2])
+    assert ups['up'] > ups['down'] + 0.02
+
+
+def test_step_api_picks_up_new_obstacles_at_the_next_step(arm, adapter, imitation):
+    y_D, sigma_D, P_D = imitation
+    ctx = adapter.make_context(y_D, sigma_D, None)
+    w = adapter.layout.initial()
+    adapter.reset()
+    y = y_D[0]
+    obstacle = np.array([[*P_D[T // 2], 0.06]])
+    for t in range(T):
+        if t == 5:
+            ctx = ctx.with_obstacles(obstacle)
+        res = adapter.step((t, y), ctx, w)
+        assert res.success, res.reason
+        y = res.y_next
+        if t >= 5:
+            assert np.linalg.norm(arm.fk_position(y) - obstacle[0, :3]) >= 0.06 - 1e-6
+    assert np.max(np.abs(y - y_D[-1])) <= 1e-9
+
+
+def test_obstacle_on_the_target_is_reported_infeasible(adapter, imitation):
+    y_D, sigma_D, P_D = imitation
+    res = adapter.adapt(y_D, sigma_D, np.array([[*P_D[-1], 0.05]]))
+    assert not res.success
+    assert 'step' in res.reason and res.y.shape[0] < T + 1
+
+
+def test_bad_inputs(adapter, imitation):
+    y_D, sigma_D, P_D = imitation
+    with pytest.raises(ValueError, match='Sigma_D'):
+        adapter.adapt(y_D, sigma_D[:-1], None)
+    with pytest.raises(ValueError, match='NaN'):
+        adapter.adapt(np.where(np.eye(T + 1, 7) > 0, np.nan, y_D), sigma_D, None)
+    with pytest.raises(ValueError, match='weight vector'):
+        adapter.adapt(y_D, sigma_D, None, np.zeros(3))
+    res = adapter.adapt(y_D, sigma_D, np.array([[*P_D[0], 0.05]]))
+    assert not res.success and 'initial state' in res.reason
+
+
+def test_compiled_nlp_matches_the_virtual_machine_and_is_cached(arm, imitation, tmp_path):
+    y_D, sigma_D, P_D = imitation
+    obstacle = np.array([[*P_D[T // 2], 0.05]])
+    vm = MPCAdapter(arm, horizon=3, n_obstacles=1)
+    compiled = MPCAdapter(arm, horizon=3, n_obstacles=1, compiled=True, cache_dir=str(tmp_path))
+    assert compiled.compile_status.startswith('compiled'), compiled.compile_status
+    a = vm.adapt(y_D, sigma_D, obstacle)
+    b = compiled.adapt(y_D, sigma_D, obstacle)
+    assert a.success and b.success, (a.reason, b.reason)
+    assert np.max(np.abs(a.y - b.y)) < 1e-6
+    again = MPCAdapter(arm, horizon=3, n_obstacles=1, compiled=True, cache_dir=str(tmp_path))
+    assert again.compile_status.startswith('cached')

@@ -1,0 +1,166 @@
+"""Segmentation of thesis Sec. 2.3.3 (Eqs. 2.6-2.10, Algorithm 1)."""
+import os
+
+import numpy as np
+import pytest
+
+from manip_learning_ros.paths import share_path
+from manip_learning_ros.segmentation import (ManipulationSegmenter, count_strokes, gap_events, local_maxima,
+                                             local_minima, motion_reference, moving_average, palm_extrema,
+                                             segment_demonstration)
+
+FPS = 30.0
+
+
+def _mj(a, b, n):
+    s = np.linspace(0.0, 1.0, n)[:, None]
+    return a + (np.asarray(b) - a) * (10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5)
+
+
+def synthetic(task='chop', n_strokes=4, seed=0, noise=0.0005, dwell=15):
+    """Palm (robot frame) and finger gap: rest, reach with pre-shaping, grasp dwell, strokes (or a
+    transport for 'place'), release dwell, withdraw.  Returns stamps, palm, gap and the ground truth."""
+    rng = np.random.default_rng(seed)
+    rest, grasp = np.array([0.40, 0.40, 0.15]), np.array([0.70, 0.20, 0.00])
+    parts, gaps = [np.tile(rest, (20, 1)), _mj(rest, grasp, 45)[1:]], [np.full(20, 0.05)]
+    reach_gap = np.r_[_mj(np.array([0.05]), [0.09], 15)[:, 0], np.full(10, 0.09),
+                      _mj(np.array([0.09]), [0.035], 19)[:, 0]]
+    gaps.append(reach_gap)
+    parts.append(np.tile(grasp, (dwell, 1)))
+    gaps.append(np.full(dwell, 0.035))
+    turning = []
+    release = grasp
+    if task == 'place':
+        release = grasp + [0.02, 0.15, 0.0]
+        lift = _mj(grasp, release, 45)[1:] + np.r_[0, 0, 1.0] * 0.1 * np.sin(np.linspace(0, np.pi, 45))[1:, None]
+        parts.append(lift)
+        gaps.append(np.full(44, 0.035))
+    else:
+        axis = np.array([0.0, 0.0, 1.0]) if task == 'chop' else np.array([1.0, 0.0, 0.0])
+        for _ in range(n_strokes):
+            up, down = _mj(grasp, grasp + 0.08 * axis, 9)[1:], _mj(grasp + 0.08 * axis, grasp, 9)[1:]
+            parts += [up, down]
+            gaps += [np.full(8, 0.035)] * 2
+            n_before = sum(len(p) for p in parts)
+            turning += [n_before - 9, n_before - 1]
+    parts.append(np.tile(release, (dwell, 1)))
+    gaps.append(np.full(dwell, 0.035))
+    end = rest + [0.0, 0.05, 0.05]
+    parts.append(_mj(release, end, 40)[1:])
+    gaps.append(np.r_[_mj(np.array([0.035]), [0.09], 15)[:, 0], _mj(np.array([0.09]), [0.05], 24)[:, 0]])
+    parts.append(np.tile(end, (20, 1)))
+    gaps.append(np.full(20, 0.05))
+    palm, gap = np.vstack(parts), np.concatenate(gaps)
+    n = len(palm)
+    palm = moving_average(palm + rng.normal(0, noise, palm.shape), 5)
+    gap = moving_average(gap + rng.normal(0, noise, n), 5)
+    t_grasp = 20 + 44 + dwell // 2
+    strokes_end = 20 + 44 + dwell + (44 if task == 'place' else 16 * n_strokes)
+    truth = {'grasp': t_grasp, 'release': strokes_end + dwell // 2, 'strokes': 0 if task == 'place' else n_strokes,
+             'turning': turning}
+    return np.arange(n) / FPS, palm, gap, truth
+
+
+def test_motion_reference_eq_2_6():
+    y = np.cumsum(np.ones((20, 1)), axis=0) * 0.01          # constant speed 0.01 per frame
+    s = motion_reference(y, lam=0.5, smoothing=1)
+    assert np.allclose(s[2:-2], 0.5 * 0.01 ** 2)
+    assert np.allclose(motion_reference(y, lam=0.0, smoothing=1)[2:-2], 0.0)
+    with pytest.raises(ValueError):
+        motion_reference(y, lam=1.5)
+    with pytest.raises(ValueError):
+        motion_reference(np.full((10, 1), np.nan))
+
+
+def test_extrema_with_prominence():
+    t = np.linspace(0, 4 * np.pi, 400)
+    s = np.cos(t) + 0.01 * np.sin(40 * t)
+    assert len(local_minima(s, 0.0)) > 2
+    assert len(local_minima(s, 0.5)) == 2
+    assert len(local_maxima(s, 0.5)) == 1
+
+
+@pytest.mark.parametrize('task,n_strokes', [('chop', 4), ('saw', 3), ('place', 0)])
+def test_finds_grasp_release_and_strokes(task, n_strokes):
+    stamps, palm, gap, truth = synthetic(task, n_strokes)
+    res = segment_demonstration(stamps, palm, gap)
+    assert abs(res.t_grasp - truth['grasp']) <= 3
+    assert abs(res.t_release - truth['release']) <= 3
+    assert res.stroke_count == truth['strokes']
+    assert len(res.dmps) == len(res.keys) + 3
+    assert res.j_whole == pytest.approx(res.j_reach + res.j_mani + res.j_withdraw)
+    assert res.j_whole == pytest.approx(min(res.pair_errors.values()))
+    if n_strokes:
+        # key points sit at the stroke turning points (the last one is the release dwell)
+        for k in truth['turning'][:-1]:
+            assert np.min(np.abs(np.array(res.keys) - k)) <= 2
+
+
+def test_gap_events_split_closing_and_opening():
+    stamps, palm, gap, truth = synthetic('chop')
+    closing, opening = gap_events(gap)
+    assert closing[0] < truth['grasp'] < opening[-1]
+    assert opening[0] < closing[0]          # the pre-shaping opening comes first
+    assert truth['release'] < opening[-1]
+
+
+def test_memoised_algorithm_1_equals_plain_recursion():
+    # three dimensions oscillating with different periods: up to three key candidates per level
+    t = np.arange(70)
+    palm = np.stack([0.05 * np.cos(2 * np.pi * t / 24), 0.03 * np.cos(2 * np.pi * t / 31 + 0.7),
+                     0.04 * np.cos(2 * np.pi * t / 19 + 1.3)], 1)
+    minima, maxima = palm_extrema(motion_reference(palm))
+    memo = ManipulationSegmenter(palm, minima, maxima, memoize=True)
+    plain = ManipulationSegmenter(palm, minima, maxima, memoize=False)
+    keys_m, j_m = memo.segment(0, 69)
+    keys_p, j_p = plain.segment(0, 69)
+    assert keys_m == keys_p and j_m == j_p
+    assert len(keys_m) >= 4
+    assert j_m < memo.fit(0, 69)
+    assert memo.fit_calls * 5 < plain.fit_calls
+
+
+def test_keys_at_stroke_turning_points():
+    stamps, palm, gap, truth = synthetic('chop', n_strokes=3)
+    minima, maxima = palm_extrema(motion_reference(palm))
+    keys, _ = ManipulationSegmenter(palm, minima, maxima).segment(truth['grasp'], truth['release'])
+    for k in truth['turning'][:-1]:   # the last turning point starts the release dwell
+        assert np.min(np.abs(np.array(keys) - k)) <= 2
+
+
+def test_count_strokes():
+    up, down = [0, 0, 0.1], [0, 0, 0]
+    assert count_strokes(np.array([down, up, down, up, down, up, down])) == 3
+    assert count_strokes(np.array([[0, 0, 0], [0, 0.1, 0.1], [0, 0.2, 0]])) == 0   # a transport arc
+    assert count_strokes(np.array([[0, 0, 0], [0, 0, 0.1]])) == 0
+
+
+def test_bad_input():
+    stamps, palm, gap, _ = synthetic('chop')
+    with pytest.raises(ValueError, match='finger gap'):
+        segment_demonstration(stamps, palm, np.full_like(gap, 0.05))
+    with pytest.raises(ValueError):
+        segment_demonstration(stamps, palm[:, :2], gap)
+    bad = palm.copy()
+    bad[10, 1] = np.nan
+    with pytest.raises(ValueError):
+        segment_demonstration(stamps, bad, gap)
+    with pytest.raises(ValueError):
+        segment_demonstration(stamps[::-1], palm, gap)
+
+
+SHIPPED = share_path('data', 'demonstrations', 'chop_train.csv')
+
+
+@pytest.mark.skipif(not os.path.exists(SHIPPED), reason='shipped demonstrations not generated')
+def test_shipped_chop_demonstration():
+    from manip_learning_ros.storage import read_json
+    from manip_learning_ros.tracker_processing import accepted, process_session
+    from manip_learning_ros.tracker_sessions import read_session_csv, read_setup_yaml
+    ext, body = read_setup_yaml(share_path('data', 'demonstrations', 'kinect_extrinsics.yaml'))
+    demo = accepted(process_session(read_session_csv(SHIPPED), ext, body))[0]
+    truth = read_json(SHIPPED[:-4] + '.json')
+    res = segment_demonstration(demo.stamps, demo.palm, demo.finger_gap)
+    assert abs(res.t_grasp - truth['grasp_index']) <= 3
+    assert abs(res.t_release - truth['release_index']) <= 3
+    assert res.stroke_count == truth['stroke_count']

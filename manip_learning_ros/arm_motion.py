@@ -9,8 +9,7 @@ reachable, or a joint step that would exceed the URDF velocity limits, is report
 import numpy as np
 
 from manip_learning_ros.baxter_simulation import GRIPPER_STROKE
-
-GRIPPER_DOWN = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
+from manip_learning_ros.kinematics import GRIPPER_DOWN
 GRIPPER_MAX_OPENING = 2 * GRIPPER_STROKE  # m between the fingers when fully open
 
 
@@ -50,3 +49,18 @@ def check_joint_velocities(arm, times, joint_path, margin=0.9):
 def gap_to_gripper_percent(gap):
     """Finger gap (m) to the Baxter electric gripper opening in percent (0 closed, 100 fully open)."""
     return np.clip(100.0 * np.asarray(gap, dtype=float) / GRIPPER_MAX_OPENING, 0.0, 100.0)
+
+
+def time_scaled(arm, times, joint_path, margin=0.8):
+    """times stretched uniformly so that no joint exceeds margin x its velocity limit between samples
+    (the MPC's trajectory model has no velocity limits; the arm has)."""
+    times = np.asarray(times, dtype=float)
+    speed = np.abs(np.diff(joint_path, axis=0)) / np.diff(times)[:, None]
+    factor = max(1.0, float(np.max(speed / (margin * arm.velocity_limits))))
+    return times[0] + (times - times[0]) * factor
+
+
+def lead_in_time(arm, q_now, q_start, speed_fraction=0.3, minimum=2.0):
+    """Time (s) to move from the current configuration to a trajectory's first point at speed_fraction of
+    the velocity limits, so a trajectory can start wherever the arm is."""
+    return max(minimum, float(np.max(np.abs(np.asarray(q_start) - q_now) / (speed_fraction * arm.velocity_limits))))

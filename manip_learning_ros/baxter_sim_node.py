@@ -90,6 +90,8 @@ class BaxterSimNode(Node):
                 try:
                     self.publish_state(context=count % self.publishes_per_context == 0)
                 except Exception as exc:  # noqa: BLE001 - a publishing bug must not stop the physics
+                    if not self.context.ok():
+                        break  # shutting down: the publishers are gone
                     self.get_logger().error(f'publishing the sim state failed: {exc!r}', throttle_duration_sec=5.0)
             count += 1
             if self.rtf > 0:

@@ -15,6 +15,7 @@ from manip_learning_ros.paths import baxter_urdf_path
 
 LEFT_ARM_JOINTS = ['left_s0', 'left_s1', 'left_e0', 'left_e1', 'left_w0', 'left_w1', 'left_w2']
 RIGHT_ARM_JOINTS = [name.replace('left_', 'right_') for name in LEFT_ARM_JOINTS]
+GRIPPER_DOWN = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])  # gripper z axis pointing down
 _AXES = {'JointModelRX': (1.0, 0.0, 0.0), 'JointModelRY': (0.0, 1.0, 0.0), 'JointModelRZ': (0.0, 0.0, 1.0)}
 
 

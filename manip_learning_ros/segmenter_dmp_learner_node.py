@@ -22,7 +22,7 @@ from manip_learning_msgs.msg import Demonstration, GripperCommand, SkillModel
 from manip_learning_msgs.srv import GenerateMovement
 from manip_learning_ros import conversions as cv
 from manip_learning_ros.arm_motion import PathNotExecutable, cartesian_to_joint_path, check_joint_velocities, \
-    gap_to_gripper_percent
+    gap_to_gripper_percent, lead_in_time
 from manip_learning_ros.hand_skill import SkillLibrary, generate, learn_skill
 from manip_learning_ros.kinematics import BaxterArm
 from manip_learning_ros.node_tools import LATCHED, Status, declare, spin
@@ -78,7 +78,7 @@ class SegmenterDmpLearnerNode(Node):
             version = self.library.save(skill)
         self.skill_pub.publish(cv.hand_skill_to_msg(skill, version, task))
         self.status.report('ok', f'learned skill {skill_name} v{version} from {name}',
-                           strokes=skill.n_keys, j_whole=f"{skill.errors['j_whole']:.4f}",
+                           dmps=len(skill.dmps), j_whole=f"{skill.errors['j_whole']:.4f}",
                            seconds=f'{time.perf_counter() - started:.2f}')
 
     def on_generate(self, request, response):
@@ -101,7 +101,7 @@ class SegmenterDmpLearnerNode(Node):
             q0 = self.joints if self.joints is not None else 0.5 * (self.arm.lower + self.arm.upper)
             joint_path = cartesian_to_joint_path(self.arm, motion.positions[keep], q0)
             # start from where the arm is: the first point is reached in a move of its own
-            lead = max(2.0, float(np.max(np.abs(joint_path[0] - q0) / (0.3 * self.arm.velocity_limits))))
+            lead = lead_in_time(self.arm, q0, joint_path[0])
             times = motion.times[keep] + lead
             check_joint_velocities(self.arm, times, joint_path)
         except PathNotExecutable as exc:

@@ -13,8 +13,8 @@ sample seeded with the previous solution (the first one from a fixed home postur
 import numpy as np
 
 from manip_learning_ros import storage
+from manip_learning_ros.kinematics import GRIPPER_DOWN
 
-GRIPPER_DOWN = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
 HOME = np.array([-0.3, -0.6, -0.2, 1.4, 0.2, 0.8, 0.0])
 START_BOX = np.array([[0.55, 0.30, 0.00], [0.75, 0.50, 0.08]])
 TARGET_BOX = np.array([[0.55, 0.00, 0.00], [0.75, 0.20, 0.08]])
@@ -101,3 +101,30 @@ def load_demos(path):
                 rec[key] = np.asarray(rec[key], dtype=float)
         out.append(rec)
     return out
+
+
+def obstacle_situation(rng, promp, arm, radius, depth=(0.55, 0.8), min_end_clearance=0.05, tries=100):
+    """A new transfer situation with an obstacle of `radius` in the way (thesis section 3.5.2):
+    (start (d,), target (d,), y_D, Sigma_D, obstacle centre (3,)).
+
+    Start and target gripper positions are drawn from the demonstration boxes and solved by IK with the
+    gripper pointing down; the imitation y_D is the ProMP conditioned on them; the obstacle sphere is
+    centred under the imitation at a random phase 0.4-0.6, a fraction `depth` of its radius below the path,
+    so the imitation cuts through it while start and target stay min_end_clearance outside it.
+    """
+    prior, _ = promp.prior()
+    for _ in range(tries):
+        r0 = arm.ik(rng.uniform(*START_BOX), GRIPPER_DOWN, q0=prior[0])
+        r1 = arm.ik(rng.uniform(*TARGET_BOX), GRIPPER_DOWN, q0=prior[-1])
+        if not (r0.success and r1.success):
+            continue
+        y_D, sigma_D = promp.condition(r0.q, r1.q)
+        if not (np.all(y_D >= arm.lower) and np.all(y_D <= arm.upper)):
+            continue
+        path = arm.fk_positions(y_D)
+        above = path[int(rng.uniform(0.4, 0.6) * promp.T)]
+        centre = np.r_[above[:2] + rng.normal(0.0, 0.01, 2), above[2] - rng.uniform(*depth) * radius]
+        clearance = np.linalg.norm(path - centre, axis=1) - radius
+        if clearance.min() < -0.01 and min(clearance[0], clearance[-1]) > min_end_clearance:
+            return r0.q, r1.q, y_D, sigma_D, centre
+    raise ValueError(f'no situation with an obstacle of radius {radius} m in the way found in {tries} tries')

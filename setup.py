@@ -14,6 +14,8 @@ NODES = {
     'promp_imitator': 'manip_learning_ros.promp_imitator_node:main',
     'mpc_adapter': 'manip_learning_ros.mpc_adapter_node:main',
     'coactive_feedback': 'manip_learning_ros.coactive_feedback_node:main',
+    'subgoal_learner': 'manip_learning_ros.subgoal_learner_node:main',
+    'sequential_planner': 'manip_learning_ros.sequential_planner_node:main',
     'feedback_tool': 'manip_learning_ros.feedback_tool:main',
 }
 

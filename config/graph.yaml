@@ -8,3 +8,5 @@ nodes:
   - {name: promp_imitator, executable: promp_imitator, parameters: [promp_imitator.yaml]}
   - {name: mpc_adapter, executable: mpc_adapter, parameters: [mpc_adapter.yaml]}
   - {name: coactive_feedback, executable: coactive_feedback, parameters: [coactive_feedback.yaml]}
+  - {name: subgoal_learner, executable: subgoal_learner, parameters: [subgoal_learner.yaml]}
+  - {name: sequential_planner, executable: sequential_planner, parameters: [sequential_planner.yaml]}

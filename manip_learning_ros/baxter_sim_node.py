@@ -115,7 +115,7 @@ class BaxterSimNode(Node):
             g = self.sim.gripper_state(limb)
             state = GripperState(position=g['position'], gripping=bool(g['gripping']),
                                  moving=bool(abs(g['command'] - g['position']) > 2.0 and not g['gripping']),
-                                 gripped_object=g['object'] or '' if g['gripping'] else '')
+                                 gripped_object=(g['object'] or '') if g['gripping'] else '')
             state.header.stamp = stamp
             self.gripper_pubs[limb].publish(state)
         if self.sim.contacts:
@@ -123,7 +123,8 @@ class BaxterSimNode(Node):
             events.header.stamp = stamp
             for ev in self.sim.contacts:
                 events.events.append(ContactEvent(stamp=cv.sec_to_time(ev.time), robot_link=ev.robot_link,
-                                                  object_name=ev.object_name, position=cv.array_to_point(ev.position),
+                                                  object_name=ev.object_name, object_link=ev.object_link,
+                                                  position=cv.array_to_point(ev.position),
                                                   normal_force=ev.normal_force))
             self.sim.clear_contacts()
             self.contact_pub.publish(events)
@@ -174,10 +175,12 @@ class BaxterSimNode(Node):
         result = ExecuteJointTrajectory.Result()
         try:
             names, times, positions, velocities = cv.joint_trajectory_to_arrays(handle.request.trajectory)
-            tolerance = handle.request.goal_time_tolerance if handle.request.goal_time_tolerance > 0 else 1.0
+            goal = handle.request
             with self.lock:
-                goal_id = self.sim.start_trajectory(limb, names, times, positions, velocities,
-                                                    goal_time_tolerance=tolerance)
+                goal_id = self.sim.start_trajectory(
+                    limb, names, times, positions, velocities,
+                    goal_tolerance=goal.goal_tolerance if goal.goal_tolerance > 0 else 0.02,
+                    goal_time_tolerance=goal.goal_time_tolerance if goal.goal_time_tolerance > 0 else 1.0)
         except TrajectoryRejected as exc:
             return self.abort(handle, result, exc.error_code, str(exc))
         except ValueError as exc:

@@ -324,3 +324,26 @@ def path_markers(namespace, positions, rgb, frame_id='base', width=0.01, varianc
         band.points = array_to_points(positions)
         markers.markers.append(band)
     return markers
+
+
+def subgoal_policy_to_msg(policy, info=None):
+    """SubgoalPolicy message of a subgoal_learning.SubgoalPolicy (mu_g = W phi(s), eq. 4.12)."""
+    from manip_learning_msgs.msg import SubgoalPolicy
+    info = info or {}
+    msg = SubgoalPolicy(task=policy.task.name, subgoal_names=[p.subgoal for p in policy.task.primitives],
+                        feature_names=list(policy.to_dict()['features']), weights=policy.W.ravel().tolist(),
+                        subgoal_std=np.asarray(policy.sigma, dtype=float).tolist(),
+                        train_error=float(np.mean(info.get('train_rmse', [np.nan]))),
+                        test_error=float(np.mean(info.get('test_rmse', [np.nan]))),
+                        n_training_states=int(info.get('n_states', 0)))
+    return msg
+
+
+def msg_to_subgoal_policy(msg):
+    """subgoal_learning.SubgoalPolicy of a SubgoalPolicy message; ValueError if it does not fit its task."""
+    from manip_learning_ros.subgoal_learning import SubgoalPolicy
+    n, m = len(msg.subgoal_names), len(msg.feature_names)
+    weights = finite_array(msg.weights, 'policy weights')
+    if weights.size != n * m:
+        raise ValueError(f'policy has {weights.size} weights for {n} subgoals x {m} features')
+    return SubgoalPolicy(msg.task, weights.reshape(n, m), finite_array(msg.subgoal_std, 'subgoal std'))

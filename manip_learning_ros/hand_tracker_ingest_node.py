@@ -14,7 +14,7 @@ from rclpy.node import Node
 from manip_learning_msgs.msg import Demonstration, HandTrackerFrame
 from manip_learning_msgs.srv import ReplaySession
 from manip_learning_ros import conversions as cv
-from manip_learning_ros.node_tools import Status, declare, spin
+from manip_learning_ros.node_tools import DEMONSTRATIONS_QOS, Status, declare, spin
 from manip_learning_ros.paths import share_path
 from manip_learning_ros.tracker_processing import ProcessingParams, process_session
 from manip_learning_ros.tracker_sessions import NO_DEMO_INDEX, load_demonstrations, read_setup_yaml, \
@@ -38,7 +38,7 @@ class HandTrackerIngestNode(Node):
                                0.1, 60.0)
         self.status = Status(self)
         self.extrinsics, self.body = read_setup_yaml(self.setup_file)
-        self.pub = self.create_publisher(Demonstration, '/demonstrations', 10)
+        self.pub = self.create_publisher(Demonstration, '/demonstrations', DEMONSTRATIONS_QOS)
         self.create_subscription(HandTrackerFrame, '/hand_tracker/frames', self.on_frame, 1000)
         self.create_service(ReplaySession, '~/replay_session', self.on_replay)
         self.create_timer(0.1, self.check_timeout)
@@ -85,8 +85,6 @@ class HandTrackerIngestNode(Node):
         response.rejected, response.rejection_reasons = len(reasons), reasons
         response.success = response.accepted > 0
         response.message = f'{response.accepted} demonstration(s) published, {response.rejected} rejected'
-        if response.accepted and not self.pub.get_subscription_count():
-            response.message += ' (warning: nobody subscribes to /demonstrations)'
         return response
 
     def publish(self, results, task):
@@ -94,7 +92,9 @@ class HandTrackerIngestNode(Node):
         accepted, reasons = 0, []
         for result in results:
             if result.ok:
-                self.pub.publish(cv.hand_demonstration_to_msg(result, task))
+                msg = cv.hand_demonstration_to_msg(result, task)
+                msg.header.stamp = self.get_clock().now().to_msg()  # with the name: the demonstration's id
+                self.pub.publish(msg)
                 accepted += 1
                 self.status.report('ok', f'demonstration {result.name} published', samples=len(result.stamps),
                                    duration=f'{result.duration:.2f}s')

@@ -1,6 +1,8 @@
 """What every node of the graph shares: described, range-checked parameters; a diagnostics status topic;
 latched QoS; and a main() that spins until Ctrl-C and shuts down cleanly."""
+import os
 import sys
+import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -8,7 +10,12 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+from manip_learning_ros.storage import atomic_write_json, read_json
+
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
+# /demonstrations keeps the recent ones for learners that match late (learners skip ids they learned)
+DEMONSTRATIONS_QOS = QoSProfile(depth=50, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                                reliability=ReliabilityPolicy.RELIABLE)
 # /reward_weights keeps the last set of every manipulated-object type for late joiners
 WEIGHTS_QOS = QoSProfile(depth=20, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
 
@@ -25,6 +32,26 @@ def declare(node, name, default, description, low=None, high=None, read_only=Fal
             descriptor.floating_point_range = [FloatingPointRange(from_value=float(low), to_value=float(high),
                                                                   step=0.0)]
     return node.declare_parameter(name, default, descriptor).value
+
+
+class SeenDemonstrations:
+    """Ids (name@stamp) of the demonstrations a learner has used, persisted, so that re-delivered
+    (transient-local) demonstrations are not learned twice, also across restarts."""
+
+    def __init__(self, path):
+        self.path = path
+        self.ids = set(read_json(path)) if os.path.isfile(path) else set()
+
+    @staticmethod
+    def key(msg):
+        return f'{msg.name}@{msg.header.stamp.sec}.{msg.header.stamp.nanosec:09d}'
+
+    def __contains__(self, msg):
+        return self.key(msg) in self.ids
+
+    def add(self, msg):
+        self.ids.add(self.key(msg))
+        atomic_write_json(self.path, sorted(self.ids))
 
 
 class Status:
@@ -51,6 +78,16 @@ class Status:
             self.node.get_logger().warning(text)
         else:
             self.node.get_logger().error(text)
+
+
+def wait_for(predicate, timeout, poll=0.005):
+    """Poll predicate() until it is true or timeout (s of wall time) passes; returns its last value."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(poll)
+    return bool(predicate())
 
 
 def spin(node_class, args=None, threads=2):

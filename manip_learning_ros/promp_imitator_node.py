@@ -18,7 +18,7 @@ from manip_learning_msgs.srv import ImitateMovement
 from manip_learning_ros import conversions as cv
 from manip_learning_ros.arm_motion import PathNotExecutable, cartesian_to_joint_path
 from manip_learning_ros.kinematics import BaxterArm
-from manip_learning_ros.node_tools import LATCHED, Status, declare, spin
+from manip_learning_ros.node_tools import DEMONSTRATIONS_QOS, LATCHED, SeenDemonstrations, Status, declare, spin
 from manip_learning_ros.paths import data_home, share_path
 from manip_learning_ros.promp import ProMP
 from manip_learning_ros.storage import atomic_write_json, read_json
@@ -45,7 +45,8 @@ class PrompImitatorNode(Node):
         self.lock = threading.Lock()
         self.pub = self.create_publisher(TrajectoryWithVariance, '/imitation', LATCHED)
         self.marker_pub = self.create_publisher(MarkerArray, '/visualization/imitation', LATCHED)
-        self.create_subscription(Demonstration, '/demonstrations', self.on_demonstration, 10)
+        self.seen = SeenDemonstrations(os.path.splitext(self.model_file)[0] + '.learned_demonstrations.json')
+        self.create_subscription(Demonstration, '/demonstrations', self.on_demonstration, DEMONSTRATIONS_QOS)
         self.create_service(ImitateMovement, '~/imitate', self.on_imitate)
         self.demos, self.promp = self.load_or_learn()
         self.status.report('ok', f'ProMP {self.skill} ready', demonstrations=len(self.demos),
@@ -69,7 +70,7 @@ class PrompImitatorNode(Node):
         return promp
 
     def on_demonstration(self, msg):
-        if msg.task != self.skill:
+        if msg.task != self.skill or msg in self.seen:
             return
         try:
             if msg.joint_trajectory.points:
@@ -81,6 +82,7 @@ class PrompImitatorNode(Node):
             with self.lock:
                 demos = self.demos + [(times, positions)]
                 self.promp, self.demos = self.learn(demos), demos
+                self.seen.add(msg)
         except (ValueError, PathNotExecutable) as exc:
             self.status.report('warn', f'demonstration {msg.name} not used: {exc}')
             return

@@ -7,6 +7,7 @@ path and gripper opening for new start, grasp and release locations, converts it
 trajectory by IK (gripper pointing down) and, when asked, executes it on the arm's trajectory action with
 the gripper following the learned finger gap.
 """
+import os
 import threading
 import time
 
@@ -25,7 +26,7 @@ from manip_learning_ros.arm_motion import PathNotExecutable, cartesian_to_joint_
     gap_to_gripper_percent, lead_in_time
 from manip_learning_ros.hand_skill import SkillLibrary, generate, learn_skill
 from manip_learning_ros.kinematics import BaxterArm
-from manip_learning_ros.node_tools import LATCHED, Status, declare, spin
+from manip_learning_ros.node_tools import DEMONSTRATIONS_QOS, LATCHED, SeenDemonstrations, Status, declare, spin
 from manip_learning_ros.paths import data_home
 
 
@@ -44,7 +45,9 @@ class SegmenterDmpLearnerNode(Node):
         self.skill_pub = self.create_publisher(SkillModel, '/skills', LATCHED)
         self.marker_pub = self.create_publisher(MarkerArray, '/visualization/hand_paths', LATCHED)
         self.gripper_pub = self.create_publisher(GripperCommand, '/robot/end_effector/left_gripper/command', 10)
-        self.create_subscription(Demonstration, '/demonstrations', self.on_demonstration, 10, callback_group=group)
+        self.seen = SeenDemonstrations(os.path.join(self.library.directory, '.learned_demonstrations.json'))
+        self.create_subscription(Demonstration, '/demonstrations', self.on_demonstration, DEMONSTRATIONS_QOS,
+                                 callback_group=group)
         self.create_subscription(JointState, '/robot/joint_states', self.on_joint_state, 10, callback_group=group)
         self.create_service(GenerateMovement, '~/generate', self.on_generate, callback_group=group)
         self.action = ActionClient(self, ExecuteJointTrajectory, '/robot/limb/left/follow_joint_trajectory',
@@ -69,6 +72,8 @@ class SegmenterDmpLearnerNode(Node):
             return  # joint-space demonstrations are for the ProMP imitator
         skill_name = task or name
         with self.learn_lock:
+            if msg in self.seen:
+                return
             started = time.perf_counter()
             try:
                 skill = learn_skill(times, palm, gap, lam=self.lam, n_basis=self.n_basis, name=skill_name)
@@ -76,6 +81,7 @@ class SegmenterDmpLearnerNode(Node):
                 self.status.report('warn', f'cannot learn {skill_name} from {name}: {exc}')
                 return
             version = self.library.save(skill)
+            self.seen.add(msg)
         self.skill_pub.publish(cv.hand_skill_to_msg(skill, version, task))
         self.status.report('ok', f'learned skill {skill_name} v{version} from {name}',
                            dmps=len(skill.dmps), j_whole=f"{skill.errors['j_whole']:.4f}",

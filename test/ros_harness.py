@@ -5,11 +5,12 @@ import signal
 import subprocess
 import tempfile
 import threading
-import time
 
 import rclpy
 import yaml
 from rclpy.executors import MultiThreadedExecutor
+
+from manip_learning_ros.node_tools import wait_for
 
 
 class NodeProcess:
@@ -83,9 +84,14 @@ class Client:
 
 
 def wait_until(predicate, timeout, message='condition not met'):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return
-        time.sleep(0.05)
-    raise TimeoutError(message)
+    if not wait_for(predicate, timeout, poll=0.05):
+        raise TimeoutError(message)
+
+
+def stop_all(nodes):
+    """Stop every node process; fail if one had crashed or did not exit cleanly on SIGINT."""
+    alive = {name: node.alive() for name, node in nodes.items()}
+    codes = {name: node.stop() for name, node in nodes.items()}
+    broken = [name for name in nodes if not (alive[name] and codes[name] == 0)]
+    assert not broken, '\n'.join(f'{name} crashed or did not stop cleanly:\n{nodes[name].output()[-3000:]}'
+                                  for name in broken)

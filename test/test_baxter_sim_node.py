@@ -12,7 +12,7 @@ from manip_learning_msgs.msg import ContactEvents, GripperState, JointCommand, T
 from manip_learning_msgs.srv import ResetScene, SetObjectPose
 from manip_learning_ros import conversions as cv
 from manip_learning_ros.kinematics import LEFT_ARM_JOINTS, BaxterArm
-from ros_harness import Client, NodeProcess, wait_until
+from ros_harness import Client, NodeProcess, stop_all, wait_until
 
 pytestmark = pytest.mark.integration
 Result = ExecuteJointTrajectory.Result
@@ -35,9 +35,7 @@ def sim():
         yield client
     finally:
         client.close()
-        alive = node.alive()
-        code = node.stop()
-        assert alive and code == 0, f'baxter_sim crashed or did not shut down cleanly:\n{node.output()[-3000:]}'
+        stop_all({'baxter_sim': node})
 
 
 def left_positions(state):

@@ -11,9 +11,9 @@ from geometry_msgs.msg import Point
 
 from manip_learning_msgs.msg import ContactEvents, Demonstration, SkillModel
 from manip_learning_msgs.srv import GenerateMovement, ReplaySession
-from manip_learning_ros.node_tools import LATCHED
+from manip_learning_ros.node_tools import DEMONSTRATIONS_QOS, LATCHED
 from manip_learning_ros.paths import share_path
-from ros_harness import Client, NodeProcess, wait_until
+from ros_harness import Client, NodeProcess, stop_all, wait_until
 
 pytestmark = pytest.mark.integration
 DATA = share_path('data', 'demonstrations')
@@ -22,25 +22,20 @@ DATA = share_path('data', 'demonstrations')
 @pytest.fixture(scope='module')
 def graph(tmp_path_factory):
     library = str(tmp_path_factory.mktemp('skills'))
-    nodes = [NodeProcess('baxter_sim', 'ch2_sim', {'scene': 'empty', 'real_time_factor': 3.0}),
-             NodeProcess('hand_tracker_ingest', 'ch2_ingest', {}),
-             NodeProcess('segmenter_dmp_learner', 'ch2_learner', {'skill_library': library})]
+    nodes = {'sim': NodeProcess('baxter_sim', 'ch2_sim', {'scene': 'empty', 'real_time_factor': 3.0}),
+             'ingest': NodeProcess('hand_tracker_ingest', 'ch2_ingest', {}),
+             'learner': NodeProcess('segmenter_dmp_learner', 'ch2_learner', {'skill_library': library})}
     client = Client('ch2_test_client')
     client.library = library
     client.skills = client.collect(SkillModel, '/skills', LATCHED)
     client.contacts = client.collect(ContactEvents, '/robot/contacts')
     client.diagnostics = client.collect(DiagnosticArray, '/diagnostics')
-    client.demo_pub = client.node.create_publisher(Demonstration, '/demonstrations', 10)
+    client.demo_pub = client.node.create_publisher(Demonstration, '/demonstrations', DEMONSTRATIONS_QOS)
     try:
         yield client
     finally:
         client.close()
-        alive = {node.name: node.alive() for node in nodes}
-        codes = {node.name: node.stop() for node in nodes}
-        for node in nodes:
-            assert alive[node.name] and codes[node.name] == 0, \
-                f'{node.name} crashed or did not stop cleanly:\n{node.output()[-3000:]}'
-
+        stop_all(nodes)
 
 def test_bad_replays_are_rejected_with_a_reason(graph):
     missing = graph.call(ReplaySession, '/ch2_ingest/replay_session', ReplaySession.Request(path='/no/such.csv'))

@@ -13,7 +13,7 @@ from manip_learning_ros.kinematics import BaxterArm
 from manip_learning_ros.node_tools import LATCHED, WEIGHTS_QOS
 from manip_learning_ros.paths import share_path
 from manip_learning_ros.transfer_demonstrations import load_demos
-from ros_harness import Client, NodeProcess, wait_until
+from ros_harness import Client, NodeProcess, stop_all, wait_until
 
 pytestmark = pytest.mark.integration
 
@@ -33,11 +33,7 @@ def graph(tmp_path_factory):
         yield client
     finally:
         client.close()
-        alive = {name: node.alive() for name, node in nodes.items()}
-        codes = {name: node.stop() for name, node in nodes.items()}
-        for name, node in nodes.items():
-            assert alive[name] and codes[name] == 0, f'{name} crashed:\n{node.output()[-3000:]}'
-
+        stop_all(nodes)
 
 def held_out():
     demo = load_demos(share_path('data', 'transfer_demos', 'held_out.json'))[0]

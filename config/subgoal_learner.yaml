@@ -1,0 +1,9 @@
+# Subgoal learning by practice (thesis sections 4.3.2-4.3.3, Algorithm 3).
+subgoal_learner:
+  ros__parameters:
+    task: microwave                # config/tasks/<task>.yaml
+    policy_file: ''                # '' = $MANIP_LEARNING_HOME/subgoal_policies/<task>.json
+    iterations: 3
+    samples: 10                    # K episodes per iteration
+    temperature: 1.0               # lambda, eq. 4.10
+    workers: 2

@@ -1,0 +1,20 @@
+# Chapter 4 task model "open the microwave" (thesis 4.4): a sequence of primitives with one subgoal each.
+# mu0: initial subgoal mean (thesis: -0.1, 0.8, 0); sigma: exploration std of N(mu_g, Sigma_g) (diagonal);
+# bounds: physical range of the subgoal (samples are clipped to it).
+name: microwave
+scene: microwave
+object: microwave
+primitives:
+  - {name: reach_grasp, subgoal: grasp_z_offset, unit: m, mu0: -0.1, sigma: 0.04, bounds: [-0.16, 0.16]}
+  - {name: pull_open, subgoal: pull_angle, unit: rad, mu0: 0.8, sigma: 0.15, bounds: [0.1, 1.6]}
+  - {name: insert_push, subgoal: insert_pitch, unit: rad, mu0: 0.0, sigma: 0.2, bounds: [-0.9, 0.9]}
+# training states: microwave position grid and yaw grid (thesis: 5 cm, 0.25 rad -> 625 states)
+training:
+  position_min: [0.7, 0.1, -0.1]
+  position_max: [0.9, 0.3, 0.1]
+  position_step: 0.05
+  yaw_min: -0.5
+  yaw_max: 0.5
+  yaw_step: 0.25
+costs: {w_T: 10.0, w_c: 0.1}   # eqs. 4.7-4.8: a failure (10) outweighs any path (~1-3)
+success: {door_open: 1.45}       # rad: "fully open" (door limit 1.9)

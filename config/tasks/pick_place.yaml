@@ -1,0 +1,21 @@
+# Second task model (thesis 4.3.3): pick a bottle and place it at a target area. Same machinery as the
+# microwave: a sequence of primitives, one subgoal each.
+name: pick_place
+scene: pick_place
+object: bottle
+target: [0.75, 0.45]            # x, y of the target area on the table (m, base frame)
+primitives:
+  - {name: reach, subgoal: reach_height, unit: m, mu0: 0.12, sigma: 0.03, bounds: [0.04, 0.25]}
+  - {name: grasp, subgoal: grasp_angle, unit: rad, mu0: 0.0, sigma: 0.3, bounds: [-1.5, 1.5]}
+  - {name: transport, subgoal: transport_height, unit: m, mu0: 0.10, sigma: 0.03, bounds: [0.03, 0.25]}
+  - {name: place, subgoal: place_angle, unit: rad, mu0: 0.0, sigma: 0.3, bounds: [-1.5, 1.5]}
+  - {name: withdraw, subgoal: withdraw_height, unit: m, mu0: 0.10, sigma: 0.03, bounds: [0.02, 0.25]}
+training:
+  position_min: [0.6, 0.2, -0.1]
+  position_max: [0.8, 0.4, -0.1]
+  position_step: 0.1
+  yaw_min: 0.0
+  yaw_max: 0.0
+  yaw_step: 0.25
+costs: {w_T: 10.0, w_c: 0.1}
+success: {place_tolerance: 0.05}  # m: bottle within this distance of the target, upright

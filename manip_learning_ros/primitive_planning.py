@@ -1,0 +1,256 @@
+"""Primitive motion planning (thesis section 4.3.1): PRM* in the 7-D joint space of Baxter's left arm.
+
+A primitive planning problem <C, E, h, F, e_0, e_t> is solved for a joint path gamma with
+gamma_0 = F^-1(e_0) (eq. 4.1), gamma_T = F^-1(e_t) (eq. 4.2), ||gamma_i - gamma_{i-1}|| <= delta (eq. 4.3),
+gamma_i in C (joint limits, eq. 4.4) and h(gamma_i) = 0 (collision free, eq. 4.5).
+
+- h is `SceneCollisionChecker`: a separate pybullet DIRECT client holding the Baxter URDF and the perceived
+  scene (table, floor, objects posed from the perception context, articulated joints set to their perceived
+  angles). A configuration is in collision when any left-arm/gripper link is closer than `margin` to a
+  scene body; pairs can be allowed (the grasped handle). Arm-torso self-collision is not checked (the
+  simulator does not simulate it either).
+- `PrimitivePlanner` wraps OMPL's PRM* (og.SimpleSetup, RealVectorStateSpace(7) bounded by the joint
+  limits). The validity-checking resolution is delta / max extent, so every checked motion segment obeys
+  eq. 4.3, and returned paths are interpolated to steps <= delta. The roadmap is kept between queries
+  (clearQuery only), so all episodes of one scene reuse and grow the same roadmap. The optimisation
+  objective is path length with a cost threshold of `stretch` x the straight-line distance, so a query
+  returns as soon as a good enough path is in the roadmap instead of spending the whole time budget.
+- Pulling/pushing along the door arc are Cartesian paths: IK per waypoint, seeded with the previous
+  solution (`cartesian_path`), each joint step then bounded by delta and collision checked.
+"""
+import dataclasses
+
+import numpy as np
+import pybullet as pb
+from ompl import base as ob, geometric as og
+from ompl import util as ou
+
+from manip_learning_ros.paths import baxter_urdf_path
+from manip_learning_ros.scenes import Scene, load_scene_spec
+
+ou.setLogLevel(ou.LOG_ERROR)
+
+
+@dataclasses.dataclass
+class PlanResult:
+    """A planned joint path (n, 7) with its length; success False with a reason on failure."""
+    success: bool
+    path: np.ndarray
+    length: float
+    reason: str = ''
+
+
+def path_length(path):
+    """Sum of joint-space step lengths of a path (n, 7) (spatial edge cost, eq. 4.8 uses squared steps)."""
+    path = np.asarray(path, dtype=float)
+    return float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1))) if len(path) > 1 else 0.0
+
+
+def interpolate_path(path, delta):
+    """Insert points so that consecutive joint vectors differ by at most delta (eq. 4.3)."""
+    path = np.asarray(path, dtype=float)
+    if path.ndim != 2 or path.shape[0] < 1 or not np.all(np.isfinite(path)):
+        raise ValueError(f'path must be a finite (n, d) array, got shape {path.shape}')
+    if not delta > 0:
+        raise ValueError(f'delta must be > 0, got {delta}')
+    out = [path[0]]
+    for a, b in zip(path[:-1], path[1:]):
+        n = max(1, int(np.ceil(np.linalg.norm(b - a) / delta)))
+        out.extend(a + (b - a) * (k / n) for k in range(1, n + 1))
+    return np.array(out)
+
+
+def time_parametrize(path, velocity_limits, ratio=0.5, min_dt=0.02):
+    """Waypoint times (n,) such that each segment moves every joint at <= ratio x its velocity limit."""
+    path = np.asarray(path, dtype=float)
+    steps = np.abs(np.diff(path, axis=0)) / (ratio * np.asarray(velocity_limits))
+    dt = np.maximum(steps.max(axis=1), min_dt) if len(path) > 1 else np.zeros(0)
+    return np.concatenate([[0.0], np.cumsum(dt)])
+
+
+class SceneCollisionChecker:
+    """h(q) of eq. 4.5: collision of the left arm with the perceived scene in a pybullet DIRECT client."""
+
+    def __init__(self, scene, overrides=None, margin=0.005, limb='left'):
+        self.spec = load_scene_spec(scene, overrides)
+        self.margin = float(margin)
+        self.client = pb.connect(pb.DIRECT)
+        self.robot = pb.loadURDF(baxter_urdf_path(), useFixedBase=True, physicsClientId=self.client)
+        self.scene = Scene(self.spec, self.client)
+        prefix = 'l_gripper' if limb == 'left' else 'r_gripper'
+        self.joint_index, self.link_name = {}, {}
+        for j in range(pb.getNumJoints(self.robot, physicsClientId=self.client)):
+            info = pb.getJointInfo(self.robot, j, physicsClientId=self.client)
+            self.joint_index[info[1].decode()] = j
+            self.link_name[j] = info[12].decode()
+        self.arm_joints = [self.joint_index[f'{limb}_{n}'] for n in ('s0', 's1', 'e0', 'e1', 'w0', 'w1', 'w2')]
+        self.arm_links = {j for j, n in self.link_name.items()
+                          if (n.startswith(f'{limb}_') or n.startswith(prefix))
+                          and n not in (f'{limb}_arm_mount', f'{limb}_torso_itb')}
+        self.gripper_links = {j for j in self.arm_links
+                              if self.link_name[j].startswith((prefix, f'{limb}_gripper', f'{limb}_hand'))}
+        self.bodies = list(self.scene.static_ids) + [o.body_id for o in self.scene.objects.values()]
+        self.allowed = set()
+        self.checks = 0
+
+    def close(self):
+        if self.client is not None:
+            pb.disconnect(physicsClientId=self.client)
+            self.client = None
+
+    def set_object_pose(self, name, position, yaw):
+        """Move an object of the perceived scene (URDF base frame at position, rotated by yaw about z)."""
+        position = np.asarray(position, dtype=float)
+        if position.shape != (3,) or not np.all(np.isfinite(position)) or not np.isfinite(yaw):
+            raise ValueError(f'object pose must be a finite position (3,) and yaw, got {position}, {yaw}')
+        self.scene._obj(name).spec['position'] = position  # reset() keeps the perceived pose
+        self.scene.set_object_pose(name, position, pb.getQuaternionFromEuler([0, 0, float(yaw)]))
+
+    def set_object_joint(self, name, joint, value):
+        obj = self.scene._obj(name)
+        if joint not in obj.joints:
+            raise ValueError(f'object {name!r} has no joint {joint!r}')
+        pb.resetJointState(obj.body_id, obj.joints[joint], float(value), 0.0, physicsClientId=self.client)
+
+    def update_from_context(self, context):
+        """Pose every object as perceived (task_context dict of the simulator / perception)."""
+        for name, entry in context['objects'].items():
+            if name in self.scene.objects:
+                self.set_object_pose(name, entry['position'], entry['yaw'])
+                for joint, value in entry.get('joints', {}).items():
+                    self.set_object_joint(name, joint, value)
+
+    def allow(self, pairs):
+        """Allowed contacts: iterable of (object name, object link name, 'gripper' | 'arm')."""
+        self.allowed = set(pairs)
+
+    def _set_q(self, q):
+        pb.resetJointStatesMultiDof(self.robot, self.arm_joints, [[float(v)] for v in q],
+                                    physicsClientId=self.client)
+
+    def colliding_pairs(self, q):
+        """List of (robot link, object name, object link) closer than the margin at configuration q."""
+        self._set_q(q)
+        self.checks += 1
+        out = []
+        for body in self.bodies:
+            for c in pb.getClosestPoints(self.robot, body, self.margin, physicsClientId=self.client):
+                if c[3] not in self.arm_links:
+                    continue
+                obj = self.scene.object_by_body(body)
+                name = self.scene.body_name(body)
+                link = obj.link_names.get(c[4], str(c[4])) if obj is not None else ''
+                kind = 'gripper' if c[3] in self.gripper_links else 'arm'
+                if (name, link, kind) in self.allowed:
+                    continue
+                out.append((self.link_name[c[3]], name, link))
+        return out
+
+    def in_collision(self, q):
+        return bool(self.colliding_pairs(q))
+
+    def path_valid(self, path):
+        """True if every configuration of the path (already interpolated to <= delta) is collision free."""
+        return all(not self.in_collision(q) for q in path)
+
+
+class PrimitivePlanner:
+    """PRM* (OMPL) for one primitive with roadmap reuse between queries; validity = limits + checker."""
+
+    def __init__(self, checker, lower, upper, delta=0.05, stretch=1.5, planner='PRMstar'):
+        lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+        if lower.shape != upper.shape or lower.ndim != 1 or np.any(lower >= upper):
+            raise ValueError('lower/upper joint limits must be equal-length vectors with lower < upper')
+        self.checker, self.lower, self.upper = checker, lower, upper
+        self.delta, self.stretch = float(delta), float(stretch)
+        self.dim = len(lower)
+        self.space = ob.RealVectorStateSpace(self.dim)
+        bounds = ob.RealVectorBounds(self.dim)
+        for i in range(self.dim):
+            bounds.setLow(i, float(lower[i]))
+            bounds.setHigh(i, float(upper[i]))
+        self.space.setBounds(bounds)
+        self.ss = og.SimpleSetup(self.space)
+        self.ss.setStateValidityChecker(self._valid)
+        self.si = self.ss.getSpaceInformation()
+        self.si.setStateValidityCheckingResolution(self.delta / self.space.getMaximumExtent())
+        self.planner = getattr(og, planner)(self.si)
+        self.ss.setPlanner(self.planner)
+        self.objective = ob.PathLengthOptimizationObjective(self.si)
+        self.ss.setOptimizationObjective(self.objective)
+        self.queries = 0
+
+    def _valid(self, state):
+        q = np.array([state[i] for i in range(self.dim)])
+        return not self.checker.in_collision(q)
+
+    def _state(self, q):
+        s = self.space.allocState()
+        for i in range(self.dim):
+            s[i] = float(q[i])
+        return s
+
+    def _check(self, q, what):
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self.dim,) or not np.all(np.isfinite(q)):
+            raise ValueError(f'{what} must be a finite ({self.dim},) joint vector')
+        if np.any(q < self.lower) or np.any(q > self.upper):
+            return q, f'{what} outside the joint limits'
+        hits = self.checker.colliding_pairs(q)
+        return q, (f'{what} in collision: {hits[:3]}' if hits else '')
+
+    def plan(self, q_start, q_goal, time_limit=1.0):
+        """Shortest collision-free path from q_start to q_goal (eqs. 4.1-4.5), PlanResult."""
+        q_start, why_s = self._check(q_start, 'start')
+        q_goal, why_g = self._check(q_goal, 'goal')
+        if why_s or why_g:
+            return PlanResult(False, np.zeros((0, self.dim)), np.inf, why_s or why_g)
+        self.queries += 1
+        self.planner.clearQuery()
+        self.ss.setStartAndGoalStates(self._state(q_start), self._state(q_goal))
+        self.objective.setCostThreshold(ob.Cost(self.stretch * float(np.linalg.norm(q_goal - q_start)) + 1e-6))
+        status = self.ss.solve(float(time_limit))
+        if not self.ss.haveExactSolutionPath():
+            return PlanResult(False, np.zeros((0, self.dim)), np.inf, f'PRM* found no path ({status})')
+        p = self.ss.getSolutionPath()
+        path = np.array([[p.getState(k)[i] for i in range(self.dim)] for k in range(p.getStateCount())])
+        path = interpolate_path(path, self.delta)
+        return PlanResult(True, path, path_length(path))
+
+    def grow(self, seconds):
+        """Expand the roadmap (Algorithm 4: add waypoints in each re-planning cycle)."""
+        self.ss.setup()
+        self.planner.growRoadmap(float(seconds))
+
+    def roadmap(self):
+        """Current spatial roadmap: vertices (n, 7) and undirected edges [(i, j, length)]."""
+        data = ob.PlannerData(self.si)
+        self.planner.getPlannerData(data)
+        n = data.numVertices()
+        verts = np.array([[data.getVertex(k).getState()[i] for i in range(self.dim)] for k in range(n)]) \
+            if n else np.zeros((0, self.dim))
+        edges = []
+        for k in range(n):
+            for j in data.getEdges(k):
+                if j > k:
+                    edges.append((k, int(j), float(np.linalg.norm(verts[k] - verts[j]))))
+        return verts, edges
+
+
+def cartesian_path(arm, positions, rotations, q0, delta, max_jump=0.5):
+    """Joint path through Cartesian waypoints by IK seeded with the previous solution.
+
+    Returns (path (n, 7) interpolated to steps <= delta, reason); path None with the reason on IK failure
+    or a joint jump larger than max_jump between waypoints (a branch switch of the IK).
+    """
+    q = np.asarray(q0, dtype=float)
+    out = [q]
+    for k, (p, R) in enumerate(zip(positions, rotations)):
+        res = arm.ik(p, R, q0=q, restarts=2, max_iter=100)
+        if not res.success:
+            return None, f'IK failed at waypoint {k}: {res.reason}'
+        if np.max(np.abs(res.q - q)) > max_jump:
+            return None, f'IK jumps {np.max(np.abs(res.q - q)):.2f} rad at waypoint {k}'
+        q = res.q
+        out.append(q)
+    return interpolate_path(np.array(out), delta), ''

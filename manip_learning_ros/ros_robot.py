@@ -1,0 +1,206 @@
+"""The robot as the chapter 4 planner sees it, over ROS: the subset of BaxterSimulation's interface that
+sequential_tasks / spatiotemporal_roadmap use, backed by the Baxter SDK topics and the trajectory action
+of baxter_sim or the real robot (joint states, /clock, gripper command/state, contacts, perception).
+
+So the same planning and execution code runs in the learner's in-process simulator (fast episodes) and
+in the sequential_planner node against whatever robot is on the graph. Calls block in the caller's
+thread; the node's executor must spin in another thread.
+"""
+import threading
+import time
+
+from rclpy.action import ActionClient
+from rosgraph_msgs.msg import Clock
+from scipy.spatial.transform import Rotation
+from sensor_msgs.msg import JointState
+
+from manip_learning_msgs.action import ExecuteJointTrajectory
+from manip_learning_msgs.msg import ContactEvents, GripperCommand, GripperState, TaskContext
+from manip_learning_ros import conversions as cv
+from manip_learning_ros.baxter_simulation import ContactEvent
+from manip_learning_ros.kinematics import BaxterArm
+from manip_learning_ros.node_tools import wait_for
+
+
+class RosTrajectoryStatus:
+    """State of the last trajectory goal, as BaxterSimulation.trajectory_status reports it."""
+
+    def __init__(self):
+        self.state, self.error_code, self.error_string = 'pending', 0, ''
+
+    @property
+    def done(self):
+        return self.state in ('succeeded', 'aborted', 'canceled')
+
+
+class RosRobot:
+    """Joint states, gripper, contacts, perception and trajectory execution of one limb over ROS."""
+
+    def __init__(self, node, limb='left', timeout=30.0):
+        self.node, self.limb, self.timeout = node, limb, float(timeout)
+        self.arm = BaxterArm(limb)
+        self.sim_time = 0.0
+        self.contacts = []
+        self._joints = self._gripper = self._context = None
+        self._status = None
+        self._lock = threading.Lock()
+        node.create_subscription(JointState, '/robot/joint_states', self._on_joints, 10)
+        node.create_subscription(Clock, '/clock', lambda m: setattr(self, 'sim_time', cv.time_to_sec(m.clock)), 10)
+        node.create_subscription(ContactEvents, '/robot/contacts', self._on_contacts, 100)
+        node.create_subscription(TaskContext, '/perception/task_context', lambda m: setattr(self, '_context', m), 10)
+        node.create_subscription(GripperState, f'/robot/end_effector/{limb}_gripper/state',
+                                 lambda m: setattr(self, '_gripper', m), 10)
+        self._gripper_pub = node.create_publisher(GripperCommand, f'/robot/end_effector/{limb}_gripper/command', 10)
+        self._action = ActionClient(node, ExecuteJointTrajectory, f'/robot/limb/{limb}/follow_joint_trajectory')
+        self._gripper_command = 100.0
+
+    # ------------------------------------------------------------------ subscriptions
+    def _on_joints(self, msg):
+        try:
+            self._joints = cv.joint_state_positions(msg, self.arm.joint_names)
+        except ValueError:
+            pass
+
+    def _on_contacts(self, msg):
+        with self._lock:
+            for e in msg.events:
+                self.contacts.append(ContactEvent(cv.time_to_sec(e.stamp), self.limb, e.robot_link, e.object_name,
+                                                  e.object_link, cv.point_to_array(e.position), e.normal_force))
+
+    def wait_ready(self):
+        """Block until joint states, perception and the trajectory action are there."""
+        deadline = time.monotonic() + self.timeout
+        while time.monotonic() < deadline:
+            if self._joints is not None and self._context is not None and self._gripper is not None:
+                if self._action.wait_for_server(timeout_sec=1.0):
+                    return
+            time.sleep(0.05)
+        raise TimeoutError('robot not ready: no joint states, task context, gripper state or trajectory action')
+
+    # ------------------------------------------------------------------ the world is not ours to load
+    def load_scene(self, scene, overrides=None):
+        """Nothing to load: the robot's world is what perception reports (the planner takes its state from
+        there, so the task's scene file only describes the objects' shapes to the collision checker)."""
+
+    def reset(self, arm_positions=None):
+        """Nothing to reset: a task on the robot starts from the current state."""
+
+    def close(self):
+        """The subscriptions belong to the node; nothing to release."""
+
+    # ------------------------------------------------------------------ state
+    def _check(self, limb):
+        if limb != self.limb:
+            raise ValueError(f'this robot interface drives the {self.limb} limb, not {limb!r}')
+
+    def joint_positions(self, limb):
+        self._check(limb)
+        return self._joints.copy()
+
+    def endpoint_state(self, limb):
+        p, R = self.arm.fk(self.joint_positions(limb))
+        return p, Rotation.from_matrix(R).as_quat()
+
+    def task_context(self):
+        """The latest perception as scenes.Scene.task_context's dict: objects with position, yaw,
+        orientation, joints and grasp link. Waits for perception taken after the current sim time, so that
+        what the last motion did (e.g. the door angle) is seen."""
+        now = self.sim_time
+        wait_for(lambda: cv.time_to_sec(self._context.header.stamp) >= now, 2.0)
+        msg = self._context
+        ctx = cv.task_context_to_dict(msg)
+        objects = {}
+        for name, (position, quaternion) in ctx['objects'].items():
+            if '/' in name:
+                continue
+            objects[name] = {'position': position, 'orientation': quaternion,
+                             'yaw': float(Rotation.from_quat(quaternion).as_euler('xyz')[2]),
+                             'joints': {j.split('/', 1)[1]: v for j, v in ctx['object_joints'].items()
+                                        if j.startswith(name + '/')}}
+        for name, (position, quaternion) in ctx['objects'].items():
+            if '/' in name and name.split('/', 1)[0] in objects:
+                objects[name.split('/', 1)[0]]['grasp_link'] = {
+                    'name': name.split('/', 1)[1], 'position': position,
+                    'yaw': float(Rotation.from_quat(quaternion).as_euler('xyz')[2])}
+        table = None
+        if msg.table_surface.z or msg.table_border_left.y:
+            table = {'surface_z': msg.table_surface.z, 'y_left': msg.table_border_left.y,
+                     'y_right': msg.table_border_right.y}
+        return {'scene': msg.header.frame_id, 'table': table, 'objects': objects}
+
+    def object_pose(self, name):
+        entry = self.task_context()['objects'][name]
+        return entry['position'], entry['orientation']
+
+    def door_angle(self, name='microwave'):
+        return float(self.task_context()['objects'][name]['joints']['door_hinge'])
+
+    # ------------------------------------------------------------------ gripper
+    def command_gripper(self, limb, position, max_force=None):
+        self._check(limb)
+        self._gripper_command = float(position)
+        self._gripper_pub.publish(GripperCommand(position=float(position), force=float(max_force or 0.0)))
+
+    def gripper_state(self, limb):
+        self._check(limb)
+        g = self._gripper
+        return {'position': g.position, 'command': self._gripper_command, 'gripping': g.gripping,
+                'missed': bool(self._gripper_command < 1.0 and g.position < 2.0 and not g.gripping),
+                'force': 0.0, 'object': g.gripped_object or None, 'attached': g.gripping}
+
+    # ------------------------------------------------------------------ trajectories
+    def start_trajectory(self, limb, names, times, positions, velocities=None, goal_tolerance=0.02,
+                         goal_time_tolerance=1.0, **_):
+        """Send a trajectory goal; raises ValueError when the robot rejects it (like the simulator)."""
+        self._check(limb)
+        goal = ExecuteJointTrajectory.Goal(
+            trajectory=cv.arrays_to_joint_trajectory(names, times, positions, velocities),
+            goal_tolerance=float(goal_tolerance), goal_time_tolerance=float(goal_time_tolerance))
+        status = self._status = RosTrajectoryStatus()
+        sent = self._action.send_goal_async(goal)
+        if not wait_for(sent.done, self.timeout) or not sent.result().accepted:
+            status.state = 'aborted'
+            raise ValueError('trajectory goal not accepted by the robot')
+        status.state = 'active'
+
+        def finished(future):
+            result = future.result().result
+            status.error_code, status.error_string = result.error_code, result.error_string
+            status.state = 'succeeded' if result.error_code == 0 and result.error_string != 'canceled' else \
+                ('canceled' if result.error_string == 'canceled' else 'aborted')
+        sent.result().get_result_async().add_done_callback(finished)
+        return id(status)
+
+    def trajectory_status(self, limb):
+        self._check(limb)
+        return self._status
+
+    def execute_trajectory(self, limb, names, times, positions, velocities=None, **kwargs):
+        """Blocking execution; returns (status, None) (no tracking samples over ROS)."""
+        kwargs.pop('record_every', None)
+        self.start_trajectory(limb, names, times, positions, velocities, **kwargs)
+        wait_for(lambda: self._status.done, 30.0 + 3.0 * float(times[-1]))
+        if not self._status.done:
+            self._status.state, self._status.error_string = 'aborted', 'no result from the robot in time'
+        if self._status.state == 'aborted' and self._status.error_code == ExecuteJointTrajectory.Result.INVALID_GOAL:
+            raise ValueError(self._status.error_string)
+        return self._status, None
+
+    # ------------------------------------------------------------------ time and contacts
+    def run(self, seconds):
+        """Wait for `seconds` of robot (sim) time."""
+        end = self.sim_time + float(seconds)
+        wait_for(lambda: self.sim_time >= end, 10.0 + 3.0 * float(seconds))
+
+    def step(self, n=1):
+        self.run(0.01 * n)
+
+    def contact_events(self, since=None, objects=None, min_force=0.0):
+        with self._lock:
+            return [e for e in self.contacts if (since is None or e.time > since) and
+                    (objects is None or e.object_name in objects) and e.normal_force >= min_force]
+
+    def clear_contacts(self):
+        with self._lock:
+            self.contacts.clear()
+

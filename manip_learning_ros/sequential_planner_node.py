@@ -1,0 +1,113 @@
+"""sequential_planner: plans and executes a sequential task on the spatiotemporal roadmap (Algorithm 4).
+
+The subgoal distribution comes from /subgoal_policy (subgoal_learner), the state from perception. ~/plan
+runs the closed loop of manip_learning_ros.spatiotemporal_roadmap.run_closed_loop against the robot on
+the graph (manip_learning_ros.ros_robot: joint states, trajectory action, gripper, contacts, perception):
+at every perception update it expands the roadmap, re-evaluates the edge costs with the latest state,
+re-plans from the current configuration and executes until the next update, so a microwave that moves
+during the reach is re-planned for.
+"""
+import threading
+import time
+
+import numpy as np
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.node import Node
+
+from manip_learning_msgs.msg import SubgoalPolicy as SubgoalPolicyMsg
+from manip_learning_msgs.srv import PlanSequence
+from manip_learning_ros import conversions as cv
+from manip_learning_ros.node_tools import LATCHED, Status, declare, spin
+from manip_learning_ros.ros_robot import RosRobot
+from manip_learning_ros.sequential_tasks import EpisodeRunner, load_task
+from manip_learning_ros.spatiotemporal_roadmap import SpatiotemporalRoadmap, run_closed_loop
+from manip_learning_ros.subgoal_learning import SubgoalPolicy
+
+
+class SequentialPlannerNode(Node):
+    def __init__(self):
+        super().__init__('sequential_planner')
+        self.task = load_task(declare(self, 'task', 'microwave', 'task model in config/tasks/'))
+        self.update_period = declare(self, 'update_period', 0.5, 'perception update / re-planning period (s)',
+                                     0.05, 10.0)
+        self.samples = declare(self, 'subgoal_samples', 10, 'subgoals sampled per primitive', 1, 100)
+        self.seed = declare(self, 'seed', 0, 'seed of the subgoal sampling', 0, 2 ** 31 - 1)
+        self.status = Status(self)
+        self.policy = SubgoalPolicy.fixed(self.task.name)
+        self.policy_source = 'the initial subgoals'
+        group = ReentrantCallbackGroup()
+        self.create_subscription(SubgoalPolicyMsg, '/subgoal_policy', self.on_policy, LATCHED, callback_group=group)
+        self.robot = RosRobot(self)
+        self.create_service(PlanSequence, '~/plan', self.on_plan, callback_group=group)
+        self.busy = threading.Lock()
+        self.status.report('ok', f'ready to plan {self.task.name}')
+
+    def on_policy(self, msg):
+        if msg.task != self.task.name:
+            return
+        try:
+            self.policy, self.policy_source = cv.msg_to_subgoal_policy(msg), 'the learned policy'
+        except ValueError as exc:
+            self.status.report('warn', f'subgoal policy ignored: {exc}')
+            return
+        self.status.report('ok', f'using the subgoal policy learned on {msg.n_training_states} states')
+
+    def on_plan(self, request, response):
+        if request.task and request.task != self.task.name:
+            response.success, response.message = False, f'this node plans {self.task.name!r}, not {request.task!r}'
+            return response
+        if not self.busy.acquire(blocking=False):
+            response.success, response.message = False, 'a task is already being executed'
+            return response
+        started = time.monotonic()
+        runner = None
+        try:
+            self.robot.wait_ready()
+            entry = self.robot.task_context()['objects'][self.task.object]
+            state = np.r_[entry['position'], entry['yaw']]
+            runner = EpisodeRunner(self.task.name, robot=self.robot)
+            if not request.execute:
+                return self.plan_only(runner, state, response, started)
+            info = run_closed_loop(runner, self.policy, state, update_period=self.update_period,
+                                   n_samples=self.samples, seed=self.seed)
+        except (ValueError, TimeoutError, KeyError) as exc:
+            response.success, response.message = False, f'cannot plan {self.task.name}: {exc!r}'
+            self.status.report('warn', response.message)
+            return response
+        finally:
+            if runner is not None:
+                runner.close()
+            self.busy.release()
+        response.success = bool(info['success'])
+        response.subgoals = [float(g) for g in info.get('subgoals', [])]
+        response.planning_time = float(sum(info['plan_times']) + sum(info['update_times']))
+        door = info.get('door_angle')
+        response.message = (f"{'succeeded' if response.success else 'failed'} with {self.policy_source}: "
+                            f"{info['reason'] or 'door open'}; door {door if door is None else round(door, 2)} rad, "
+                            f"{info['replans']} re-plan(s), planning {response.planning_time:.2f} s, "
+                            f"total {time.monotonic() - started:.1f} s")
+        self.status.report('ok' if response.success else 'warn', response.message)
+        return response
+
+    def plan_only(self, runner, state, response, started):
+        """Build the spatiotemporal roadmap for the perceived state and return the shortest path's subgoals."""
+        runner.set_state(state)
+        roadmap = SpatiotemporalRoadmap(runner, self.policy, self.samples, self.seed)
+        roadmap.update(runner.perceive())
+        cost, edges = roadmap.plan(self.robot.joint_positions('left'))
+        response.planning_time = time.monotonic() - started
+        if not edges:
+            response.success, response.message = False, 'no path on the spatiotemporal roadmap'
+            return response
+        response.success = True
+        response.subgoals = [float(g) for g in roadmap.chosen_subgoals(edges)]
+        response.message = f'planned with {self.policy_source}: cost {cost:.3f}, {response.planning_time:.2f} s'
+        return response
+
+
+def main(args=None):
+    spin(SequentialPlannerNode, args, threads=4)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,390 @@
+"""Sequential motion planning on a spatiotemporal roadmap with re-planning (thesis 4.3.4, Algorithm 4).
+
+Graph (microwave task, primitives p1 reach_grasp, p2 pull_open, p3 insert_push); vertices are pairs of a
+configuration and a primitive (temporal index):
+- p1 spatial roadmap: the PRM* roadmap of the `reach` planner (OMPL planner data, grown in every cycle),
+  plus the current configuration S and the pre-grasp configurations of the 10 sampled subgoals g1^m,
+  each connected to its 10 nearest roadmap vertices; spatial edge cost w_c x joint-path length.
+- transition p1 -> p2 at the grasp configuration of g1^m: approach path + -log N(g1^m; mu_1(s), sigma_1)
+  (eqs. 4.13-4.14; the constant of the log density is dropped, so the cost is 0.5 z^2 >= 0).
+- p2 edges grasp(g1^m) -> retract(g1^m, g2^n): the Cartesian pull arc to g2^n, release and retract, plus
+  the transition cost -log N(g2^n) into p3.
+- p3: transit retract(., g2^n) -> above-wedge(g2^n, g3^o) by a PRM* query of the `insert` planner, then the
+  descent and push sweep to the goal G with the transition cost -log N(g3^o).
+The geometry-dependent edges (everything but the roadmap itself) are evaluated lazily: Dijkstra (heapq)
+runs with estimated costs for edges not evaluated yet (their -log p plus the mean length of the evaluated
+edges of the same kind, or the straight-line distance), the edges of the
+best path are then evaluated (IK, collision checks, PRM* queries) and the search repeats until the best
+path is fully evaluated (lazy shortest path). Spatial roadmap edges are re-validated lazily after every
+scene change. This keeps a re-plan cheap after a perception update.
+
+Closed loop (`run_closed_loop`): at each perception update (every `update_period` s of sim time) while the
+robot is still reaching, the perceived state s gives mu_g = W phi(s); if the object moved, the roadmap is
+grown, the geometry-dependent edges are reset, the transition costs re-evaluated and the shortest path
+re-planned from the current configuration; the robot executes until the next update. Once the gripper
+holds the handle the rest of the plan is committed (the microwave is held by the task).
+"""
+import dataclasses
+import heapq
+import time
+
+import numpy as np
+
+from manip_learning_ros.primitive_planning import interpolate_path, path_length
+from manip_learning_ros.sequential_tasks import (LIMB, PrimitiveOutcome, close_on_handle, check_pulled, features,
+                                                 MicrowaveGeometry, plan_grasp, plan_insert, plan_pull,
+                                                 plan_retract)
+from manip_learning_ros.subgoal_learning import sample_subgoals
+
+INF = float('inf')
+
+
+def neg_log_prob(g, mu, sigma):
+    """Eq. 4.13-4.14 transition cost: -log N(g; mu, sigma) up to its constant (0.5 ((g - mu) / sigma)^2)."""
+    if not sigma > 0:
+        raise ValueError('sigma must be > 0')
+    return 0.5 * ((float(g) - float(mu)) / float(sigma)) ** 2
+
+
+def dijkstra(adjacency, source, target):
+    """Shortest path in {u: [(v, cost)]} with non-negative costs; returns (cost, [nodes]) or (inf, [])."""
+    dist, prev = {source: 0.0}, {}
+    heap = [(0.0, 0, source)]
+    counter = 1
+    while heap:
+        d, _, u = heapq.heappop(heap)
+        if u == target:
+            path = [u]
+            while path[-1] in prev:
+                path.append(prev[path[-1]])
+            return d, path[::-1]
+        if d > dist.get(u, INF):
+            continue
+        for v, c in adjacency.get(u, ()):
+            if c < 0:
+                raise ValueError('edge costs must be non-negative')
+            nd = d + c
+            if nd < dist.get(v, INF):
+                dist[v], prev[v] = nd, u
+                heapq.heappush(heap, (nd, counter, v))
+                counter += 1
+    return INF, []
+
+
+@dataclasses.dataclass
+class Edge:
+    src: tuple
+    dst: tuple
+    transition: float = 0.0  # -log p of the subgoal chosen by this edge
+    length: float = 0.0  # joint-path length once evaluated (optimistic 0 / straight line before)
+    evaluated: bool = False
+    feasible: bool = True
+    steps: list = dataclasses.field(default_factory=list)  # ('move', path, planned_links, tol) | ('call', fn)
+
+
+class SpatiotemporalRoadmap:
+    """Algorithm 4 planner for the microwave task on top of an EpisodeRunner (sim, checker, PRM* planners)."""
+
+    def __init__(self, runner, policy, n_samples=10, seed=0, knn=10, w_c=None, plan_time=0.3):
+        self.runner, self.policy = runner, policy
+        self.plan_time = float(plan_time)
+        self.n, self.knn = int(n_samples), int(knn)
+        self.rng = np.random.default_rng(seed)
+        self.w_c = runner.task.costs['w_c'] if w_c is None else float(w_c)
+        self.samples = None
+        self.edges = {}
+        self.stats = {'plans': 0, 'evaluations': 0}
+
+    # ---------------------------------------------------------------- construction / update
+    def update(self, context, grow_seconds=0.05):
+        """Perception update: mu_g = W phi(s), (re)sample subgoals the first time, grow the p1 roadmap,
+        reset the geometry-dependent edges and re-evaluate the transition costs."""
+        self.context = context
+        e = context['objects'][self.runner.task.object]
+        self.geo = MicrowaveGeometry(e['position'], e['yaw'])
+        self.mu = self.policy.mean(features(context, self.runner.task))
+        sigma = self.policy.sigma
+        if self.samples is None:
+            self.samples = sample_subgoals(self.mu, sigma, self.runner.task.bounds, self.n, self.rng)
+        self.nlp = np.array([[neg_log_prob(g, m, s) for g, m, s in zip(row, self.mu, sigma)] for row in self.samples])
+        planner = self.runner.planner('reach')
+        if grow_seconds > 0:
+            self.runner.checker.allow(())
+            self.runner.checker.set_object_joint(self.runner.task.object, 'door_hinge', 0.0)
+            planner.grow(grow_seconds)
+        self.V, rm_edges = planner.roadmap()
+        fresh = not self.edges  # first update: the roadmap edges were validated by PRM* in this scene
+        self.edges = {}
+        self._ins, self._q_ret = {}, {}
+        for i, j, L in rm_edges:
+            for a, b in ((i, j), (j, i)):
+                self._add(('r', a), ('r', b), length=L).evaluated = fresh
+        previous = getattr(self, 'grasps', {})
+        self.grasps = {}
+        for m in range(self.n):
+            seed = previous[m]['q_pre'] if previous.get(m) is not None else None  # warm start after a move
+            grasp, _ = plan_grasp(self.runner, self.geo, self.samples[m, 0], seed)
+            self.grasps[m] = grasp
+            if grasp is None:
+                continue
+            self._connect(('pre', m), grasp['q_pre'], incoming=True)
+            edge = self._add(('pre', m), ('grasp', m), transition=self.nlp[m, 0],
+                             length=path_length(grasp['approach']))
+            edge.evaluated = True
+            edge.steps = [('move', grasp['approach'], ('handle',), 0.03), ('call', close_on_handle)]
+            for n in range(self.n):
+                self._add(('grasp', m), ('ret', m, n), transition=self.nlp[n, 1])
+        for n in range(self.n):
+            for o in range(self.n):
+                for m in range(self.n):
+                    self._add(('ret', m, n), ('above', n, o), transition=self.nlp[o, 2])
+                self._add(('above', n, o), ('G',))
+
+    def _add(self, src, dst, transition=0.0, length=0.0):
+        edge = Edge(src, dst, float(transition), float(length))
+        self.edges[(src, dst)] = edge
+        return edge
+
+    def _connect(self, node, q, incoming):
+        """Lazy straight-line edges between a configuration and its k nearest roadmap vertices."""
+        if len(self.V) == 0:
+            return
+        d = np.linalg.norm(self.V - q, axis=1)
+        for k in np.argsort(d)[:self.knn]:
+            src, dst = (('r', int(k)), node) if incoming else (node, ('r', int(k)))
+            self._add(src, dst, length=float(d[k]))
+
+    def _config(self, node):
+        kind = node[0]
+        if kind == 'r':
+            return self.V[node[1]]
+        if kind == 'pre':
+            return self.grasps[node[1]]['q_pre']
+        if kind == 'S':
+            return self.q_start
+        raise ValueError(f'no stored configuration for {node}')
+
+    # ---------------------------------------------------------------- lazy evaluation
+    def _evaluate(self, edge):
+        self.stats['evaluations'] += 1
+        edge.evaluated = True
+        r, task = self.runner, self.runner.task
+        a, b = edge.src, edge.dst
+        try:
+            if a[0] in ('r', 'S', 'pre') and b[0] in ('r', 'pre'):
+                path = interpolate_path(np.array([self._config(a), self._config(b)]), r.delta)
+                r.checker.allow(())
+                r.checker.set_object_joint(task.object, 'door_hinge', 0.0)
+                edge.feasible = r.checker.path_valid(path)
+                edge.steps = [('move', path, (), 0.03)]
+                edge.length = path_length(path)
+            elif a[0] == 'grasp':
+                m, n = b[1], b[2]
+                g1, g2 = self.samples[m, 0], self.samples[n, 1]
+                grasp = self.grasps[m]
+                pull, why = plan_pull(r, self.geo, g1, grasp['flip'], g2, grasp['approach'][-1])
+                ret = None
+                if pull is not None:
+                    ret, why = plan_retract(r, pull['end'], pull['R'], pull['path'][-1], g2)
+                edge.feasible = ret is not None
+                if edge.feasible:
+                    edge.steps = [('move', pull['path'], ('handle',), 0.25),
+                                  ('call', lambda runner, g2=g2: check_pulled(runner, g2)),
+                                  ('move', ret, ('handle',), 0.03)]
+                    edge.length = path_length(pull['path']) + path_length(ret)
+                    self._q_ret[(m, n)] = ret[-1]
+            elif a[0] == 'ret':
+                m, n, o = a[1], a[2], b[2]
+                ins = self._insert(n, o)
+                if ins is None:
+                    edge.feasible = False
+                else:
+                    r.checker.set_object_joint(task.object, 'door_hinge', self.samples[n, 1])
+                    res = r.plan_between('insert', self._q_ret[(m, n)], ins['q_above'], time_limit=self.plan_time)
+                    edge.feasible = res.success
+                    if res.success:
+                        edge.steps = [('move', np.vstack([res.path, ins['descent'][1:]]), (), 0.03)]
+                        edge.length = res.length + path_length(ins['descent'])
+            elif a[0] == 'above':
+                ins = self._insert(a[1], a[2])
+                edge.feasible = ins is not None
+                if ins is not None:
+                    edge.steps = [('move', ins['push'], ('door', 'handle'), 0.25)]
+                    edge.length = path_length(ins['push'])
+        except ValueError:
+            edge.feasible = False
+        return edge.feasible
+
+    def _insert(self, n, o):
+        key = (n, o)
+        if key not in self._ins:
+            seed = self.grasps_any_q()
+            self._ins[key], _ = plan_insert(self.runner, self.geo, self.samples[n, 1], self.samples[o, 2], seed)
+        return self._ins[key]
+
+    def grasps_any_q(self):
+        for g in self.grasps.values():
+            if g is not None:
+                return g['approach'][-1]
+        return self.runner.sim.joint_positions(LIMB)
+
+    def _cost(self, edge, estimates):
+        if edge.evaluated and not edge.feasible:
+            return INF
+        length = edge.length if edge.evaluated else max(edge.length, estimates.get((edge.src[0], edge.dst[0]), 0.0))
+        return self.w_c * length + edge.transition
+
+    def _estimates(self):
+        """Mean evaluated length per edge kind: the estimate for edges of that kind not evaluated yet."""
+        sums = {}
+        for e in self.edges.values():
+            if e.evaluated and e.feasible:
+                s = sums.setdefault((e.src[0], e.dst[0]), [0.0, 0])
+                s[0] += e.length
+                s[1] += 1
+        return {k: v[0] / v[1] for k, v in sums.items()}
+
+    # ---------------------------------------------------------------- search
+    def plan(self, q_start, max_rounds=200):
+        """Lazy shortest path from q_start to G; returns (cost, [Edge]) or (inf, [])."""
+        self.stats['plans'] += 1
+        self.q_start = np.asarray(q_start, float)
+        for key in [k for k in self.edges if k[0] == ('S',)]:
+            del self.edges[key]
+        self._connect(('S',), self.q_start, incoming=False)
+        for m, g in self.grasps.items():
+            if g is not None:
+                self._add(('S',), ('pre', m), length=float(np.linalg.norm(g['q_pre'] - self.q_start)))
+        for _ in range(max_rounds):
+            adj = {}
+            est = self._estimates()
+            for (a, b), e in self.edges.items():
+                c = self._cost(e, est)
+                if c < INF:
+                    adj.setdefault(a, []).append((b, c))
+            cost, nodes = dijkstra(adj, ('S',), ('G',))
+            if not nodes:
+                return INF, []
+            path_edges = [self.edges[(a, b)] for a, b in zip(nodes[:-1], nodes[1:])]
+            todo = [e for e in path_edges if not e.evaluated]
+            if not todo:
+                return cost, path_edges
+            for e in todo:
+                if not self._evaluate(e):
+                    break
+        return INF, []
+
+    def chosen_subgoals(self, path_edges):
+        m = n = o = None
+        for e in path_edges:
+            if e.dst[0] == 'grasp':
+                m = e.dst[1]
+            if e.dst[0] == 'ret':
+                n = e.dst[2]
+            if e.dst[0] == 'above':
+                o = e.dst[2]
+        return np.array([self.samples[m, 0], self.samples[n, 1], self.samples[o, 2]])
+
+
+def _reach_path(path_edges):
+    """Joint path of the p1 part (start to the grasp, without the closing) and the index of the rest."""
+    parts = []
+    for k, e in enumerate(path_edges):
+        for step in e.steps:
+            if step[0] == 'call':
+                return np.vstack(parts), k
+            parts.append(step[1] if not parts else step[1][1:])
+    raise ValueError('plan has no grasp')
+
+
+def run_closed_loop(runner, policy, state, perturb=None, update_period=0.5, n_samples=10, seed=0,
+                    max_cycles=40, tolerance=(0.01, 0.02), resample=2):
+    """Algorithm 4 in the simulator: perceive, update the roadmap, re-plan, execute until the next update.
+
+    perturb(sim) is called at every perception update before perceiving (to move the microwave in the
+    simulation). If no sequence of the sampled subgoals is feasible, up to `resample` new subgoal sets are
+    drawn from the current distribution. Returns a dict: success, reason, subgoals, re-plans, planning times, door angle.
+    """
+    runner.set_state(state)
+    sim = runner.sim
+    sim.reset()
+    sim.clear_contacts()
+    st = SpatiotemporalRoadmap(runner, policy, n_samples, seed)
+    info = {'replans': 0, 'plan_times': [], 'update_times': [], 'success': False, 'reason': ''}
+    last_pose = None
+    plan_edges = None
+    for _ in range(int(max_cycles)):
+        if perturb is not None:
+            perturb(sim)
+        ctx = runner.perceive()
+        e = ctx['objects'][runner.task.object]
+        pose = np.array(list(e['position']) + [e['yaw']])
+        moved = last_pose is None or np.linalg.norm(pose[:3] - last_pose[:3]) > tolerance[0] or \
+            abs(pose[3] - last_pose[3]) > tolerance[1]
+        if moved:
+            t0 = time.time()
+            st.update(ctx, grow_seconds=0.3 if last_pose is None else 0.05)
+            info['update_times'].append(time.time() - t0)
+            t0 = time.time()
+            cost, plan_edges = st.plan(sim.joint_positions(LIMB))
+            for _ in range(int(resample)):
+                if plan_edges:
+                    break
+                st.samples = None  # no feasible sequence among the samples: draw new subgoals
+                st.update(ctx, grow_seconds=0.05)
+                cost, plan_edges = st.plan(sim.joint_positions(LIMB))
+            info['plan_times'].append(time.time() - t0)
+            info['replans'] += last_pose is not None
+            last_pose = pose
+            if not plan_edges:
+                info['reason'] = 'no plan'
+                return info
+            reach, rest_index = _reach_path(plan_edges)
+            out = _start(runner, reach)
+            if not out.success:
+                info['reason'] = out.reason
+                return info
+        t_end = sim.sim_time + update_period
+        t0 = sim.sim_time
+        while sim.trajectory_status(LIMB).state in ('active', 'pending') and sim.sim_time < t_end:
+            sim.step()
+        bad = runner.unplanned_contacts(t0, ('handle',))
+        if bad:
+            info['reason'] = f'collision {bad[0]}'
+            return info
+        status = sim.trajectory_status(LIMB)
+        if status.done:
+            if status.state != 'succeeded':
+                info['reason'] = f'reach trajectory {status.state}: {status.error_string}'
+                return info
+            break
+    else:
+        info['reason'] = 'too many cycles'
+        return info
+    info['subgoals'] = st.chosen_subgoals(plan_edges).tolist()
+    for e in plan_edges[rest_index:]:
+        for step in e.steps:
+            if step[0] == 'call':
+                out = step[1](runner)
+            else:
+                if e.dst[0] == 'grasp':
+                    continue  # the approach was part of the reach trajectory
+                out = runner.execute(step[1], step[2], str(e.dst[0]), goal_tolerance=step[3])
+            if not out.success:
+                info['reason'] = out.reason
+                return info
+    info['door_angle'] = sim.door_angle(runner.task.object)
+    info['success'] = info['door_angle'] >= float(runner.task.success['door_open'])
+    info['reason'] = '' if info['success'] else f'door only at {info["door_angle"]:.2f} rad'
+    info['stats'] = dict(st.stats)
+    return info
+
+
+def _start(runner, path):
+    times, vel = runner.timing(path)
+    try:
+        runner.sim.start_trajectory(LIMB, runner.arm.joint_names, times[1:], path[1:], vel[1:],
+                                    goal_tolerance=0.03, goal_time_tolerance=0.3)
+    except ValueError as exc:
+        return PrimitiveOutcome(False, 0.0, f'reach trajectory rejected: {exc}')
+    return PrimitiveOutcome(True, path_length(path))

@@ -1,0 +1,115 @@
+"""subgoal_learner: learns the subgoal policy of a sequential task by practice (thesis Algorithm 3).
+
+Publishes the task's subgoal distribution N(mu_g(s), Sigma_g), mu_g = W phi(s), on /subgoal_policy
+(latched): the one learned here before (persisted atomically), else the policy shipped with the package.
+~/learn runs Algorithm 3 in the background over the training grid (grid_stride 1 = the thesis' 625 states):
+K subgoal samples per iteration, each planned and executed as an episode in an in-process simulator,
+probability-weighted mean updates, then the linear regression of eq. 4.12. Episodes run in parallel over
+`workers` processes; finished states are kept, so learning stopped by a restart resumes where it was.
+Progress and ETA go to /diagnostics.
+"""
+import multiprocessing
+import os
+import threading
+from concurrent.futures import ProcessPoolExecutor
+
+from rclpy.node import Node
+
+from manip_learning_msgs.msg import SubgoalPolicy as SubgoalPolicyMsg
+from manip_learning_msgs.srv import LearnSubgoals
+from manip_learning_ros import conversions as cv
+from manip_learning_ros.node_tools import LATCHED, Status, declare, spin
+from manip_learning_ros.paths import data_home, share_path
+from manip_learning_ros.sequential_tasks import training_states
+from manip_learning_ros.subgoal_learning import SubgoalPolicy, learn_policy
+from manip_learning_ros.storage import read_json
+
+
+class _ProgressToStatus:
+    """File-like sink for learn_policy's progress lines: each line becomes a diagnostics status."""
+
+    def __init__(self, status):
+        self.status = status
+
+    def write(self, text):
+        if text.strip():
+            self.status.report('ok', text.strip())
+
+    def flush(self):
+        pass
+
+
+class SubgoalLearnerNode(Node):
+    def __init__(self):
+        super().__init__('subgoal_learner')
+        self.task = declare(self, 'task', 'microwave', 'task model in config/tasks/')
+        self.policy_file = declare(self, 'policy_file', '', 'where the learned policy is persisted (empty: '
+                                   '$MANIP_LEARNING_HOME/subgoal_policies/<task>.json)') or \
+            data_home('subgoal_policies', f'{self.task}.json')
+        self.iterations = declare(self, 'iterations', 3, 'reinforcement-learning iterations per state', 1, 100)
+        self.samples = declare(self, 'samples', 10, 'K subgoal samples (episodes) per iteration', 2, 100)
+        self.temperature = declare(self, 'temperature', 1.0, 'lambda of the probability weights, eq. 4.10',
+                                   1e-3, 100.0)
+        self.workers = declare(self, 'workers', 2, 'parallel episode processes', 1, 64)
+        self.status = Status(self)
+        self.pub = self.create_publisher(SubgoalPolicyMsg, '/subgoal_policy', LATCHED)
+        self.create_service(LearnSubgoals, '~/learn', self.on_learn)
+        self.worker = None
+        policy, info, source = self.load()
+        self.publish(policy, info)
+        self.status.report('ok', f'subgoal policy of {self.task} from {source}')
+
+    def load(self):
+        for path in (self.policy_file, share_path('data', 'subgoal_policies', f'{self.task}.json')):
+            if os.path.isfile(path):
+                try:
+                    return SubgoalPolicy.load(path), read_json(path).get('fit', {}), path
+                except (OSError, ValueError, KeyError) as exc:
+                    self.status.report('warn', f'policy {path} unreadable: {exc}')
+        return SubgoalPolicy.fixed(self.task), {}, 'the initial subgoals (no learned policy yet)'
+
+    def publish(self, policy, info):
+        self.pub.publish(cv.subgoal_policy_to_msg(policy, info))
+
+    def on_learn(self, request, response):
+        task = request.task or self.task
+        if task != self.task:
+            response.success, response.message = False, f'this node learns {self.task!r}, not {task!r}'
+            return response
+        if self.worker is not None and self.worker.is_alive():
+            response.success, response.message = False, 'learning is already running'
+            return response
+        stride = max(1, int(request.grid_stride or 1))
+        states = training_states(self.task, stride)
+        results = os.path.splitext(self.policy_file)[0] + f'.stride{stride}.states.json'
+        self.worker = threading.Thread(target=self.learn, args=(states, results, request.resume), daemon=True)
+        self.worker.start()
+        response.success = True
+        response.message = f'learning {len(states)} states (grid stride {stride}); progress on /diagnostics'
+        response.policy = cv.subgoal_policy_to_msg(self.load()[0])
+        return response
+
+    def learn(self, states, results, resume):
+        # spawned, not forked: a fork of this multi-threaded rclpy process could deadlock
+        pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context('spawn'))
+        try:
+            policy, _, info = learn_policy(self.task, states, self.iterations, self.samples, self.temperature,
+                                           executor=pool, results_path=results, resume=resume,
+                                           progress=_ProgressToStatus(self.status))
+        except Exception as exc:  # noqa: BLE001 - report any failure of the background run, keep the node
+            self.status.report('error', f'subgoal learning failed: {exc!r}')
+            return
+        finally:
+            pool.shutdown(cancel_futures=True)
+        policy.save(self.policy_file, extra={'fit': info})
+        self.publish(policy, info)
+        self.status.report('ok', f'subgoal policy of {self.task} learned', states=info['n_states'],
+                           test_rmse=info['test_rmse'])
+
+
+def main(args=None):
+    spin(SubgoalLearnerNode, args)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,222 @@
+"""Subgoal learning by practice (thesis 4.3.2-4.3.3, Algorithm 3).
+
+Inner loop (per training state s^j): in each iteration K subgoal vectors are drawn from N(mu_g, Sigma_g)
+(diagonal Sigma_g from the task model, samples clipped to the subgoal bounds), each is planned and executed
+as an episode (sequential_tasks.EpisodeRunner), the per-primitive costs J(T_i) (eqs. 4.6-4.8) give the
+sequential costs J(Gamma_i) (eq. 4.9), the probability weights P(Gamma_i)_k = softmax_k(-J(Gamma_i)_k / lambda)
+(eq. 4.10) and the mean of every primitive's subgoal is updated with its own weights (eq. 4.11).
+Outer loop: linear regression mu_g = W phi(s) (eq. 4.12) on the tuned means, 4:1 train/test split.
+Reading chosen here: states in which no episode succeeded in any iteration are left out of the regression
+(all their costs are equal, so eq. 4.11 only averages random samples and carries no information), and a
+small ridge term (bias unpenalised) keeps the fit well-posed on a reduced grid.
+
+Parallelism: the unit of work is one training state (all its iterations run in one worker, so the per-state
+PRM* roadmaps are reused by all K x L episodes). `learn_policy(executor=...)` takes anything with a
+concurrent.futures-like `submit(fn, *args) -> future` whose futures have `done()` and `result()`: the default
+is a local ProcessPoolExecutor; a dask.distributed.Client works as is (run `dask scheduler` and
+`dask worker --nthreads 1` on the nodes, pass Client('tcp://host:8786')); for Ray wrap ray.remote:
+`RayExecutor` below is the thin adapter (ray.init(address='auto') on the cluster).
+Every finished state is persisted at once (atomic JSON), so a stopped run resumes without losing states.
+"""
+import concurrent.futures
+import os
+import sys
+import time
+
+import numpy as np
+
+from manip_learning_ros.sequential_tasks import EpisodeRunner, features, load_task
+from manip_learning_ros.storage import atomic_write_json, read_json
+
+_RUNNERS = {}
+
+
+def sample_subgoals(mu, sigma, bounds, k, rng):
+    """K samples of N(mu, diag(sigma^2)) clipped to the bounds (N, 2): (K, N)."""
+    mu, sigma, bounds = np.asarray(mu, float), np.asarray(sigma, float), np.asarray(bounds, float)
+    if mu.shape != sigma.shape or bounds.shape != mu.shape + (2,) or not np.all(np.isfinite(mu)):
+        raise ValueError('mu, sigma (N,) and bounds (N, 2) must match and be finite')
+    g = rng.normal(mu, sigma, size=(int(k), len(mu)))
+    return np.clip(g, bounds[:, 0], bounds[:, 1])
+
+
+def probability_weights(costs, lam):
+    """Eq. 4.10: P_k = exp(-J_k / lambda) / sum_l exp(-J_l / lambda), per column of costs (K, N)."""
+    costs = np.asarray(costs, float)
+    if not lam > 0:
+        raise ValueError(f'lambda must be > 0, got {lam}')
+    if not np.all(np.isfinite(costs)):
+        raise ValueError('costs must be finite')
+    z = -(costs - costs.min(axis=0)) / lam
+    w = np.exp(z)
+    return w / w.sum(axis=0)
+
+
+def update_mean(samples, sequential_costs, lam):
+    """Eq. 4.11: mu_{g_i} = sum_k P(Gamma_i)_k g_{i,k}, each primitive i with its own sequential cost."""
+    samples = np.asarray(samples, float)
+    P = probability_weights(sequential_costs, lam)
+    if P.shape != samples.shape:
+        raise ValueError(f'samples {samples.shape} and costs {P.shape} must have the same shape (K, N)')
+    return np.sum(P * samples, axis=0)
+
+
+def _runner(task):
+    key = (task.name, os.getpid())
+    if key not in _RUNNERS:
+        _RUNNERS[key] = EpisodeRunner(task)
+    return _RUNNERS[key]
+
+
+def learn_state(task, state, iterations=3, k=10, lam=1.0, seed=0, mu0=None):
+    """Algorithm 3 inner loop for one training state; returns a JSON-able record with the history."""
+    task = load_task(task)
+    rng = np.random.default_rng(seed)
+    runner = _runner(task)
+    runner.set_state(np.asarray(state, float))
+    phi = features(runner.perceive(), task)
+    mu = task.mu0.copy() if mu0 is None else np.asarray(mu0, float)
+    history = []
+    t0 = time.time()
+    for _ in range(int(iterations)):
+        G = sample_subgoals(mu, task.sigma, task.bounds, k, rng)
+        results = [runner.run(g) for g in G]
+        J = np.array([r.sequential_costs() for r in results])
+        new_mu = update_mean(G, J, lam)
+        history.append({'mu': mu.tolist(), 'samples': G.tolist(), 'sequential_costs': J.tolist(),
+                        'success': [bool(r.success) for r in results],
+                        'reasons': [r.reason[:120] for r in results]})
+        mu = new_mu
+    return {'state': np.asarray(state, float).tolist(), 'features': phi.tolist(), 'mu': mu.tolist(),
+            'history': history, 'seconds': time.time() - t0, 'episodes': int(iterations) * int(k)}
+
+
+def fit_policy(phi, mu, test_fraction=0.2, seed=0, ridge=0.0):
+    """Eq. 4.12 by (ridge-regularised, bias unpenalised) least squares on a random train split (4:1);
+    returns (W (N, F), train RMSE, test RMSE)."""
+    phi, mu = np.asarray(phi, float), np.asarray(mu, float)
+    if phi.ndim != 2 or mu.ndim != 2 or len(phi) != len(mu) or len(phi) < 2:
+        raise ValueError('need matching (M, F) features and (M, N) subgoal means with M >= 2')
+    rng = np.random.default_rng(seed)
+    idx = rng.permutation(len(phi))
+    n_test = max(1, int(round(test_fraction * len(phi)))) if len(phi) >= 5 else 0
+    test, train = idx[:n_test], idx[n_test:]
+    X = phi[train]
+    penalty = ridge * np.eye(X.shape[1])
+    penalty[-1, -1] = 0.0
+    W = np.linalg.solve(X.T @ X + penalty + 1e-12 * np.eye(X.shape[1]), X.T @ mu[train]).T
+    rmse = lambda sel: np.sqrt(np.mean((phi[sel] @ W.T - mu[sel]) ** 2, axis=0)) if len(sel) else \
+        np.full(mu.shape[1], np.nan)
+    return W, rmse(train), rmse(test)
+
+
+class SubgoalPolicy:
+    """Learned subgoal distribution N(W phi(s), Sigma_g) of a task (diagonal Sigma_g)."""
+
+    def __init__(self, task, W, sigma=None):
+        self.task = load_task(task)
+        self.W = np.asarray(W, float)
+        self.sigma = self.task.sigma if sigma is None else np.asarray(sigma, float)
+        if self.W.shape != (len(self.task.primitives), 6):
+            raise ValueError(f'W must be ({len(self.task.primitives)}, 6), got {self.W.shape}')
+
+    @classmethod
+    def fixed(cls, task):
+        """The untrained policy: mu_g = mu0 for every state (bias weight only)."""
+        task = load_task(task)
+        W = np.zeros((len(task.primitives), 6))
+        W[:, -1] = task.mu0
+        return cls(task, W)
+
+    def mean(self, phi):
+        mu = self.W @ np.asarray(phi, float)
+        return np.clip(mu, self.task.bounds[:, 0], self.task.bounds[:, 1])
+
+    def to_dict(self):
+        return {'task': self.task.name, 'W': self.W.tolist(), 'sigma': self.sigma.tolist(),
+                'features': ['handle_x', 'handle_y', 'handle_z', 'cos_yaw', 'sin_yaw', 'bias']}
+
+    def save(self, path, extra=None):
+        atomic_write_json(path, {**self.to_dict(), **(extra or {})})
+
+    @classmethod
+    def load(cls, path):
+        d = read_json(path)
+        return cls(d['task'], d['W'], d['sigma'])
+
+
+class RayExecutor:
+    """Adapter: submit(fn, *args) on a Ray cluster; futures with done()/result() (needs `ray`)."""
+
+    def __init__(self):
+        import ray
+        self._ray = ray
+
+    def submit(self, fn, *args):
+        ray = self._ray
+        ref = ray.remote(fn).remote(*args)
+
+        class _Future:
+            def done(self):
+                return bool(ray.wait([ref], timeout=0)[0])
+
+            def result(self):
+                return ray.get(ref)
+        return _Future()
+
+
+def learn_policy(task, states, iterations=3, k=10, lam=1.0, executor=None, workers=2, results_path=None,
+                 resume=True, seed=0, progress=sys.stdout, ridge=1e-2):
+    """Algorithm 3 over training states (in parallel), then eq. 4.12. Returns (policy, results, fit info).
+
+    results_path: JSON file of finished states (updated atomically after each one; reused on resume).
+    """
+    task = load_task(task)
+    states = np.asarray(states, float)
+    done = {}
+    if results_path and resume and os.path.isfile(results_path):
+        done = {tuple(np.round(r['state'], 6)): r for r in read_json(results_path)['states']}
+    todo = [s for s in states if tuple(np.round(s, 6)) not in done]
+    own = executor is None
+    if own:
+        executor = concurrent.futures.ProcessPoolExecutor(max_workers=int(workers))
+    t0 = time.time()
+    try:
+        pending = {executor.submit(learn_state, task.name, s.tolist(),
+                                   iterations, k, lam, seed + i): s for i, s in enumerate(todo)}
+        finished = 0
+        while pending:
+            ready = [f for f in pending if f.done()]
+            if not ready:
+                time.sleep(0.2)
+                continue
+            for f in ready:
+                s = pending.pop(f)
+                rec = f.result()
+                done[tuple(np.round(s, 6))] = rec
+                finished += 1
+                if results_path:
+                    atomic_write_json(results_path, {'task': task.name, 'iterations': iterations, 'k': k,
+                                                     'lambda': lam, 'states': list(done.values())})
+                if progress is not None:
+                    el = time.time() - t0
+                    eta = el / finished * (len(todo) - finished)
+                    last = rec['history'][-1]
+                    print(f'[{len(done)}/{len(states)}] state {np.round(s, 3).tolist()} mu {np.round(rec["mu"], 3)}'
+                          f' last-iter success {np.mean(last["success"]):.1f}  elapsed {el:.0f}s  ETA {eta:.0f}s',
+                          file=progress, flush=True)
+    finally:
+        if own:
+            executor.shutdown(cancel_futures=True)
+    recs = [done[tuple(np.round(s, 6))] for s in states]
+    # states where no episode ever succeeded carry no information on good subgoals (all weights equal,
+    # the mean only random-walks): the regression uses the states with at least one success
+    informative = [r for r in recs if any(any(h['success']) for h in r['history'])]
+    used = informative if len(informative) >= 2 else recs
+    phi = np.array([r['features'] for r in used])
+    mu = np.array([r['mu'] for r in used])
+    W, train_rmse, test_rmse = fit_policy(phi, mu, seed=seed, ridge=ridge)
+    policy = SubgoalPolicy(task, W)
+    return policy, recs, {'train_rmse': train_rmse.tolist(), 'test_rmse': test_rmse.tolist(),
+                          'n_states': len(recs), 'n_states_with_success': len(informative),
+                          'n_states_fitted': len(used), 'seconds': time.time() - t0}

@@ -1,0 +1,94 @@
+#!/usr/bin/env python3
+"""Chapter 4 benchmark: episodes per second (plan + execute), measured and extrapolated wall time of the
+learning run, planning / re-planning time of the spatiotemporal planner.
+
+.venv/bin/python scripts/bench_ch4.py [--episodes 20] [--workers 2]
+"""
+import argparse
+import os
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+from manip_learning_ros.paths import share_path  # noqa: E402
+from manip_learning_ros.sequential_tasks import EpisodeRunner, load_task, training_states  # noqa: E402
+from manip_learning_ros.storage import atomic_write_json, read_json  # noqa: E402
+from manip_learning_ros.subgoal_learning import SubgoalPolicy, sample_subgoals  # noqa: E402
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument('--episodes', type=int, default=20)
+    ap.add_argument('--workers', type=int, default=2)
+    ap.add_argument('--iterations', type=int, default=3)
+    ap.add_argument('--replans', type=int, default=3)
+    ap.add_argument('--out', default='report/ch4/bench.json')
+    args = ap.parse_args()
+    task = load_task('microwave')
+    runner = EpisodeRunner(task)
+    rng = np.random.default_rng(0)
+    states = training_states(task, 2)[rng.choice(81, 2, replace=False)]
+    t0 = time.time()
+    n, succ, sim_time = 0, 0, 0.0
+    for s in states:
+        runner.set_state(s)
+        for g in sample_subgoals(task.mu0, task.sigma, task.bounds, args.episodes // len(states), rng):
+            res = runner.run(g)
+            n += 1
+            succ += res.success
+            sim_time += runner.sim.sim_time
+    wall = time.time() - t0
+    eps = n / wall
+    full = 625 * args.iterations * 10
+    out = {'episodes': n, 'wall_s': wall, 'episodes_per_s_one_process': eps, 'success_rate_mu0_samples': succ / n,
+           'mean_sim_seconds_per_episode': sim_time / n, 'realtime_factor': sim_time / wall,
+           'full_run_episodes': full,
+           'full_run_extrapolated_h': full / (eps * args.workers) / 3600.0}
+    states_file = share_path('data', 'subgoal_policies', 'microwave.json') + '.states.json'
+    if os.path.isfile(states_file):
+        recs = read_json(states_file)['states']
+        cpu = sum(r['seconds'] for r in recs)
+        epi = sum(r['episodes'] for r in recs)
+        pol = read_json(share_path('data', 'subgoal_policies', 'microwave.json'))
+        out['reduced_run'] = {'states': len(recs), 'episodes': epi, 'worker_seconds': cpu,
+                              'wall_estimate_s': cpu / args.workers, 'grid_stride': pol.get('grid_stride'),
+                              'episodes_per_s_per_worker': epi / cpu,
+                              'full_625_extrapolated_h_from_run': 625 * epi / len(recs) / (epi / cpu) /
+                              args.workers / 3600.0}
+    # spatiotemporal planner: build, plan, re-plan after the microwave moved
+    import pybullet as pb
+    from manip_learning_ros.spatiotemporal_roadmap import SpatiotemporalRoadmap
+    policy = SubgoalPolicy.load(share_path('data', 'subgoal_policies', 'microwave.json'))
+    build, plan, update, replan, found = [], [], [], [], []
+    for k in range(args.replans):
+        s = np.array([0.7, 0.1, -0.1, -0.5])
+        runner.set_state(s)
+        runner.sim.reset()
+        st = SpatiotemporalRoadmap(runner, policy, seed=k)
+        t = time.time()
+        st.update(runner.perceive(), grow_seconds=0.3)
+        build.append(time.time() - t)
+        t = time.time()
+        cost, edges = st.plan(runner.sim.joint_positions('left'))
+        plan.append(time.time() - t)
+        runner.sim.set_object_pose('microwave', [0.75, 0.12, -0.1], pb.getQuaternionFromEuler([0, 0, -0.3]))
+        t = time.time()
+        st.update(runner.perceive(), grow_seconds=0.05)
+        update.append(time.time() - t)
+        t = time.time()
+        cost2, edges2 = st.plan(runner.sim.joint_positions('left'))
+        replan.append(time.time() - t)
+        found.append([bool(edges), bool(edges2)])
+    out['spatiotemporal'] = {'build_s': build, 'plan_s': plan, 'update_s': update, 'replan_s': replan,
+                             'path_found_before_after_move': found,
+                             'mean_replan_incl_update_s': float(np.mean(np.add(update, replan)))}
+    atomic_write_json(args.out, out)
+    for k, v in out.items():
+        print(f'{k}: {v}')
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,69 @@
+import numpy as np
+import pytest
+
+from manip_learning_ros.kinematics import BaxterArm
+from manip_learning_ros.primitive_planning import (PrimitivePlanner, SceneCollisionChecker, interpolate_path,
+                                                   path_length, time_parametrize)
+
+HOME = np.array([0.0, -0.55, 0.0, 0.75, 0.0, 1.26, 0.0])
+
+
+@pytest.fixture(scope='module')
+def setup():
+    arm = BaxterArm()
+    checker = SceneCollisionChecker('microwave', {'objects': {'microwave': {'position': [0.8, 0.2, -0.1],
+                                                                           'yaw': 0.0}}})
+    yield arm, checker
+    checker.close()
+
+
+def test_interpolation_obeys_step_bound():
+    path = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.3]])
+    out = interpolate_path(path, 0.07)
+    assert np.all(np.linalg.norm(np.diff(out, axis=0), axis=1) <= 0.07 + 1e-12)
+    assert np.allclose(out[0], path[0]) and np.allclose(out[-1], path[-1])
+    assert path_length(out) == pytest.approx(1.3)
+    with pytest.raises(ValueError):
+        interpolate_path(np.array([[0.0, np.nan]]), 0.1)
+    with pytest.raises(ValueError):
+        interpolate_path(path, 0.0)
+
+
+def test_time_parametrization_respects_velocity():
+    path = np.array([[0.0, 0.0], [0.5, 0.1], [0.5, 1.1]])
+    t = time_parametrize(path, np.array([1.0, 2.0]), ratio=0.5)
+    v = np.abs(np.diff(path, axis=0)) / np.diff(t)[:, None]
+    assert np.all(v <= np.array([0.5, 1.0]) + 1e-9)
+
+
+def test_collision_checker(setup):
+    arm, checker = setup
+    assert not checker.in_collision(HOME)
+    # gripper inside the microwave body
+    res = arm.ik(np.array([0.82, 0.2, 0.04]), q0=HOME)
+    assert res.success
+    assert checker.in_collision(res.q)
+    checker.set_object_pose('microwave', [0.8, -0.6, -0.1], 0.0)
+    assert not checker.in_collision(res.q)  # moved away in the perceived scene
+    checker.set_object_pose('microwave', [0.8, 0.2, -0.1], 0.0)
+    with pytest.raises(ValueError):
+        checker.set_object_pose('microwave', [0.8, np.nan, 0.0], 0.0)
+
+
+def test_prm_plans_valid_paths_and_reuses_roadmap(setup):
+    arm, checker = setup
+    planner = PrimitivePlanner(checker, arm.lower, arm.upper, delta=0.05)
+    goal = arm.ik(np.array([0.55, 0.35, 0.25]), q0=HOME).q
+    res = planner.plan(HOME, goal, time_limit=2.0)
+    assert res.success, res.reason
+    assert np.allclose(res.path[0], HOME) and np.allclose(res.path[-1], goal)
+    assert np.all(np.linalg.norm(np.diff(res.path, axis=0), axis=1) <= 0.05 + 1e-9)
+    assert checker.path_valid(res.path)
+    n0 = len(planner.roadmap()[0])
+    planner.grow(0.2)
+    verts, edges = planner.roadmap()
+    assert len(verts) >= n0 and all(0 <= i < len(verts) and 0 <= j < len(verts) for i, j, _ in edges)
+    bad = planner.plan(HOME, np.full(7, 5.0))
+    assert not bad.success and 'limits' in bad.reason
+    with pytest.raises(ValueError):
+        planner.plan(HOME[:3], goal)

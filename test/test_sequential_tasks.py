@@ -1,0 +1,82 @@
+import numpy as np
+import pybullet as pb
+import pytest
+
+from manip_learning_ros.sequential_tasks import (EpisodeRunner, MicrowaveGeometry, features, load_task,
+                                                 random_states, training_states)
+
+GOOD_STATE = np.array([0.7, 0.1, -0.1, -0.5])
+
+
+def test_task_models_load():
+    mw = load_task('microwave')
+    assert [p.name for p in mw.primitives] == ['reach_grasp', 'pull_open', 'insert_push']
+    assert np.allclose(mw.mu0, [-0.1, 0.8, 0.0])
+    pp = load_task('pick_place')
+    assert [p.name for p in pp.primitives] == ['reach', 'grasp', 'transport', 'place', 'withdraw']
+    with pytest.raises(ValueError):
+        load_task({'name': 'x', 'scene': 'microwave', 'object': 'microwave', 'primitives': [
+            {'name': 'fly', 'subgoal': 'g', 'mu0': 0, 'sigma': 1, 'bounds': [-1, 1]}],
+            'training': {}, 'costs': {}, 'success': {}})
+    with pytest.raises(ValueError):
+        load_task('no_such_task')
+
+
+def test_training_grid():
+    states = training_states('microwave')
+    assert states.shape == (625, 4)
+    assert np.allclose(states.min(axis=0), [0.7, 0.1, -0.1, -0.5])
+    assert np.allclose(states.max(axis=0), [0.9, 0.3, 0.1, 0.5])
+    assert training_states('microwave', 2).shape == (81, 4)
+    assert training_states('microwave', 4).shape == (16, 4)
+    with pytest.raises(ValueError):
+        training_states('microwave', 0)
+    r = random_states('microwave', 50, np.random.default_rng(0))
+    assert r.shape == (50, 4) and np.all(r[:, 3] >= -0.5) and np.all(r[:, 3] <= 0.5)
+
+
+@pytest.fixture(scope='module')
+def runner():
+    r = EpisodeRunner('microwave')
+    yield r
+    r.close()
+
+
+def test_geometry_matches_simulated_microwave(runner):
+    runner.set_state(GOOD_STATE)
+    geo = MicrowaveGeometry(GOOD_STATE[:3], GOOD_STATE[3])
+    handle = runner.sim.scene.link_pose('microwave', 'handle')[0]
+    assert np.allclose(geo.handle(0.0), handle, atol=1e-6)
+    obj = runner.sim.scene.objects['microwave']
+    pb.resetJointState(obj.body_id, obj.joints['door_hinge'], 0.9, physicsClientId=runner.sim.client)
+    assert np.allclose(geo.handle(0.9), runner.sim.scene.link_pose('microwave', 'handle')[0], atol=1e-6)
+    R = geo.grasp_rotation(0.3)
+    assert np.allclose(R.T @ R, np.eye(3)) and np.linalg.det(R) == pytest.approx(1.0)
+    runner.sim.reset()
+    phi = features(runner.sim.task_context(), 'microwave')
+    assert phi.shape == (6,) and np.allclose(phi[:3], handle) and phi[-1] == 1.0
+
+
+def test_episode_success_and_failure(runner):
+    runner.set_state(GOOD_STATE)
+    ok = runner.run(np.array([0.0, 0.8, 0.0]))
+    assert ok.success, ok.reason
+    assert runner.sim.door_angle('microwave') >= 1.45
+    assert np.all(ok.costs < 10.0)
+    seq = ok.sequential_costs()
+    assert seq[0] == pytest.approx(ok.costs.sum()) and seq[-1] == pytest.approx(ok.costs[-1])
+    bad = runner.run(np.array([0.0, 0.15, 0.0]))  # door barely opened: the gripper does not fit the wedge
+    assert not bad.success and bad.failed_primitive >= 1
+    assert np.all(bad.costs[bad.failed_primitive:] == 10.0)
+    with pytest.raises(ValueError):
+        runner.run(np.array([0.0, np.nan, 0.0]))
+
+
+def test_pick_place_task_runs_with_the_same_machinery():
+    runner = EpisodeRunner('pick_place')
+    runner.set_state(np.array([0.6, 0.2, -0.1, 0.0]))
+    res = runner.run(load_task('pick_place').mu0)
+    pos = runner.sim.object_pose('bottle')[0]
+    runner.close()
+    assert res.success, res.reason
+    assert np.linalg.norm(pos[:2] - np.array([0.75, 0.45])) < 0.05

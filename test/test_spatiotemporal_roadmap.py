@@ -1,0 +1,35 @@
+import numpy as np
+import pybullet as pb
+import pytest
+
+from manip_learning_ros.sequential_tasks import EpisodeRunner
+from manip_learning_ros.spatiotemporal_roadmap import dijkstra, neg_log_prob, run_closed_loop
+from manip_learning_ros.subgoal_learning import SubgoalPolicy
+
+
+def test_dijkstra_and_transition_cost():
+    adj = {'S': [('a', 1.0), ('b', 4.0)], 'a': [('b', 1.0), ('G', 5.0)], 'b': [('G', 1.0)]}
+    cost, path = dijkstra(adj, 'S', 'G')
+    assert cost == pytest.approx(3.0) and path == ['S', 'a', 'b', 'G']
+    assert dijkstra(adj, 'G', 'S') == (float('inf'), [])
+    with pytest.raises(ValueError):
+        dijkstra({'S': [('G', -1.0)]}, 'S', 'G')
+    assert neg_log_prob(0.8, 0.8, 0.1) == 0.0
+    assert neg_log_prob(1.0, 0.8, 0.1) == pytest.approx(2.0)
+    assert neg_log_prob(1.0, 0.8, 0.1) > neg_log_prob(0.9, 0.8, 0.1)
+
+
+def test_replanning_after_the_microwave_moves():
+    runner = EpisodeRunner('microwave')
+    moved = []
+
+    def perturb(sim):
+        if sim.sim_time > 0.8 and not moved:
+            sim.set_object_pose('microwave', [0.75, 0.12, -0.1], pb.getQuaternionFromEuler([0, 0, -0.3]))
+            moved.append(sim.sim_time)
+    info = run_closed_loop(runner, SubgoalPolicy.fixed('microwave'), np.array([0.7, 0.1, -0.1, -0.5]),
+                           perturb=perturb)
+    runner.close()
+    assert moved and info['replans'] >= 1
+    assert info['success'], info['reason']
+    assert info['door_angle'] >= 1.45

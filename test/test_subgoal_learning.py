@@ -1,0 +1,83 @@
+import os
+
+import numpy as np
+import pytest
+
+from manip_learning_ros.paths import share_path
+from manip_learning_ros.sequential_tasks import load_task
+from manip_learning_ros.storage import atomic_write_json
+from manip_learning_ros.subgoal_learning import (SubgoalPolicy, fit_policy, learn_policy, probability_weights,
+                                                 sample_subgoals, update_mean)
+
+
+def test_probability_weights_eq_4_10():
+    J = np.array([[1.0, 5.0], [2.0, 1.0], [12.0, 3.0]])
+    P = probability_weights(J, 1.0)
+    assert np.allclose(P.sum(axis=0), 1.0)
+    assert np.argmax(P[:, 0]) == 0 and np.argmax(P[:, 1]) == 1
+    e = np.exp(-J[:, 0])
+    assert np.allclose(P[:, 0], e / e.sum())
+    flat = probability_weights(J, 100.0)
+    assert np.all(flat.max(axis=0) < P.max(axis=0))  # higher temperature, flatter weights
+    with pytest.raises(ValueError):
+        probability_weights(J, 0.0)
+    with pytest.raises(ValueError):
+        probability_weights([[np.nan]], 1.0)
+
+
+def test_mean_update_uses_each_primitives_sequential_cost():
+    G = np.array([[0.0, 1.0], [1.0, 0.0]])
+    # primitive 0: sample 1 cheaper; primitive 1: sample 0 cheaper
+    J = np.array([[20.0, 0.0], [0.0, 20.0]])
+    mu = update_mean(G, J, 1.0)
+    assert mu[0] == pytest.approx(1.0, abs=1e-6) and mu[1] == pytest.approx(1.0, abs=1e-6)
+    with pytest.raises(ValueError):
+        update_mean(G, J[:, :1], 1.0)
+
+
+def test_sampling_respects_bounds():
+    task = load_task('microwave')
+    G = sample_subgoals(task.mu0, task.sigma * 10, task.bounds, 500, np.random.default_rng(0))
+    assert G.shape == (500, 3)
+    assert np.all(G >= task.bounds[:, 0]) and np.all(G <= task.bounds[:, 1])
+
+
+def test_linear_regression_recovers_weights():
+    rng = np.random.default_rng(1)
+    phi = np.column_stack([rng.uniform(size=(40, 5)), np.ones(40)])
+    W = rng.normal(size=(3, 6))
+    W_hat, train, test = fit_policy(phi, phi @ W.T)
+    assert np.allclose(W_hat, W, atol=1e-8) and np.all(test < 1e-8)
+    with pytest.raises(ValueError):
+        fit_policy(phi[:1], (phi @ W.T)[:1])
+
+
+def test_resume_uses_persisted_states_without_running(tmp_path):
+    """Every state already in the results file: nothing is run, the regression is fitted on them."""
+    rng = np.random.default_rng(2)
+    states = rng.uniform(size=(6, 4))
+    recs = [{'state': s.tolist(), 'features': [s[0], s[1], s[2], 1.0, 0.0, 1.0], 'mu': [0.1 * s[2], 0.8, 0.0],
+             'history': [], 'seconds': 0.0, 'episodes': 0} for s in states]
+    path = os.path.join(tmp_path, 'states.json')
+    atomic_write_json(path, {'states': recs})
+
+    class NoExecutor:
+        def submit(self, *args):
+            raise AssertionError('a finished state was run again')
+    policy, out, fit = learn_policy('microwave', states, executor=NoExecutor(), results_path=path, progress=None)
+    assert len(out) == 6 and np.allclose([r['mu'] for r in out], [r['mu'] for r in recs])
+    assert policy.W.shape == (3, 6)
+
+
+def test_policy_roundtrip_and_shipped_policy(tmp_path):
+    fixed = SubgoalPolicy.fixed('microwave')
+    assert np.allclose(fixed.mean(np.array([0.5, 0.2, 0.1, 1.0, 0.0, 1.0])), [-0.1, 0.8, 0.0])
+    path = os.path.join(tmp_path, 'p.json')
+    fixed.save(path)
+    assert np.allclose(SubgoalPolicy.load(path).W, fixed.W)
+    shipped = SubgoalPolicy.load(share_path('data', 'subgoal_policies', 'microwave.json'))
+    mu = shipped.mean(np.array([0.55, 0.1, 0.1, 1.0, 0.0, 1.0]))
+    task = load_task('microwave')
+    assert np.all(mu >= task.bounds[:, 0]) and np.all(mu <= task.bounds[:, 1])
+    with pytest.raises(ValueError):
+        SubgoalPolicy('microwave', np.zeros((2, 6)))

@@ -37,12 +37,13 @@ demo: setup
 test: setup
 	$(ENV) python -m pytest test
 
+# every script runs; the target fails at the end if one of them failed
 bench: setup
 	$(VENV)/bin/python -m pip install -q --disable-pip-version-check -r requirements-bench.txt
-	$(ENV) for s in scripts/bench_*.py; do echo "== $$s"; python $$s; done
+	$(ENV) status=0; for s in scripts/bench_*.py; do echo "== $$s"; python $$s || status=1; done; exit $$status
 
 evidence: setup
-	$(ENV) for s in scripts/evidence_*.py; do echo "== $$s"; python $$s; done
+	$(ENV) status=0; for s in scripts/evidence_*.py; do echo "== $$s"; python $$s || status=1; done; exit $$status
 
 clean:
 	rm -rf build install log report

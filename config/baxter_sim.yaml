@@ -11,3 +11,4 @@ baxter_sim:
     task_context_rate: 10.0
     perception_position_std: 0.0   # noise of the perceived object poses (m)
     perception_yaw_std: 0.0        # (rad)
+    obstacle_margin: 0.045         # m added to the obstacle spheres d_k: the fingers reach 4.4 cm sideways

@@ -51,13 +51,30 @@ def gap_to_gripper_percent(gap):
     return np.clip(100.0 * np.asarray(gap, dtype=float) / GRIPPER_MAX_OPENING, 0.0, 100.0)
 
 
-def time_scaled(arm, times, joint_path, margin=0.8):
-    """times stretched uniformly so that no joint exceeds margin x its velocity limit between samples
-    (the MPC's trajectory model has no velocity limits; the arm has)."""
-    times = np.asarray(times, dtype=float)
-    speed = np.abs(np.diff(joint_path, axis=0)) / np.diff(times)[:, None]
-    factor = max(1.0, float(np.max(speed / (margin * arm.velocity_limits))))
-    return times[0] + (times - times[0]) * factor
+def execution_duration(y, velocity_limits, nominal=6.0, safety=0.8):
+    """Duration [s] for executing y (T+1, d) on T equal time steps: the nominal duration (the ProMP
+    imitation's, 6 s in the node config), stretched when a step would need more than `safety` x the
+    joint velocity limits (the simulator / robot rejects faster goals)."""
+    y = np.asarray(y, dtype=float)
+    vmax = np.asarray(velocity_limits, dtype=float)
+    if y.ndim != 2 or y.shape[0] < 2 or vmax.shape != (y.shape[1],) or np.any(vmax <= 0):
+        raise ValueError('need y (T+1, d) with T >= 1 and d positive velocity limits')
+    if not (np.all(np.isfinite(y)) and nominal > 0 and 0 < safety <= 1):
+        raise ValueError('y must be finite, nominal > 0 and safety in (0, 1]')
+    T = y.shape[0] - 1
+    needed = T * float(np.max(np.abs(np.diff(y, axis=0)) / (safety * vmax)))
+    return max(float(nominal), needed)
+
+
+def execution_timing(arm, y, nominal=6.0, safety=0.5):
+    """(times, velocities) to execute y (T+1, d) on T equal steps within the velocity limits: the duration
+    of execution_duration and finite-difference knot velocities, zero at both ends and at a joint limit,
+    so the robot's cubic Hermite interpolation neither exceeds the limits nor overshoots a joint limit."""
+    times = np.linspace(0.0, execution_duration(y, arm.velocity_limits, nominal, safety), len(y))
+    velocities = np.gradient(y, times, axis=0)
+    velocities[[0, -1]] = 0.0
+    velocities[(y - arm.lower < 1e-3) | (arm.upper - y < 1e-3)] = 0.0
+    return times, velocities
 
 
 def lead_in_time(arm, q_now, q_start, speed_fraction=0.3, minimum=2.0):

@@ -45,6 +45,8 @@ class BaxterSimNode(Node):
         self.position_std = declare(self, 'perception_position_std', 0.0, 'perception noise on positions (m)',
                                     0.0, 0.1)
         self.yaw_std = declare(self, 'perception_yaw_std', 0.0, 'perception noise on yaw (rad)', 0.0, 0.5)
+        self.obstacle_margin = declare(self, 'obstacle_margin', 0.045, 'safety distance added to the obstacle '
+                                       'spheres d_k (m): the gripper reaches ~4 cm sideways of its tip frame', 0.0, 0.5)
         self.status = Status(self)
         self.lock = threading.RLock()
         self.sim = BaxterSimulation(scene=self.scene_name, gui=gui, time_step=1.0 / physics_rate, seed=seed,
@@ -141,7 +143,7 @@ class BaxterSimNode(Node):
             msg.table_border_left = cv.array_to_point([0.0, table['y_left'], 0.0])
             msg.table_border_right = cv.array_to_point([0.0, table['y_right'], 0.0])
             msg.table_surface = cv.array_to_point([0.0, 0.0, table['surface_z']])
-        for name, (center, radius) in self.sim.obstacle_spheres().items():
+        for name, (center, radius) in self.sim.obstacle_spheres(self.obstacle_margin).items():
             msg.obstacles.append(ObstacleSphere(name=name, center=cv.array_to_point(center), radius=radius))
         for name, obj in ctx['objects'].items():
             msg.object_names.append(name)

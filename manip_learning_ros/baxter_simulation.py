@@ -845,9 +845,9 @@ class BaxterSimulation:
                 self._release(limb)
         self.scene.set_object_pose(name, position, quaternion)
 
-    def obstacle_spheres(self):
-        """Obstacles as spheres {name: (centre, radius)} (see scenes.Scene.obstacle_spheres)."""
-        return self.scene.obstacle_spheres()
+    def obstacle_spheres(self, margin=0.0):
+        """Obstacles as spheres {name: (centre, radius + margin)} (see scenes.Scene.obstacle_spheres)."""
+        return self.scene.obstacle_spheres(margin)
 
     def door_angle(self, name='microwave'):
         """Angle of the microwave's door_hinge (0 = closed)."""

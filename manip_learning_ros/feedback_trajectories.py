@@ -1,11 +1,26 @@
 """Operator feedback trajectories y_bar for coactive learning (thesis section 3.4.3, Fig. 3.6a).
 
 A person at the robot corrects the last adapted trajectory y: by a kinesthetic recording (resampled onto
-y's T+1 steps), or by nudging it, i.e. displacing the gripper path by a smooth bump around one waypoint and
-solving IK for the displaced poses (seeded with y, gripper orientation kept). The named preferences
-"around" (lateral, away from the nearest obstacle) and "above" (vertical) choose the waypoint of closest
-approach to the nearest obstacle and the offset that puts the gripper `margin` outside the obstacle on that
-side; start and end of y are unchanged.
+y's T+1 steps), or by nudging it, i.e. displacing the gripper path and solving IK for the displaced poses
+(gripper orientation kept).  bump_trajectory displaces by one offset times a smooth bump around one
+waypoint.  nudge gives the named preferences "around" (lateral, horizontally away from the nearest
+obstacle on the side where y passes it closest) and "above" (vertical): every waypoint is moved along
+that one direction by the smallest amount that puts it `margin` outside every obstacle sphere
+("above") or, for "around", `margin` outside the vertical cylinder of the sphere's radius wherever
+the waypoint is within the sphere's height band, after lowering waypoints that pass over the obstacle
+to at most half a radius above its centre (beside it, not over it, also when y passed over it), and
+the displacement profile is smoothed (running maximum under a Gaussian of width_fraction * T steps)
+so the correction is smooth and covers the whole stretch near the obstacle, and it is tapered linearly
+to zero over the first / last width_fraction * T / 2 steps (start and end of y unchanged).
+The feedback is thus the smallest correction of y toward the preferred side that clears the obstacles,
+which is what co-active learning needs (f*(y_bar) > f*(y), Sec. 3.4.3).
+
+Joint-space choice: the IK of a displaced waypoint is seeded with y(t) plus the joint correction of the
+previous waypoint and never restarted from random postures (if the orientation of y cannot be kept
+from that seed, only the position is solved), so the feedback keeps y's redundancy resolution (elbow/wrist posture) and differs
+from y only by what the Cartesian displacement needs.  Seeding with the previous feedback waypoint alone
+lets the 7-DOF posture drift along the path; the drift then shows up in the imitation features
+phi_D (Eq. 3.22) and co-active learning lowers w_D for joints the user never meant to correct.
 """
 import numpy as np
 
@@ -16,48 +31,114 @@ def bump_trajectory(arm, y, t_star, offset, width):
     """y (T+1, d) with its gripper path displaced by offset (3,) x a Gaussian bump centred at step t_star
     with standard deviation `width` steps, zero at both ends; IK per step (seeded with y)."""
     y = np.asarray(y, dtype=float)
-    steps = np.arange(y.shape[0])
-    bump = np.exp(-0.5 * ((steps - t_star) / float(width)) ** 2)
-    bump -= bump[0] + (bump[-1] - bump[0]) * steps / steps[-1]  # exactly zero at t = 0 and t = T
-    bump = np.clip(bump / max(bump.max(), 1e-12), 0.0, 1.0)
+    bump = _bump_profile(y.shape[0], t_star, width)
+    return displace(arm, y, bump[:, None] * np.asarray(offset, dtype=float)[None, :])
+
+
+def displace(arm, y, displacement):
+    """y (T+1, d) with its gripper path moved by displacement (T+1, 3); IK per moved step, orientation of
+    y kept where reachable, seeded with y(t) + the previous step's joint correction (module docstring)."""
+    y = np.asarray(y, dtype=float)
+    displacement = np.asarray(displacement, dtype=float)
+    if displacement.shape != (y.shape[0], 3) or not np.all(np.isfinite(displacement)):
+        raise ValueError(f'displacement must be finite with shape {(y.shape[0], 3)}')
     y_bar = y.copy()
-    for t in np.nonzero(bump > 1e-4)[0]:
+    correction = np.zeros(y.shape[1])
+    for t in np.nonzero(np.linalg.norm(displacement, axis=1) > 1e-6)[0]:
         p, R = arm.fk(y[t])
-        result = arm.ik(p + bump[t] * np.asarray(offset, dtype=float), R, q0=y_bar[t - 1] if t else y[t],
-                        restarts=4)
+        seed = np.clip(y[t] + correction, arm.lower, arm.upper)
+        result = arm.ik(p + displacement[t], R, q0=seed, restarts=0, max_iter=400)
+        if not result.success:   # keep the posture branch: position only rather than a random restart
+            result = arm.ik(p + displacement[t], None, q0=seed, restarts=0, max_iter=400)
         if not result.success:
             raise ValueError(f'nudged waypoint {t} is not reachable: {result.reason}')
         y_bar[t] = result.q
+        correction = y_bar[t] - y[t]
     return y_bar
 
 
-def preference_offset(positions, obstacles, prefer, margin=0.05):
-    """(t_star, offset (3,)) that moves the closest approach to the nearest obstacle to its `prefer` side."""
-    if prefer not in PREFERENCES:
-        raise ValueError(f'preference must be one of {PREFERENCES}, got {prefer!r}')
+def _bump_profile(n, t_star, width):
+    """Gaussian bump over n steps, max 1, exactly zero at the first and last step."""
+    steps = np.arange(n)
+    bump = np.exp(-0.5 * ((steps - t_star) / float(width)) ** 2)
+    bump -= bump[0] + (bump[-1] - bump[0]) * steps / steps[-1]
+    return np.clip(bump / max(bump.max(), 1e-12), 0.0, 1.0)
+
+
+def _nearest(positions, obstacles):
     obstacles = np.asarray(obstacles, dtype=float).reshape(-1, 4)
     if not len(obstacles):
         raise ValueError('the trajectory has no obstacle to prefer a side of')
+    if obstacles.shape[1] != 4 or not np.all(np.isfinite(obstacles)) or np.any(obstacles[:, 3] <= 0):
+        raise ValueError('obstacles must be finite rows [x, y, z, radius] with radius > 0')
     dist = np.linalg.norm(positions[:, None, :] - obstacles[None, :, :3], axis=2) - obstacles[None, :, 3]
     t_star, k = np.unravel_index(np.argmin(dist), dist.shape)
-    centre, radius = obstacles[k, :3], obstacles[k, 3]
-    p = positions[t_star]
+    return int(t_star), obstacles[k], obstacles
+
+
+def _direction(positions, t_star, obstacle, prefer):
+    """Unit direction of the preferred side: +z ('above') or horizontal away from the obstacle ('around')."""
+    if prefer not in PREFERENCES:
+        raise ValueError(f'preference must be one of {PREFERENCES}, got {prefer!r}')
     if prefer == 'above':
-        target = np.array([p[0], p[1], centre[2] + radius + margin])
-    else:
-        lateral = p[:2] - centre[:2]
-        if np.linalg.norm(lateral) < 1e-6:  # straight over the centre: go to the side away from the path's bend
-            heading = positions[-1, :2] - positions[0, :2]
-            lateral = np.array([-heading[1], heading[0]])
-        lateral /= np.linalg.norm(lateral)
-        target = np.r_[centre[:2] + lateral * (radius + margin), min(p[2], centre[2] + 0.5 * radius)]
-    return int(t_star), target - p
+        return np.array([0.0, 0.0, 1.0])
+    lateral = positions[t_star, :2] - obstacle[:2]
+    if np.linalg.norm(lateral) < 1e-6:  # straight over the centre: go to the left of the motion
+        heading = positions[-1, :2] - positions[0, :2]
+        lateral = np.array([-heading[1], heading[0]])
+    return np.r_[lateral / np.linalg.norm(lateral), 0.0]
+
+
+def preference_offset(positions, obstacles, prefer, margin=0.05):
+    """(t_star, offset (3,)) that moves the closest approach to the nearest obstacle to its `prefer` side,
+    `margin` outside its sphere (along the direction of the module docstring)."""
+    positions = np.asarray(positions, dtype=float)
+    t_star, obstacle, _ = _nearest(positions, obstacles)
+    u = _direction(positions, t_star, obstacle, prefer)
+    return t_star, _clearing_step(positions[t_star], u, obstacle, margin, prefer) * u
+
+
+def _clearing_step(p, u, obstacle, margin, prefer='above'):
+    """Smallest s >= 0 with ||p + s u - O|| >= d + margin (u unit vector; 'above': u = +z).  'around':
+    beside the obstacle, i.e. the horizontal distance >= d + margin wherever p is within the
+    obstacle's height band |p_z - O_z| < d + margin (a vertical cylinder), at an unchanged height."""
+    rel = p - obstacle[:3]
+    if prefer == 'around':
+        if abs(rel[2]) >= obstacle[3] + margin:
+            return 0.0
+        rel, u = np.r_[rel[:2], 0.0], np.r_[u[:2], 0.0]
+    b, c = np.dot(rel, u), np.dot(rel, rel) - (obstacle[3] + margin) ** 2
+    if c >= 0:   # already outside
+        return 0.0
+    disc = b * b - c
+    return float(max(0.0, -b + np.sqrt(max(disc, 0.0))))
 
 
 def nudge(arm, y, obstacles, prefer, margin=0.05, width_fraction=0.12):
-    """Feedback "pass <prefer> the nearest obstacle" for the adapted trajectory y (T+1, d)."""
-    t_star, offset = preference_offset(arm.fk_positions(y), obstacles, prefer, margin)
-    return bump_trajectory(arm, y, t_star, offset, width_fraction * (len(y) - 1))
+    """Feedback "pass <prefer> the nearest obstacle" for the adapted trajectory y (T+1, d): the smallest
+    smooth displacement along the preferred direction that clears the obstacles by `margin`."""
+    y = np.asarray(y, dtype=float)
+    positions = arm.fk_positions(y)
+    t_star, obstacle, obs = _nearest(positions, obstacles)
+    u = _direction(positions, t_star, obstacle, prefer)
+    down = np.zeros(len(y))
+    if prefer == 'around':   # beside, not over: at most half a radius above the centre
+        for o in obs:
+            near = (np.linalg.norm(positions[:, :2] - o[:2], axis=1) < o[3] + margin) & \
+                   (positions[:, 2] < o[2] + o[3] + margin)
+            down = np.maximum(down, np.where(near, positions[:, 2] - (o[2] + 0.5 * o[3]), 0.0))
+    n = len(y)
+    kernel = np.exp(-0.5 * ((np.arange(n)[:, None] - np.arange(n)[None, :]) / (width_fraction * (n - 1))) ** 2)
+    steps = np.arange(n)
+    ramp = max(1.0, 0.5 * width_fraction * (n - 1))
+    taper = np.minimum(1.0, np.minimum(steps, steps[-1] - steps) / ramp)   # zero at t = 0 and t = T
+    lower = np.max(kernel * np.clip(down, 0.0, None)[None, :], axis=1) * taper    # smooth envelope
+    lowered = positions - lower[:, None] * np.array([0.0, 0.0, 1.0])
+    need = np.array([max(_clearing_step(p, u, o, margin, prefer) for o in obs) for p in lowered])
+    if not np.any(need > 0) and not np.any(lower > 0):
+        return y.copy()
+    amount = np.max(kernel * need[None, :], axis=1) * taper            # smooth envelope >= need
+    return displace(arm, y, amount[:, None] * u[None, :] - lower[:, None] * np.array([0.0, 0.0, 1.0]))
 
 
 def resample(times, positions, n_steps):

@@ -12,7 +12,7 @@ Implementation choices:
   themselves (multiple-shooting form with the dynamics eliminated); the actions follow as
   a(t) = y(t+1) - A y(t) and are returned.  This is the same optimum and gives a sparser NLP.
 * The NLP (casadi SX, ipopt, exact Hessian) is built ONCE; per step only parameters change: current
-  state, y_D / exp(-Sigma_D) / E(y_D) windows, N_max = 3 obstacle slots [x, y, z, radius] (unused slots
+  state, y_D / exp(-Sigma_D) / E(y_D) / path-tangent windows, N_max = 3 obstacle slots [x, y, z, radius] (unused slots
   sit 10 m away with zero reward weights) and the weight vector.  Warm start: the previous solution
   shifted by one step, with its multipliers.  ipopt options for speed: print_level 0, warm start with
   small bound pushes, mu_init 1e-3 with the adaptive barrier strategy, tol 1e-6.
@@ -25,10 +25,13 @@ Implementation choices:
 * Terminal constraint: a window slot whose time index is >= T is fixed to y_D(T) through its variable
   bounds (lbx = ubx), so Eq. 3.11 is enforced exactly as soon as the window reaches T; slots past T add
   only constant reward.  The adapted trajectory therefore has T + 1 points with y(T) = y_D(T).
-* The solver keeps the obstacle distance with a small safety margin (default 1 mm); the returned
-  trajectory is checked afterwards with numpy FK against the unpadded constraints.  A failed or
-  violating step ends the adaptation with success=False and the reason; no violating trajectory is
-  returned as a success.
+* The solver keeps the obstacle distance with a small safety margin (default 1 mm); every applied
+  state y(t+1) is checked with numpy FK against the unpadded constraints of the obstacles *in effect
+  at that step* (the update callback may change them mid-run).  This per-step check is the authority:
+  min_clearance[k] is the minimum over the steps of the clearance to the k-th obstacle in effect at
+  each step, step_clearance[t] the clearance of y(t) to the nearest obstacle in effect when y(t) was
+  produced.  A failed or violating step ends the adaptation with success=False and the reason; no
+  violating trajectory is returned as a success.
 """
 import hashlib
 import os
@@ -41,7 +44,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from manip_learning_ros.reward_features import WeightLayout, casadi_step_reward, check_obstacles
+from manip_learning_ros.reward_features import WeightLayout, casadi_step_reward, check_obstacles, path_tangents
 
 A_SYS = 0.9
 FAR_CENTRE = np.array([10.0, 10.0, 10.0])
@@ -65,6 +68,7 @@ class AdaptationContext:
         self.T = y_D.shape[0] - 1
         self.exp_neg_var = np.exp(-sigma_D)
         self.p_D = arm.fk_positions(y_D) if p_D is None else np.asarray(p_D, dtype=float)
+        self.v_D = path_tangents(self.p_D)
         self.obstacles = check_obstacles(obstacles, n_max)
         self._arm, self._n_max = arm, n_max
 
@@ -90,8 +94,9 @@ class StepResult:
 @dataclass
 class AdaptationResult:
     """Adapted trajectory y (T+1, d; fewer rows when a step failed), actions a(t) = y(t+1) - A y(t),
-    per-step solve times [s] and ipopt iterations, numpy-FK minimum clearance to every obstacle of the
-    last step's context (distance to the centre minus radius, m) and the constraint checks."""
+    per-step solve times [s] and ipopt iterations, numpy-FK clearances (distance to the centre minus
+    radius, m) against the obstacles in effect at each step: min_clearance (K,) per obstacle slot and
+    step_clearance (rows of y,) to the nearest one (inf without obstacles), and the constraint checks."""
 
     success: bool
     y: np.ndarray
@@ -101,6 +106,7 @@ class AdaptationResult:
     reason: str = ''
     checks: dict = field(default_factory=dict)
     iterations: list = field(default_factory=list)
+    step_clearance: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def total_time(self):
@@ -133,6 +139,7 @@ class MPCAdapter:
         yD = ca.SX.sym('yD', d, Tp)
         ev = ca.SX.sym('ev', d, Tp)
         pD = ca.SX.sym('pD', 3, Tp)
+        vD = ca.SX.sym('vD', 3, Tp)
         obs = ca.SX.sym('obs', K, 4)
         w = ca.SX.sym('w', self.layout.size)
         fk = self.arm.casadi_fk_function()
@@ -140,11 +147,11 @@ class MPCAdapter:
         for j in range(Tp):
             p = fk(Y[:, j])
             prev = y0 if j == 0 else Y[:, j - 1]
-            f += casadi_step_reward(Y[:, j], prev, yD[:, j], ev[:, j], p, pD[:, j], obs, w, self.layout)
+            f += casadi_step_reward(Y[:, j], prev, yD[:, j], ev[:, j], p, pD[:, j], obs, w, self.layout, vD[:, j])
             for k in range(K):
                 diff = p - obs[k, :3].T
                 g.append(ca.dot(diff, diff) - (obs[k, 3] + self.margin) ** 2)
-        params = ca.vertcat(y0, ca.vec(yD), ca.vec(ev), ca.vec(pD), ca.vec(obs), w)
+        params = ca.vertcat(y0, ca.vec(yD), ca.vec(ev), ca.vec(pD), ca.vec(vD), ca.vec(obs), w)
         nlp = {'x': ca.vec(Y), 'p': params, 'f': -f, 'g': ca.vertcat(*g)}
         opts = {'print_time': False,
                 'ipopt': {'print_level': 0, 'sb': 'yes', 'tol': tol, 'acceptable_tol': 1e-4,
@@ -212,7 +219,8 @@ class MPCAdapter:
         for k in range(K, self.n_max):
             w_eff[self.layout.O[k]] = 0.0
         return np.concatenate([y_t, self._window(ctx.y_D, t).ravel(), self._window(ctx.exp_neg_var, t).ravel(),
-                               self._window(ctx.p_D, t).ravel(), obs.T.ravel(), w_eff])
+                               self._window(ctx.p_D, t).ravel(), self._window(ctx.v_D, t).ravel(),
+                               obs.T.ravel(), w_eff])
 
     def step(self, state, context, weights):
         """One MPC step from state = (t, y(t)) toward y(t+1) (Eq. 3.12) under `weights` (layout vector).
@@ -281,9 +289,11 @@ class MPCAdapter:
         actions = np.zeros((ctx.T, self.d))
         times, iterations = [], []
         self.reset()
+        clearances = [self._clearance(y[0], ctx)]
         reason = self._violations(y[0], ctx, 0)
         if reason:
-            return self._result(False, y[:1], actions[:0], times, iterations, ctx, 'initial state: ' + reason)
+            return self._result(False, y[:1], actions[:0], times, iterations, clearances, ctx.T,
+                                'initial state: ' + reason)
         for t in range(ctx.T):
             if update is not None:
                 change = update(t, y[t]) or {}
@@ -295,9 +305,11 @@ class MPCAdapter:
             times.append(res.solve_time)
             iterations.append(res.iterations)
             if not res.success:
-                return self._result(False, y[:t + 1], actions[:t], times, iterations, ctx, res.reason)
+                return self._result(False, y[:t + 1], actions[:t], times, iterations, clearances, ctx.T,
+                                    res.reason)
             y[t + 1], actions[t] = res.y_next, res.action
-        return self._result(True, y, actions, times, iterations, ctx, '')
+            clearances.append(self._clearance(y[t + 1], ctx))
+        return self._result(True, y, actions, times, iterations, clearances, ctx.T, '', ctx.y_D[-1])
 
     # ------------------------------------------------------------------ verification (numpy)
     def _violations(self, q, ctx, t):
@@ -315,15 +327,25 @@ class MPCAdapter:
             msgs.append(f'terminal state misses y_D(T) by {np.max(np.abs(q - ctx.y_D[-1])):.2e} rad')
         return '; '.join(msgs)
 
-    def _result(self, success, y, actions, times, iterations, ctx, reason):
-        P = self.arm.fk_positions(y)
-        obs = ctx.obstacles
-        clear = (np.min(np.linalg.norm(P[:, None, :] - obs[None, :, :3], axis=2), axis=0) - obs[:, 3]
-                 if obs.shape[0] else np.zeros(0))
+    def _clearance(self, q, ctx):
+        """Clearance of E(q) to each obstacle of ctx (distance to the centre minus radius, m)."""
+        if not ctx.obstacles.shape[0]:
+            return np.zeros(0)
+        return np.linalg.norm(ctx.obstacles[:, :3] - self.arm.fk_position(q), axis=1) - ctx.obstacles[:, 3]
+
+    def _result(self, success, y, actions, times, iterations, clearances, T, reason, y_T=None):
+        n_slots = max((len(c) for c in clearances), default=0)
+        per_slot = np.full((len(clearances), n_slots), np.inf)
+        for t, c in enumerate(clearances):
+            per_slot[t, :len(c)] = c
+        min_clear = np.min(per_slot, axis=0) if n_slots else np.zeros(0)
+        step_clear = np.min(per_slot, axis=1) if n_slots else np.full(len(clearances), np.inf)
         checks = {'joint_limits': bool(np.all(y >= self.lower - 1e-7) and np.all(y <= self.upper + 1e-7)),
-                  'obstacles': bool(np.all(clear >= -1e-6)),
-                  'terminal': bool(y.shape[0] == ctx.T + 1 and np.max(np.abs(y[-1] - ctx.y_D[-1])) <= 1e-6)}
+                  'obstacles': bool(np.all(step_clear >= -1e-6)),
+                  'terminal': bool(y.shape[0] == T + 1 and y_T is not None
+                                   and np.max(np.abs(y[-1] - y_T)) <= 1e-6)}
         if success and not all(checks.values()):
             success = False
             reason = 'constraint check failed: ' + ', '.join(k for k, v in checks.items() if not v)
-        return AdaptationResult(success, y, actions, np.asarray(times), clear, reason, checks, iterations)
+        return AdaptationResult(success, y, actions, np.asarray(times), min_clear, reason, checks, iterations,
+                                step_clear)

@@ -28,6 +28,8 @@ from ompl import util as ou
 from manip_learning_ros.paths import baxter_urdf_path
 from manip_learning_ros.scenes import Scene, load_scene_spec
 
+LIMIT_MARGIN = 0.01  # rad: planned configurations stay this far inside the URDF joint limits
+
 ou.setLogLevel(ou.LOG_ERROR)
 
 
@@ -166,9 +168,9 @@ class PrimitivePlanner:
         self.dim = len(lower)
         self.space = ob.RealVectorStateSpace(self.dim)
         bounds = ob.RealVectorBounds(self.dim)
-        for i in range(self.dim):
-            bounds.setLow(i, float(lower[i]))
-            bounds.setHigh(i, float(upper[i]))
+        for i in range(self.dim):  # LIMIT_MARGIN inside: the executed spline through a knot must not touch a limit
+            bounds.setLow(i, float(lower[i] + LIMIT_MARGIN))
+            bounds.setHigh(i, float(upper[i] - LIMIT_MARGIN))
         self.space.setBounds(bounds)
         self.ss = og.SimpleSetup(self.space)
         self.ss.setStateValidityChecker(self._valid)
@@ -246,7 +248,7 @@ def cartesian_path(arm, positions, rotations, q0, delta, max_jump=0.5):
     q = np.asarray(q0, dtype=float)
     out = [q]
     for k, (p, R) in enumerate(zip(positions, rotations)):
-        res = arm.ik(p, R, q0=q, restarts=2, max_iter=100)
+        res = arm.ik(p, R, q0=q, restarts=2, max_iter=100, limit_margin=LIMIT_MARGIN)
         if not res.success:
             return None, f'IK failed at waypoint {k}: {res.reason}'
         if np.max(np.abs(res.q - q)) > max_jump:

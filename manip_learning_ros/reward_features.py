@@ -8,20 +8,61 @@ namespace (NUMPY_OPS or CASADI_OPS) giving exp, sqrt and component access.
 
 Readings chosen where the thesis text (Eqs. 3.17-3.19) is garbled:
 
-* phi_O,k(t) = [-||E(y) - O_k||, (E(y_D) - E(y))^T] * exp(-||E(y) - O_k||^2 / d_k)  (Eq. 3.18), 4 numbers:
-  a distance feature and the full 3-D deviation vector from the adapted to the imitation point.  Hence
-  w_O,k = [w_dist, w_dev_x, w_dev_y, w_dev_z].  Because f_E = -sum_k w_O,k^T phi_O,k, the reward of the
-  deviation part is w_dev^T (E(y) - E(y_D)) exp(.): w_dev is the *preferred direction of deviation*
-  of the adapted trajectory from the imitation one near the obstacle (z > 0: above, y: around).
+* phi_O,k(t) = [-||E(y) - O_k||, (E(y_D) - E(y))_perp^T] / L * exp(-||E(y_D) - O_k||^2 / d_k^2)
+  (Eq. 3.18 with the readings below), 4 numbers: a distance feature and the 3-D deviation vector
+  between the imitation and the adapted point.  Hence w_O,k = [w_dist, w_dev_x, w_dev_y, w_dev_z].
+  Because f_E = -sum_k w_O,k^T phi_O,k, the reward of the deviation part is
+  w_dev^T (E(y) - E(y_D))_perp / L exp(.): w_dev is the *preferred direction of deviation* of the
+  adapted trajectory from the imitation near the obstacle (z > 0: above, horizontal: around).
   The thesis' "last two parameters ... in [-100, 100]" is generalised to all three deviation entries
   (a planar figure cannot show the third); w_dist stays in [0, 100].
-* The exponent uses d_k (the obstacle radius, metres) as written, not d_k^2.
+* The decay is evaluated on the imitation, exp(-||E(y_D(t)) - O_k||^2 / d_k^2), not on the adapted
+  point E(y(t)).  With E(y) the linear deviation reward is largest *at* the obstacle, so a learned
+  preference pulls the trajectory toward the obstacle surface (the adapted path lunges onto the
+  sphere within the first steps: kinks) and the MPC optimum jumps between sides as w changes.  With
+  E(y_D) the decay is a fixed time window around the imitation's passage by the obstacle: the reward
+  is linear in the deviation with fixed per-step weights, the MPC objective stays concave (quadratic
+  imitation/control terms + linear terms), and the adapted trajectory deviates smoothly, in
+  proportion to w, toward the preferred side.
+* The exponent is read as ||. - O_k||^2 / d_k^2 (dimensionless; length scale = the obstacle radius).
+  The literal "/ d_k" (d_k in metres) gives a length scale sqrt(d_k), about 0.25-0.35 m for 6-12 cm
+  obstacles: the deviation reward then acts from the first steps of the trajectory (kinks at the start)
+  and over most of it (the 0.2 m overshoot seen after learning).  With d_k^2 it falls to 2 % at twice
+  the radius, so the learned preference acts only where the imitation passes the obstacle.
 * phi_B (Eq. 3.19): B_1 = (0, 0.8, 0) and B_2 = (0, -0.8, 0) are the leftmost/rightmost table edges;
   a point border at x = 0 would make no sense for a table edge, so the distance to a border is measured
   along y only (distance to the border plane y = B_i,y):  phi_B = sum_i exp(-(E_y(y) - B_i,y)^2 / d_min),
   d_min = 0.1.  The stray line between Eqs. 3.18 and 3.19 is a duplicate of 3.19 and is ignored.
 * phi_S (Eq. 3.20) with S = (0, 0, -0.1): the table surface is a plane, so only the height difference
   counts: phi_S = (E_z(y) - S_z)^2.
+* Deviation perpendicular to the imitation path: Fig. 3.3 defines the deviation vector as the vector
+  "from the original imitation trajectory to the adapted one".  The raw same-time difference
+  E(y(t)) - E(y_D(t)) also contains the along-path component, i.e. timing (the adapted trajectory
+  running ahead of / behind the imitation).  A linear reward on it makes the MPC speed up or slow
+  down near the obstacle, and since the adapted trajectory's timing changes with w, the learned
+  along-path weights flip sign from one update to the next (the spike in e(i)).  The deviation is
+  therefore the component perpendicular to the imitation's unit tangent v_D(t) (central differences
+  of E(y_D)): (I - v_D v_D^T)(E(y) - E(y_D)).
+* Feature scaling: distance and deviation are divided by DEVIATION_SCALE = 0.5 m, phi_O,k =
+  [-||E(y) - O_k||, (E(y_D) - E(y))_perp^T] / 0.5 m * exp(.).  This length sets the step of Algorithm 2
+  for w_O (a feature scale s multiplies the loop gain feedback -> w -> adapted trajectory -> next
+  update by s^2).  Measured on the leaking-bottle situation (decay on E(y_D)): in metres (s = 1) w_O
+  grows too slowly to switch the adapted trajectory from above to around within 6 updates; in units
+  of the obstacle radius or diameter (s = 7 / 3.6) the first update moves the path up to 1 m and the
+  weights oscillate in sign; s = 2 switches within 2-3 updates with e(i) decreasing monotonically.
+* Learning step per feature group (WeightLayout.learning_rates, used by coactive_learning): the
+  features stay the sums of Eqs. 3.22-3.24, so the MPC maximises exactly f = w^T phi, but the update
+  of Algorithm 2 uses alpha_i * eta_g with eta = 1/(T+1) for w_D, w_B, w_S, 1/T for w_C and 1 for
+  the obstacle weights w_O,k (a diagonal scaling of the step = the thesis update for the features
+  that accumulate over every step rescaled to time averages; the obstacle features are local through
+  their decay and keep their sums).  With eta = 1 a feedback that passes an obstacle on
+  another side (joints ~0.3 rad apart over ~100 steps) changes a w_D by ~9 per update: w_D hits its
+  lower bound 1 within two or three updates, the imitation pull vanishes, the MPC trajectories get
+  kinks and overshoot and the next feedback difference has the opposite sign (the spike in e(i)).
+  With eta_D = 1/(T+1), w_D and w_C move by a fraction of a unit per update and the correction is
+  carried by the obstacle weights w_O,k, which act only near the obstacle.  Likewise summed border /
+  surface features (every step contributes) made w_B reach ~30 in six updates, pulling the whole
+  trajectory from its first step on (kinks at the start).
 * Obstacle slots: weights hold a fixed number of obstacle slots (default 3); obstacle k of a context
   uses slot k and empty slots have zero features.
 * phi_E = -sum_t [...] (Eq. 3.24), so w_B > 0 rewards staying away from the borders and w_S > 0 rewards
@@ -31,6 +72,7 @@ import casadi as ca
 import numpy as np
 
 N_OBSTACLES_MAX = 3
+DEVIATION_SCALE = 0.5   # m: length unit of the obstacle features (sets the Algorithm 2 step of w_O)
 D_MIN = 0.1
 BORDERS = np.array([[0.0, 0.8, 0.0], [0.0, -0.8, 0.0]])
 SURFACE = np.array([0.0, 0.0, -0.1])
@@ -62,6 +104,16 @@ class WeightLayout:
         for sl in self.O:
             lo[sl.start + 1:sl.stop] = -100.0
         self.lower, self.upper = lo, hi
+
+    def learning_rates(self, n_steps):
+        """Per-weight step factors eta of the Algorithm 2 update for trajectories of n_steps = T + 1
+        samples (module docstring): 1/(T+1) for w_D, w_B, w_S, 1/T for w_C, 1 for the obstacle weights."""
+        if int(n_steps) < 2:
+            raise ValueError('trajectories need at least 2 steps')
+        eta = np.ones(self.size)
+        eta[self.D], eta[self.C] = 1.0 / n_steps, 1.0 / (n_steps - 1)
+        eta[self.B] = eta[self.S] = 1.0 / n_steps
+        return eta
 
     def initial(self, w_D=30.0, w_C=10.0, w_E=0.0):
         """Initial weights of Sec. 3.5.2: w_D = 30 * 1, w_C = 10, w_E = 0."""
@@ -118,14 +170,28 @@ def control_step(ops, y, y_prev, d):
     return -sum((ops.comp(y, i) - ops.comp(y_prev, i)) ** 2 for i in range(d))
 
 
-def obstacle_step(ops, p, p_D, centre, radius):
-    """Per-step term of phi_E for one obstacle: -phi_O,k (Eqs. 3.18, 3.24), 4 entries."""
+def obstacle_step(ops, p, p_D, centre, radius, v_D=None):
+    """Per-step term of phi_E for one obstacle: -phi_O,k (Eqs. 3.18, 3.24), 4 entries.
+
+    v_D: unit tangent of the imitation path E(y_D) at this step; the deviation is taken perpendicular
+    to it (module docstring).  None: the full difference E(y) - E(y_D)."""
     diff = [ops.comp(p, j) - centre[j] for j in range(3)]
     dist2 = diff[0] ** 2 + diff[1] ** 2 + diff[2] ** 2
-    decay = ops.exp(-dist2 / radius)
-    out = [ops.sqrt(dist2) * decay]
-    out += [(ops.comp(p, j) - ops.comp(p_D, j)) * decay for j in range(3)]
-    return out
+    diff_D = [ops.comp(p_D, j) - centre[j] for j in range(3)]
+    decay = ops.exp(-(diff_D[0] ** 2 + diff_D[1] ** 2 + diff_D[2] ** 2) / radius ** 2)
+    dev = [ops.comp(p, j) - ops.comp(p_D, j) for j in range(3)]
+    if v_D is not None:
+        along = sum(dev[j] * ops.comp(v_D, j) for j in range(3))
+        dev = [dev[j] - along * ops.comp(v_D, j) for j in range(3)]
+    scale = decay / DEVIATION_SCALE
+    return [ops.sqrt(dist2) * scale] + [dev[j] * scale for j in range(3)]
+
+
+def path_tangents(p_D):
+    """Unit tangents (T+1, 3) of a gripper path by central differences (zero where it does not move)."""
+    v = np.gradient(np.asarray(p_D, dtype=float), axis=0)
+    n = np.linalg.norm(v, axis=1, keepdims=True)
+    return np.where(n > 1e-9, v / np.maximum(n, 1e-12), 0.0)
 
 
 def border_step(ops, p):
@@ -167,8 +233,9 @@ def trajectory_features(y, y_D, sigma_D, obstacles, arm, layout=None, p=None, p_
     phi = np.zeros(layout.size)
     phi[layout.D] = np.sum(np.stack(imitation_step(ops, y, y_D, np.exp(-sigma_D), layout.d)), axis=1)
     phi[layout.C] = np.sum(control_step(ops, y[1:], y[:-1], layout.d))
+    v_D = path_tangents(p_D)
     for k, ob in enumerate(obs):
-        phi[layout.O[k]] = np.sum(np.stack(obstacle_step(ops, p, p_D, ob[:3], ob[3])), axis=1)
+        phi[layout.O[k]] = np.sum(np.stack(obstacle_step(ops, p, p_D, ob[:3], ob[3], v_D)), axis=1)
     phi[layout.B] = np.sum(border_step(ops, p))
     phi[layout.S] = np.sum(surface_step(ops, p))
     return phi
@@ -180,11 +247,12 @@ def reward(w, phi):
 
 
 # ------------------------------------------------------------------ casadi step reward (MPC)
-def casadi_step_reward(y, y_prev, y_D, exp_neg_var, p, p_D, obstacles, w, layout=None):
+def casadi_step_reward(y, y_prev, y_D, exp_neg_var, p, p_D, obstacles, w, layout=None, v_D=None):
     """Symbolic f_t (Eq. 3.13) for one step: w^T phi_t with casadi y, p and parameter symbols.
 
     obstacles: casadi (K, 4) symbol/matrix of [x, y, z, radius] for the K weight slots;
-    w: casadi vector of the layout size (inactive slots must carry zero weights).
+    w: casadi vector of the layout size (inactive slots must carry zero weights);
+    v_D: unit tangent of E(y_D) at this step (path_tangents).
     """
     layout = layout or WeightLayout()
     ops = CASADI_OPS
@@ -193,20 +261,20 @@ def casadi_step_reward(y, y_prev, y_D, exp_neg_var, p, p_D, obstacles, w, layout
         f += w[i] * term
     f += w[layout.C] * control_step(ops, y, y_prev, layout.d)
     for k in range(layout.n_obstacles):
-        terms = obstacle_step(ops, p, p_D, [obstacles[k, j] for j in range(3)], obstacles[k, 3])
+        terms = obstacle_step(ops, p, p_D, [obstacles[k, j] for j in range(3)], obstacles[k, 3], v_D)
         for j, term in enumerate(terms):
             f += w[layout.O[k].start + j] * term
     f += w[layout.B] * border_step(ops, p) + w[layout.S] * surface_step(ops, p)
     return f
 
 
-def casadi_step_features(y, y_prev, y_D, exp_neg_var, p, p_D, obstacles, layout=None):
+def casadi_step_features(y, y_prev, y_D, exp_neg_var, p, p_D, obstacles, layout=None, v_D=None):
     """Symbolic per-step feature vector phi_t (casadi column), for checking against the numpy version."""
     layout = layout or WeightLayout()
     ops = CASADI_OPS
     terms = imitation_step(ops, y, y_D, exp_neg_var, layout.d)
     terms.append(control_step(ops, y, y_prev, layout.d))
     for k in range(layout.n_obstacles):
-        terms += obstacle_step(ops, p, p_D, [obstacles[k, j] for j in range(3)], obstacles[k, 3])
+        terms += obstacle_step(ops, p, p_D, [obstacles[k, j] for j in range(3)], obstacles[k, 3], v_D)
     terms += [border_step(ops, p), surface_step(ops, p)]
     return ca.vertcat(*terms)

@@ -345,9 +345,9 @@ class Scene:
         self._set_base_pose(obj.body_id, position.tolist(), (quaternion / norm).tolist())
         pb.resetBaseVelocity(obj.body_id, [0, 0, 0], [0, 0, 0], physicsClientId=self._client)
 
-    def obstacle_spheres(self):
+    def obstacle_spheres(self, margin=0.0):
         """{name: (centre (3,), radius)} of the obstacles as the spheres {O_k, d_k} of thesis section 3.4.2.1:
-        the sphere around the body's axis-aligned bounding box."""
+        the sphere around the body's axis-aligned bounding box, grown by `margin` (a safety distance)."""
         spheres = {}
         for name, obj in self.objects.items():
             if obj.role == 'obstacle':
@@ -356,7 +356,7 @@ class Scene:
                     if link >= 0:
                         llo, lhi = pb.getAABB(obj.body_id, link, physicsClientId=self._client)
                         lo, hi = np.minimum(lo, llo), np.maximum(hi, lhi)
-                spheres[name] = (0.5 * (lo + hi), float(0.5 * np.linalg.norm(hi - lo)))
+                spheres[name] = (0.5 * (lo + hi), float(0.5 * np.linalg.norm(hi - lo) + margin))
         return spheres
 
     def joint_position(self, name, joint):

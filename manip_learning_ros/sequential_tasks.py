@@ -47,8 +47,8 @@ from scipy.interpolate import PchipInterpolator
 from manip_learning_ros.baxter_simulation import BaxterSimulation, TrajectoryRejected
 from manip_learning_ros.kinematics import BaxterArm
 from manip_learning_ros.paths import share_path
-from manip_learning_ros.primitive_planning import (PrimitivePlanner, SceneCollisionChecker, cartesian_path,
-                                                   path_length, time_parametrize)
+from manip_learning_ros.primitive_planning import (LIMIT_MARGIN, PrimitivePlanner, SceneCollisionChecker,
+                                                   cartesian_path, path_length, time_parametrize)
 
 HOME = np.array([0.0, -0.55, 0.0, 0.75, 0.0, 1.26, 0.0])
 LIMB = 'left'
@@ -290,7 +290,7 @@ class EpisodeRunner:
         return PrimitiveOutcome(not bad, 0.0, f'{what}: collision {bad[0]}' if bad else '')
 
     def ik(self, p, R, q0):
-        res = self.arm.ik(p, R, q0=q0, restarts=3, max_iter=100)
+        res = self.arm.ik(p, R, q0=q0, restarts=3, max_iter=100, limit_margin=LIMIT_MARGIN)
         return res.q if res.success else None
 
     def cartesian(self, positions, rotations, q0, allowed=(), door=None):
@@ -316,7 +316,7 @@ class EpisodeRunner:
         """PRM* query on the roadmap `key`; a path that is invalid in the current scene (roadmap built for
         another door angle) makes the roadmap be rebuilt once."""
         self.checker.allow(allowed)
-        q = np.clip(q_start, self.arm.lower, self.arm.upper)
+        q = np.clip(q_start, self.arm.lower + LIMIT_MARGIN, self.arm.upper - LIMIT_MARGIN)
         limit = self.plan_time if time_limit is None else float(time_limit)
         res = self.planner(key).plan(q, q_goal, limit)
         if res.success and not self.checker.path_valid(res.path):

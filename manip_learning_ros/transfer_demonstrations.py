@@ -103,28 +103,34 @@ def load_demos(path):
     return out
 
 
-def obstacle_situation(rng, promp, arm, radius, depth=(0.55, 0.8), min_end_clearance=0.05, tries=100):
-    """A new transfer situation with an obstacle of `radius` in the way (thesis section 3.5.2):
+def obstacle_situation(rng, promp, arm, radius, depth=(0.55, 0.8), gripper_size=0.03, min_transfer=0.38,
+                       min_end_clearance=0.05, tries=10000):
+    """A new transfer situation with an obstacle sphere of `radius` in the way (thesis section 3.5.2):
     (start (d,), target (d,), y_D, Sigma_D, obstacle centre (3,)).
 
-    Start and target gripper positions are drawn from the demonstration boxes and solved by IK with the
-    gripper pointing down; the imitation y_D is the ProMP conditioned on them; the obstacle sphere is
-    centred under the imitation at a random phase 0.4-0.6, a fraction `depth` of its radius below the path,
-    so the imitation cuts through it while start and target stay min_end_clearance outside it.
+    Start and target gripper positions are drawn from the demonstration boxes, at least min_transfer apart,
+    and solved by IK with the gripper pointing down; the imitation y_D is the ProMP conditioned on them; the
+    obstacle is centred under the imitation at a random phase 0.45-0.55, a fraction `depth` of its radius
+    below the path, so the imitation cuts through it (by 1 cm or more) while start and target stay
+    min_end_clearance outside the sphere inflated by the gripper's size (what the MPC keeps E(y) out of).
     """
     prior, _ = promp.prior()
     for _ in range(tries):
-        r0 = arm.ik(rng.uniform(*START_BOX), GRIPPER_DOWN, q0=prior[0])
-        r1 = arm.ik(rng.uniform(*TARGET_BOX), GRIPPER_DOWN, q0=prior[-1])
+        start, target = rng.uniform(*START_BOX), rng.uniform(*TARGET_BOX)
+        if np.linalg.norm(start[:2] - target[:2]) < min_transfer:
+            continue
+        r0 = arm.ik(start, GRIPPER_DOWN, q0=prior[0], restarts=3)  # a failed draw is cheap to replace
+        r1 = arm.ik(target, GRIPPER_DOWN, q0=prior[-1], restarts=3) if r0.success else r0
         if not (r0.success and r1.success):
             continue
         y_D, sigma_D = promp.condition(r0.q, r1.q)
         if not (np.all(y_D >= arm.lower) and np.all(y_D <= arm.upper)):
             continue
         path = arm.fk_positions(y_D)
-        above = path[int(rng.uniform(0.4, 0.6) * promp.T)]
+        above = path[int(rng.uniform(0.45, 0.55) * promp.T)]
         centre = np.r_[above[:2] + rng.normal(0.0, 0.01, 2), above[2] - rng.uniform(*depth) * radius]
         clearance = np.linalg.norm(path - centre, axis=1) - radius
-        if clearance.min() < -0.01 and min(clearance[0], clearance[-1]) > min_end_clearance:
+        ends = clearance[[0, -1]] - gripper_size
+        if clearance.min() < -0.01 and ends.min() > min_end_clearance:
             return r0.q, r1.q, y_D, sigma_D, centre
-    raise ValueError(f'no situation with an obstacle of radius {radius} m in the way found in {tries} tries')
+    raise ValueError(f'no situation with an obstacle of radius {radius:.3f} m in the way found in {tries} tries')

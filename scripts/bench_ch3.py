@@ -4,6 +4,8 @@
 Compares the prebuilt parametric MPC (MPCAdapter, SX virtual machine and compiled C) with a
 straightforward casadi Opti implementation of the same formulation that rebuilds the NLP at every
 step, and times ProMP conditioning.  Results are printed and written to report/ch3/bench_ch3.json.
+The rebuild baseline is slow (~0.1-0.2 s per step), so it runs on the first --opti-steps steps (default
+20) and the ratios compare mean time per step over those same steps (warm-started adapter steps).
 """
 import argparse
 import os
@@ -20,16 +22,18 @@ from manip_learning_ros.kinematics import BaxterArm  # noqa: E402
 from manip_learning_ros.mpc_adapter import MPCAdapter  # noqa: E402
 from manip_learning_ros.paths import share_path  # noqa: E402
 from manip_learning_ros.promp import ProMP  # noqa: E402
-from manip_learning_ros.reward_features import WeightLayout, casadi_step_reward  # noqa: E402
+from manip_learning_ros.reward_features import WeightLayout, casadi_step_reward, path_tangents  # noqa: E402
 from manip_learning_ros.transfer_demonstrations import load_demos  # noqa: E402
 
 
-def opti_rebuild_adapt(arm, y_D, sigma_D, obstacles, w, horizon=11, margin=1e-3):
-    """Same MPC (Eq. 3.12), but a new casadi Opti problem is built and solved at every step."""
+def opti_rebuild_adapt(arm, y_D, sigma_D, obstacles, w, horizon=11, margin=1e-3, n_steps=None):
+    """Same MPC (Eq. 3.12), but a new casadi Opti problem is built and solved at every step (first
+    n_steps steps only when given)."""
     T, d = y_D.shape[0] - 1, y_D.shape[1]
     lay = WeightLayout(d)
     n_max = lay.n_obstacles
     P_D = arm.fk_positions(y_D)
+    V_D = path_tangents(P_D)
     ev = np.exp(-sigma_D)
     obs = np.tile([10.0, 10.0, 10.0, 1.0], (n_max, 1))
     obs[:len(obstacles)] = obstacles
@@ -39,7 +43,7 @@ def opti_rebuild_adapt(arm, y_D, sigma_D, obstacles, w, horizon=11, margin=1e-3)
     fk = arm.casadi_fk_function()
     y = [y_D[0]]
     times = []
-    for t in range(T):
+    for t in range(T if n_steps is None else min(T, n_steps)):
         start = time.perf_counter()
         opti = ca.Opti()
         Y = opti.variable(d, horizon)
@@ -49,7 +53,7 @@ def opti_rebuild_adapt(arm, y_D, sigma_D, obstacles, w, horizon=11, margin=1e-3)
             p = fk(Y[:, j])
             prev = ca.DM(y[-1]) if j == 0 else Y[:, j - 1]
             f += casadi_step_reward(Y[:, j], prev, ca.DM(y_D[tt]), ca.DM(ev[tt]), p, ca.DM(P_D[tt]),
-                                    ca.DM(obs), ca.DM(w_eff), lay)
+                                    ca.DM(obs), ca.DM(w_eff), lay, ca.DM(V_D[tt]))
             for k in range(n_max):
                 diff = p - ca.DM(obs[k, :3])
                 opti.subject_to(ca.dot(diff, diff) >= (obs[k, 3] + margin) ** 2)
@@ -69,6 +73,7 @@ def opti_rebuild_adapt(arm, y_D, sigma_D, obstacles, w, horizon=11, margin=1e-3)
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument('--no-opti', action='store_true', help='skip the rebuild-every-step baseline')
+    ap.add_argument('--opti-steps', type=int, default=20, help='steps of the rebuild baseline (0: all 200)')
     ap.add_argument('--out', default=os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                                                   'report', 'ch3', 'bench_ch3.json'))
     args = ap.parse_args()
@@ -105,19 +110,26 @@ def main():
                          'mean_iterations': float(np.mean(res.iterations)),
                          'min_clearance_m': res.min_clearance.tolist()}
             row[name + '_y'] = res.y
+            row[name + '_times'] = res.solve_times
             print(f'{n} obstacle(s), MPCAdapter[{name}]: success={res.success} total {res.total_time:.3f} s, '
                   f'per step mean {row[name]["mean_ms"]:.2f} / median {row[name]["median_ms"]:.2f} / '
                   f'max {row[name]["max_ms"]:.1f} ms, clearance {np.round(res.min_clearance, 4)}')
         if not args.no_opti:
-            y_o, times_o = opti_rebuild_adapt(arm, y_D, sigma_D, obstacles, w)
-            row['opti_rebuild'] = {'total_s': float(times_o.sum()), 'mean_ms': 1e3 * float(times_o.mean()),
-                                   'max_diff_to_adapter_rad': float(np.max(np.abs(y_o - row['vm_y'])))}
-            ratio_vm = times_o.sum() / row['vm']['total_s']
-            ratio_c = times_o.sum() / row['compiled']['total_s']
+            n_opt = args.opti_steps or None
+            y_o, times_o = opti_rebuild_adapt(arm, y_D, sigma_D, obstacles, w, n_steps=n_opt)
+            k = len(times_o)
+            row['opti_rebuild'] = {'steps': k, 'total_s': float(times_o.sum()), 'mean_ms': 1e3 * float(times_o.mean()),
+                                   'max_diff_to_adapter_rad': float(np.max(np.abs(y_o - row['vm_y'][:k + 1])))}
+            ratio_vm = float(times_o.mean() / np.mean(row['vm_times'][:k]))
+            ratio_c = float(times_o.mean() / np.mean(row['compiled_times'][:k]))
             row['speedup_vm'], row['speedup_compiled'] = ratio_vm, ratio_c
-            print(f'{n} obstacle(s), Opti rebuilt every step: total {times_o.sum():.3f} s, per step '
-                  f'{1e3 * times_o.mean():.2f} ms -> speed-up {ratio_vm:.1f}x (VM), {ratio_c:.1f}x (compiled); '
+            print(f'{n} obstacle(s), Opti rebuilt every step (first {k} steps): per step '
+                  f'{1e3 * times_o.mean():.2f} ms vs adapter {1e3 * np.mean(row["vm_times"][:k]):.2f} ms (VM), '
+                  f'{1e3 * np.mean(row["compiled_times"][:k]):.2f} ms (compiled) on the same steps -> ratio '
+                  f'{ratio_vm:.1f}x (VM), {ratio_c:.1f}x (compiled); '
                   f'max |y_opti - y_adapter| = {row["opti_rebuild"]["max_diff_to_adapter_rad"]:.2e} rad')
+        row.pop('vm_times')
+        row.pop('compiled_times')
         row['max_diff_vm_compiled_rad'] = float(np.max(np.abs(row.pop('vm_y') - row.pop('compiled_y'))))
         results['cases'].append(row)
     storage.atomic_write_json(args.out, results)

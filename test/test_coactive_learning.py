@@ -36,14 +36,17 @@ def test_update_follows_algorithm_2(arm, scene, tmp_path):
     learner.set_adapted(y, y_D, sigma, obs)
     phi_bar = trajectory_features(y_bar, y_D, sigma, obs, arm, lay)
     phi_y = trajectory_features(y, y_D, sigma, obs, arm, lay)
+    eta = lay.learning_rates(y.shape[0])
     rec = learner.feedback(y_bar)
     assert rec['iteration'] == 1 and rec['alpha'] == 1.0
-    assert np.allclose(learner.weights, lay.project(w0 + (phi_bar - phi_y)))
+    assert np.allclose(rec['eta'], eta)
+    assert np.allclose(learner.weights, lay.project(w0 + eta * (phi_bar - phi_y)))
     # the feedback's reward relative to the adapted one increases with the update
     assert learner.weights @ (phi_bar - phi_y) > w0 @ (phi_bar - phi_y)
     rec2 = learner.feedback(y_bar)
     assert rec2['alpha'] == pytest.approx(1 / np.sqrt(2))
-    assert np.allclose(rec2['weights_after'], lay.project(rec['weights_after'] + (phi_bar - phi_y) / np.sqrt(2)))
+    assert np.allclose(rec2['weights_after'],
+                       lay.project(rec['weights_after'] + eta * (phi_bar - phi_y) / np.sqrt(2)))
     assert rec['error'] == pytest.approx(np.sum((y_bar - y) ** 2) / (y.shape[0] - 1))
     assert learning_error(y, y) == 0
 
@@ -53,12 +56,22 @@ def test_projection_clips_to_the_feasible_set(arm, scene):
     lay = WeightLayout()
     learner = CoactiveLearner(None, arm=arm)
     learner.set_adapted(y, y_D, sigma, obs)
-    far = y_D + 2.0 * np.sin(np.linspace(0, np.pi, y.shape[0]))[:, None]
+    far = y_D + 10.0 * np.sin(np.linspace(0, np.pi, y.shape[0]))[:, None]
     for _ in range(5):
         learner.feedback(far)
     w = learner.weights
     assert np.all(w >= lay.lower) and np.all(w <= lay.upper)
-    assert np.all(w[lay.D] == 1.0)          # far feedback drives w_D to its lower bound 1
+    assert np.all(w[lay.D] == 1.0)          # absurdly far feedback drives w_D to its lower bound 1
+
+
+def test_one_moderate_feedback_changes_w_D_by_less_than_one(arm, scene):
+    """The per-group step (learning_rates) keeps a 0.1-0.3 rad correction from collapsing w_D."""
+    y, y_bar, y_D, sigma, obs = scene
+    learner = CoactiveLearner(None, arm=arm)
+    learner.set_adapted(y, y_D, sigma, obs)
+    w0 = learner.weights.copy()
+    learner.feedback(y + 0.3 * np.sin(np.linspace(0, np.pi, y.shape[0]))[:, None])
+    assert np.max(np.abs(learner.weights[learner.layout.D] - w0[learner.layout.D])) < 1.0
 
 
 def test_state_persists_and_reloads(arm, scene, tmp_path):

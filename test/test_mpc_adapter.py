@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 from manip_learning_ros.kinematics import BaxterArm
+from manip_learning_ros.arm_motion import execution_duration
 from manip_learning_ros.mpc_adapter import MPCAdapter
 from manip_learning_ros.paths import share_path
 from manip_learning_ros.promp import ProMP
@@ -95,6 +96,36 @@ def test_step_api_picks_up_new_obstacles_at_the_next_step(arm, adapter, imitatio
         if t >= 5:
             assert np.linalg.norm(arm.fk_position(y) - obstacle[0, :3]) >= 0.06 - 1e-6
     assert np.max(np.abs(y - y_D[-1])) <= 1e-9
+
+
+def test_clearance_is_checked_against_the_obstacles_in_effect_at_each_step(arm, adapter, imitation):
+    """An obstacle on the path for the first half, moved away by the update callback afterwards: the
+    per-step check uses the obstacle of each step, so the reported clearance is that of the first
+    half (about the safety margin), not the large one to the final obstacle position."""
+    y_D, sigma_D, P_D = imitation
+    on_path = np.array([[*P_D[T // 4], 0.05]])
+    far = np.array([[*(P_D[T // 4] + [0.0, 0.0, 0.5]), 0.05]])
+    res = adapter.adapt(y_D, sigma_D, on_path, update=lambda t, y: {'obstacles': far} if t == T // 2 else None)
+    assert res.success, res.reason
+    P = arm.fk_positions(res.y)
+    late = np.min(np.linalg.norm(P[T // 2 + 1:] - far[0, :3], axis=1)) - 0.05
+    early = np.min(np.linalg.norm(P[:T // 2 + 1] - on_path[0, :3], axis=1)) - 0.05
+    assert res.min_clearance[0] == pytest.approx(min(early, late), abs=1e-9)
+    assert res.min_clearance[0] < 0.01 < late
+    assert res.step_clearance.shape == (T + 1,) and np.all(res.step_clearance >= -1e-6)
+
+
+def test_execution_duration_respects_velocity_limits(arm, imitation):
+    y_D = imitation[0]
+    vmax = arm.velocity_limits
+    assert execution_duration(y_D, vmax, nominal=6.0) == pytest.approx(max(
+        6.0, T * np.max(np.abs(np.diff(y_D, axis=0)) / (0.8 * vmax))))
+    fast = y_D.copy()
+    fast[T // 2:] += 0.5                                 # a 0.5 rad jump in one step
+    d = execution_duration(fast, vmax, nominal=6.0)
+    assert d > 6.0 and np.all(np.abs(np.diff(fast, axis=0)) / (d / T) <= 0.8 * vmax + 1e-9)
+    with pytest.raises(ValueError):
+        execution_duration(y_D[:, :3], vmax)
 
 
 def test_obstacle_on_the_target_is_reported_infeasible(adapter, imitation):

@@ -142,7 +142,10 @@ class RosRobot:
         self._gripper_pub.publish(GripperCommand(position=float(position), force=float(max_force or 0.0)))
 
     def gripper_state(self, limb):
+        """The gripper as reported after the current sim time (a grip is detected while it closes)."""
         self._check(limb)
+        now = self.sim_time
+        wait_for(lambda: cv.time_to_sec(self._gripper.header.stamp) >= now, 2.0)
         g = self._gripper
         return {'position': g.position, 'command': self._gripper_command, 'gripping': g.gripping,
                 'missed': bool(self._gripper_command < 1.0 and g.position < 2.0 and not g.gripping),

@@ -27,7 +27,7 @@ from rclpy.executors import MultiThreadedExecutor
 from sensor_msgs.msg import JointState
 
 from manip_learning_msgs.action import ExecuteJointTrajectory
-from manip_learning_msgs.msg import AdaptedTrajectory, ContactEvents, SkillModel, TaskContext
+from manip_learning_msgs.msg import ContactEvents, SkillModel, TaskContext
 from manip_learning_msgs.srv import (AdaptMovement, GenerateMovement, ImitateMovement, PlanSequence, ReplaySession,
                                      ResetScene, SetObjectPose)
 from manip_learning_ros import conversions as cv
@@ -63,11 +63,10 @@ class Demo:
         self.node = node
         self.arm = BaxterArm('left')
         self.lines, self.failed = [], False
-        self.skills, self.contacts, self.contexts, self.adapted = [], [], [], []
+        self.skills, self.contacts, self.contexts = [], [], []
         node.create_subscription(SkillModel, '/skills', self.skills.append, LATCHED)
         node.create_subscription(ContactEvents, '/robot/contacts', self.contacts.append, 100)
         node.create_subscription(TaskContext, '/perception/task_context', self.contexts.append, 10)
-        node.create_subscription(AdaptedTrajectory, '/adapted_trajectory', self.adapted.append, LATCHED)
         self.joints = None
         node.create_subscription(JointState, '/robot/joint_states', self.on_joints, 10)
         self.action = ActionClient(node, ExecuteJointTrajectory, '/robot/limb/left/follow_joint_trajectory')
@@ -152,7 +151,6 @@ class Demo:
         skill = next(s for s in self.skills if s.name == 'chop')
         truth = json.load(open(share_path('data', 'demonstrations', 'chop_train.json')))
         strokes = sum(seg.label.startswith('manipulation') for seg in skill.segments) // 2
-        self.chop = skill
         if strokes != truth['stroke_count']:
             raise StageFailed(f'{strokes} strokes found, the demonstration has {truth["stroke_count"]}')
         return (f'chop v{skill.version}: {len(skill.segments)} DMPs, {strokes} strokes (demonstrated '

@@ -89,15 +89,6 @@ def _direction(positions, t_star, obstacle, prefer):
     return np.r_[lateral / np.linalg.norm(lateral), 0.0]
 
 
-def preference_offset(positions, obstacles, prefer, margin=0.05):
-    """(t_star, offset (3,)) that moves the closest approach to the nearest obstacle to its `prefer` side,
-    `margin` outside its sphere (along the direction of the module docstring)."""
-    positions = np.asarray(positions, dtype=float)
-    t_star, obstacle, _ = _nearest(positions, obstacles)
-    u = _direction(positions, t_star, obstacle, prefer)
-    return t_star, _clearing_step(positions[t_star], u, obstacle, margin, prefer) * u
-
-
 def _clearing_step(p, u, obstacle, margin, prefer='above'):
     """Smallest s >= 0 with ||p + s u - O|| >= d + margin (u unit vector; 'above': u = +z).  'around':
     beside the obstacle, i.e. the horizontal distance >= d + margin wherever p is within the

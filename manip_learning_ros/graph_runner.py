@@ -66,15 +66,6 @@ class GraphProcesses:
                 proc.kill()
                 proc.wait()
 
-    def restart(self, name):
-        """Stop one node and start it again with the same command (used to show persistence)."""
-        self.stop(name)
-        spec = next(s for s in self.specs if s.name == name)
-        proc = subprocess.Popen(node_command(spec) + list(self.extra_args.get(name, [])),
-                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        self.processes[name] = proc
-        threading.Thread(target=self._pump, args=(name, proc), daemon=True).start()
-
     def failed(self):
         """Names of nodes whose process has exited."""
         return [n for n, p in self.processes.items() if p.poll() is not None]

@@ -7,8 +7,11 @@ waypoint.  nudge gives the named preferences "around" (lateral, horizontally awa
 obstacle on the side where y passes it closest) and "above" (vertical): every waypoint is moved along
 that one direction by the smallest amount that puts it `margin` outside every obstacle sphere
 ("above") or, for "around", `margin` outside the vertical cylinder of the sphere's radius wherever
-the waypoint is within the sphere's height band, after lowering waypoints that pass over the obstacle
-to at most half a radius above its centre (beside it, not over it, also when y passed over it), and
+the waypoint is within the sphere's height band.  Before that, the other side's deviation of y is undone:
+for "around" waypoints that pass over the obstacle are lowered to at most half a radius above its centre
+(beside it, not over it), for "above" waypoints that pass beside it are moved sideways onto its centre
+line (over it, not diagonally beside and above it, also when y went around: a feedback that kept y's
+sideways detour would teach a diagonal direction whose horizontal part flips sign between updates), and
 the displacement profile is smoothed (running maximum under a Gaussian of width_fraction * T steps)
 so the correction is smooth and covers the whole stretch near the obstacle, and it is tapered linearly
 to zero over the first / last width_fraction * T / 2 steps (start and end of y unchanged).
@@ -77,16 +80,18 @@ def _nearest(positions, obstacles):
 
 
 def _direction(positions, t_star, obstacle, prefer):
-    """Unit direction of the preferred side: +z ('above') or horizontal away from the obstacle ('around')."""
+    """Unit direction of the preferred side: +z ('above') or, for 'around', horizontal and across the
+    motion at the closest approach, toward the side where y passes the obstacle."""
     if prefer not in PREFERENCES:
         raise ValueError(f'preference must be one of {PREFERENCES}, got {prefer!r}')
     if prefer == 'above':
         return np.array([0.0, 0.0, 1.0])
-    lateral = positions[t_star, :2] - obstacle[:2]
-    if np.linalg.norm(lateral) < 1e-6:  # straight over the centre: go to the left of the motion
+    heading = positions[min(t_star + 1, len(positions) - 1), :2] - positions[max(t_star - 1, 0), :2]
+    if np.linalg.norm(heading) < 1e-9:
         heading = positions[-1, :2] - positions[0, :2]
-        lateral = np.array([-heading[1], heading[0]])
-    return np.r_[lateral / np.linalg.norm(lateral), 0.0]
+    left = np.array([-heading[1], heading[0]]) / np.linalg.norm(heading)
+    across = np.dot(positions[t_star, :2] - obstacle[:2], left)   # side of the motion the obstacle is passed on
+    return np.r_[left if across >= 0.0 else -left, 0.0]   # straight over the centre: to the left
 
 
 def _clearing_step(p, u, obstacle, margin, prefer='above'):
@@ -112,24 +117,27 @@ def nudge(arm, y, obstacles, prefer, margin=0.05, width_fraction=0.12):
     positions = arm.fk_positions(y)
     t_star, obstacle, obs = _nearest(positions, obstacles)
     u = _direction(positions, t_star, obstacle, prefer)
-    down = np.zeros(len(y))
-    if prefer == 'around':   # beside, not over: at most half a radius above the centre
-        for o in obs:
-            near = (np.linalg.norm(positions[:, :2] - o[:2], axis=1) < o[3] + margin) & \
-                   (positions[:, 2] < o[2] + o[3] + margin)
-            down = np.maximum(down, np.where(near, positions[:, 2] - (o[2] + 0.5 * o[3]), 0.0))
+    # first undo the other side's deviation: "around" lowers waypoints that pass over the obstacle to at most
+    # half a radius above its centre, "above" moves waypoints that pass beside it over its centre line
+    back = np.array([0.0, 0.0, 1.0]) if prefer == 'around' else _direction(positions, t_star, obstacle, 'around')
+    undo = np.zeros(len(y))
+    for o in obs:
+        near = (np.linalg.norm(positions[:, :2] - o[:2], axis=1) < o[3] + margin) & \
+               (positions[:, 2] < o[2] + o[3] + margin)
+        excess = positions[:, 2] - (o[2] + 0.5 * o[3]) if prefer == 'around' else (positions - o[:3]) @ back
+        undo = np.maximum(undo, np.where(near, excess, 0.0))
     n = len(y)
     kernel = np.exp(-0.5 * ((np.arange(n)[:, None] - np.arange(n)[None, :]) / (width_fraction * (n - 1))) ** 2)
     steps = np.arange(n)
     ramp = max(1.0, 0.5 * width_fraction * (n - 1))
     taper = np.minimum(1.0, np.minimum(steps, steps[-1] - steps) / ramp)   # zero at t = 0 and t = T
-    lower = np.max(kernel * np.clip(down, 0.0, None)[None, :], axis=1) * taper    # smooth envelope
-    lowered = positions - lower[:, None] * np.array([0.0, 0.0, 1.0])
-    need = np.array([max(_clearing_step(p, u, o, margin, prefer) for o in obs) for p in lowered])
-    if not np.any(need > 0) and not np.any(lower > 0):
+    undo = np.max(kernel * np.clip(undo, 0.0, None)[None, :], axis=1) * taper    # smooth envelope
+    moved = positions - undo[:, None] * back[None, :]
+    need = np.array([max(_clearing_step(p, u, o, margin, prefer) for o in obs) for p in moved])
+    if not np.any(need > 0) and not np.any(undo > 0):
         return y.copy()
     amount = np.max(kernel * need[None, :], axis=1) * taper            # smooth envelope >= need
-    return displace(arm, y, amount[:, None] * u[None, :] - lower[:, None] * np.array([0.0, 0.0, 1.0]))
+    return displace(arm, y, amount[:, None] * u[None, :] - undo[:, None] * back[None, :])
 
 
 def resample(times, positions, n_steps):

@@ -15,7 +15,9 @@ Implementation choices:
   state, y_D / exp(-Sigma_D) / E(y_D) / path-tangent windows, N_max = 3 obstacle slots [x, y, z, radius] (unused slots
   sit 10 m away with zero reward weights) and the weight vector.  Warm start: the previous solution
   shifted by one step, with its multipliers.  ipopt options for speed: print_level 0, warm start with
-  small bound pushes, mu_init 1e-3 with the adaptive barrier strategy, tol 1e-6.
+  small bound pushes, mu_init 1e-3 with the adaptive barrier strategy, tol 1e-6.  A step whose solve
+  does not converge (e.g. ipopt's iteration limit after the warm start) is solved once more from rest
+  at y(t) with cold multipliers before it is reported as failed.
 * compiled=True generates C code of the NLP functions (objective, constraints, gradients, exact
   Hessian), compiles it once with gcc -O1 (about 20-30 s) and caches the library by content hash
   under $MANIP_LEARNING_CACHE or ~/.cache/manip_learning_ros; without a compiler it falls back to
@@ -255,17 +257,14 @@ class MPCAdapter:
             lam_x0 = np.zeros((Tp, d))
             lam_g0 = np.zeros((Tp, self.n_max))
         start = time.perf_counter()
-        sol = self.solver(x0=np.clip(x0, lbx, ubx).ravel(), p=p, lbx=lbx.ravel(), ubx=ubx.ravel(),
-                          lbg=0.0, ubg=np.inf, lam_x0=lam_x0.ravel(), lam_g0=lam_g0.ravel())
+        X, status, converged, self.last_iterations = self._solve(t, x0, lam_x0, lam_g0, p, lbx, ubx)
+        if not converged:   # second attempt from rest at y(t) (feasible: y(t) passed the checks), cold multipliers
+            X, status, converged, more = self._solve(t, np.tile(y_t, (Tp, 1)), np.zeros((Tp, d)),
+                                                     np.zeros((Tp, self.n_max)), p, lbx, ubx)
+            self.last_iterations += more
         elapsed = time.perf_counter() - start
-        stats = self.solver.stats()
-        X = np.array(sol['x']).reshape(Tp, d)
-        self._warm = (t, X, np.array(sol['lam_x']).reshape(Tp, d),
-                      np.array(sol['lam_g']).reshape(Tp, self.n_max))
-        self.last_iterations = int(stats.get('iter_count', -1))
-        status = stats.get('return_status', 'unknown')
         reason = ''
-        if not (stats.get('success') or status == 'Solved_To_Acceptable_Level') or not np.all(np.isfinite(X)):
+        if not converged:
             reason = f'step {t}: ipopt failed ({status})'
         else:
             viol = self._violations(X[0], ctx, t + 1)
@@ -274,6 +273,20 @@ class MPCAdapter:
         y_next = X[0]
         return StepResult(t, y_next, y_next - A_SYS * y_t, X, elapsed, not reason, reason,
                           self.last_iterations)
+
+    def _solve(self, t, x0, lam_x0, lam_g0, p, lbx, ubx):
+        """One ipopt solve of step t's window; keeps it as the next step's warm start.
+        (X (Tp, d), return status, converged, iterations)."""
+        Tp, d = self.Tp, self.d
+        sol = self.solver(x0=np.clip(x0, lbx, ubx).ravel(), p=p, lbx=lbx.ravel(), ubx=ubx.ravel(),
+                          lbg=0.0, ubg=np.inf, lam_x0=lam_x0.ravel(), lam_g0=lam_g0.ravel())
+        stats = self.solver.stats()
+        X = np.array(sol['x']).reshape(Tp, d)
+        self._warm = (t, X, np.array(sol['lam_x']).reshape(Tp, d),
+                      np.array(sol['lam_g']).reshape(Tp, self.n_max))
+        status = stats.get('return_status', 'unknown')
+        converged = bool((stats.get('success') or status == 'Solved_To_Acceptable_Level') and np.all(np.isfinite(X)))
+        return X, status, converged, int(stats.get('iter_count', -1))
 
     def adapt(self, y_D, sigma_D, context=None, weights=None, y0=None, update=None):
         """Adapt the imitation trajectory y_D (T+1, d) to the obstacles in `context` (Eqs. 3.7-3.12).

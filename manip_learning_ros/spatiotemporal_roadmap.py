@@ -22,7 +22,8 @@ Closed loop (`run_closed_loop`): at each perception update (every `update_period
 robot is still reaching, the perceived state s gives mu_g = W phi(s); if the object moved, the roadmap is
 grown, the geometry-dependent edges are reset, the transition costs re-evaluated and the shortest path
 re-planned from the current configuration; the robot executes until the next update. Once the gripper
-holds the handle the rest of the plan is committed (the microwave is held by the task).
+holds the handle the rest of the plan is committed (the microwave is held by the task), except that p3 is
+re-planned from the perceived door when the pull left the door more than DOOR_TOLERANCE from g2.
 """
 import dataclasses
 import heapq
@@ -32,11 +33,12 @@ import numpy as np
 
 from manip_learning_ros.primitive_planning import interpolate_path, path_length
 from manip_learning_ros.sequential_tasks import (LIMB, PrimitiveOutcome, close_on_handle, check_pulled, features,
-                                                 MicrowaveGeometry, plan_grasp, plan_insert, plan_pull,
+                                                 insert_push, MicrowaveGeometry, plan_grasp, plan_insert, plan_pull,
                                                  plan_retract)
 from manip_learning_ros.subgoal_learning import sample_subgoals
 
 INF = float('inf')
+DOOR_TOLERANCE = 0.05   # rad: a door this far from the planned pull angle g2 gets p3 re-planned
 
 
 def neg_log_prob(g, mu, sigma):
@@ -362,7 +364,20 @@ def run_closed_loop(runner, policy, state, perturb=None, update_period=0.5, n_sa
         info['reason'] = 'too many cycles'
         return info
     info['subgoals'] = st.chosen_subgoals(plan_edges).tolist()
+    replanned_insert = False
     for e in plan_edges[rest_index:]:
+        if e.src[0] == 'ret' and abs(sim.door_angle(runner.task.object) - st.samples[e.src[2], 1]) > DOOR_TOLERANCE:
+            # p3 was planned for the door at the sampled pull angle g2; it stopped elsewhere: re-plan p3
+            # (transit, descent, push) from the current state and the perceived door
+            out = insert_push(runner, st.samples[e.dst[2], 2])
+            info['replans'] += 1
+            replanned_insert = True
+            if not out.success:
+                info['reason'] = out.reason
+                return info
+            continue
+        if e.src[0] == 'above' and replanned_insert:
+            continue   # the push was part of the re-planned p3
         for step in e.steps:
             if step[0] == 'call':
                 out = step[1](runner)

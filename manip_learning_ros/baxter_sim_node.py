@@ -15,6 +15,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectoryPoint
+from visualization_msgs.msg import MarkerArray
 
 from manip_learning_msgs.action import ExecuteJointTrajectory
 from manip_learning_msgs.msg import (ContactEvent, ContactEvents, GripperCommand, GripperState, JointCommand,
@@ -23,7 +24,7 @@ from manip_learning_msgs.srv import ResetScene, SetObjectPose
 from manip_learning_ros import conversions as cv
 from manip_learning_ros.baxter_simulation import LIMBS, BaxterSimulation, TrajectoryRejected
 from manip_learning_ros.kinematics import BaxterArm
-from manip_learning_ros.node_tools import Status, declare, spin
+from manip_learning_ros.node_tools import LATCHED, Status, declare, spin
 
 TOPIC_PREFIX = '/robot'
 
@@ -62,6 +63,7 @@ class BaxterSimNode(Node):
         self.joint_pub = self.create_publisher(JointState, f'{TOPIC_PREFIX}/joint_states', 10)
         self.contact_pub = self.create_publisher(ContactEvents, f'{TOPIC_PREFIX}/contacts', 50)
         self.context_pub = self.create_publisher(TaskContext, '/perception/task_context', 10)
+        self.scene_marker_pub = self.create_publisher(MarkerArray, '/visualization/scene', LATCHED)
         self.gripper_pubs = {limb: self.create_publisher(
             GripperState, f'{TOPIC_PREFIX}/end_effector/{limb}_gripper/state', 10) for limb in LIMBS}
         group = ReentrantCallbackGroup()
@@ -132,6 +134,8 @@ class BaxterSimNode(Node):
             self.contact_pub.publish(events)
         if context:
             self.context_pub.publish(self.task_context_msg(stamp))
+            self.scene_marker_pub.publish(cv.scene_markers(self.sim.task_context()['table'],
+                                                           self.sim.obstacle_spheres(self.obstacle_margin)))
 
     def task_context_msg(self, stamp):
         ctx = self.sim.task_context(self.position_std, self.yaw_std)

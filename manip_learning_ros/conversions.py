@@ -326,6 +326,33 @@ def path_markers(namespace, positions, rgb, frame_id='base', width=0.01, varianc
     return markers
 
 
+def scene_markers(table, obstacles, frame_id='base'):
+    """visualization_msgs/MarkerArray of the perceived scene: the table top as a box (table: dict with
+    x_min, x_max, y_left, y_right, surface_z, thickness, or None) and the obstacle spheres {O_k, d_k}
+    (obstacles: {name: (centre (3,), radius)}) as translucent spheres."""
+    from visualization_msgs.msg import Marker, MarkerArray
+    markers = MarkerArray(markers=[Marker(action=Marker.DELETEALL)])
+    if table:
+        top = Marker(ns='table', id=0, type=Marker.CUBE, action=Marker.ADD)
+        top.pose.position = array_to_point([0.5 * (table['x_min'] + table['x_max']),
+                                            0.5 * (table['y_left'] + table['y_right']),
+                                            table['surface_z'] - 0.5 * table['thickness']])
+        top.scale.x, top.scale.y = table['x_max'] - table['x_min'], table['y_left'] - table['y_right']
+        top.scale.z = table['thickness']
+        top.color.r, top.color.g, top.color.b, top.color.a = 0.6, 0.45, 0.3, 1.0
+        markers.markers.append(top)
+    for k, (name, (centre, radius)) in enumerate(sorted(obstacles.items())):
+        sphere = Marker(ns=f'obstacle/{name}', id=k, type=Marker.SPHERE, action=Marker.ADD)
+        sphere.pose.position = array_to_point(centre)
+        sphere.scale.x = sphere.scale.y = sphere.scale.z = 2.0 * float(radius)
+        sphere.color.r, sphere.color.g, sphere.color.b, sphere.color.a = 1.0, 0.2, 0.2, 0.35
+        markers.markers.append(sphere)
+    for m in markers.markers[1:]:
+        m.header.frame_id = frame_id
+        m.pose.orientation.w = 1.0
+    return markers
+
+
 def subgoal_policy_to_msg(policy, info=None):
     """SubgoalPolicy message of a subgoal_learning.SubgoalPolicy (mu_g = W phi(s), eq. 4.12)."""
     from manip_learning_msgs.msg import SubgoalPolicy

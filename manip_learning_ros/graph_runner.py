@@ -38,11 +38,25 @@ class GraphProcesses:
 
     def __enter__(self):
         for spec in self.specs:
-            cmd = node_command(spec) + list(self.extra_args.get(spec.name, []))
-            proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-            self.processes[spec.name] = proc
-            threading.Thread(target=self._pump, args=(spec.name, proc), daemon=True).start()
+            self._start(spec)
         return self
+
+    def _start(self, spec):
+        cmd = node_command(spec) + list(self.extra_args.get(spec.name, []))
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        self.processes[spec.name] = proc
+        threading.Thread(target=self._pump, args=(spec.name, proc), daemon=True).start()
+
+    def crash_and_restart(self, name):
+        """Kill one node without letting it shut down (SIGKILL, as a crash would) and start it again with
+        the same command line."""
+        spec = next((s for s in self.specs if s.name == name), None)
+        if spec is None:
+            raise KeyError(f'no node {name} in this graph')
+        proc = self.processes[name]
+        proc.kill()
+        proc.wait()
+        self._start(spec)
 
     def _pump(self, name, proc):
         for line in proc.stdout:

@@ -10,11 +10,12 @@ import threading
 import time
 
 from rclpy.node import Node
+from visualization_msgs.msg import MarkerArray
 
 from manip_learning_msgs.msg import Demonstration, HandTrackerFrame
 from manip_learning_msgs.srv import ReplaySession
 from manip_learning_ros import conversions as cv
-from manip_learning_ros.node_tools import DEMONSTRATIONS_QOS, Status, declare, spin
+from manip_learning_ros.node_tools import DEMONSTRATIONS_QOS, LATCHED, Status, declare, spin
 from manip_learning_ros.paths import share_path
 from manip_learning_ros.tracker_processing import ProcessingParams, process_session
 from manip_learning_ros.tracker_sessions import NO_DEMO_INDEX, load_demonstrations, read_setup_yaml, \
@@ -39,6 +40,7 @@ class HandTrackerIngestNode(Node):
         self.status = Status(self)
         self.extrinsics, self.body = read_setup_yaml(self.setup_file)
         self.pub = self.create_publisher(Demonstration, '/demonstrations', DEMONSTRATIONS_QOS)
+        self.marker_pub = self.create_publisher(MarkerArray, '/visualization/demonstrations', LATCHED)
         self.create_subscription(HandTrackerFrame, '/hand_tracker/frames', self.on_frame, 1000)
         self.create_service(ReplaySession, '~/replay_session', self.on_replay)
         self.create_timer(0.1, self.check_timeout)
@@ -95,6 +97,7 @@ class HandTrackerIngestNode(Node):
                 msg = cv.hand_demonstration_to_msg(result, task)
                 msg.header.stamp = self.get_clock().now().to_msg()  # with the name: the demonstration's id
                 self.pub.publish(msg)
+                self.marker_pub.publish(cv.path_markers(f'demonstration/{result.name}', result.palm, (0.6, 0.2, 0.8)))
                 accepted += 1
                 self.status.report('ok', f'demonstration {result.name} published', samples=len(result.stamps),
                                    duration=f'{result.duration:.2f}s')

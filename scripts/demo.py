@@ -6,14 +6,17 @@ Stages (one line each with what was measured; report/demo/ gets summary.md, PNG 
  3. a new task (object shifted): the skill generates the hand path and the sim Baxter executes it;
  4. promp_imitator imitates "transfer" for a new start/target, a bowl is in the way; mpc_adapter adapts;
     the sim executes the adapted trajectory;
- 5. a scripted operator prefers "around" (feedback_tool nudge around); the next adaptation in a new
-    situation follows the preference and is executed;
+ 5. a scripted operator prefers "around" (feedback_tool nudge around, Algorithm 2): feedback on the last
+    executed adaptation, then a new situation, until (at most 3 rounds) the robot goes around there;
  6. the sequential planner opens the microwave (when that node is part of the graph).
+With --crash NODE, NODE is killed (SIGKILL) after stage 5 and restarted; it must come back with what it
+learned (test/test_pipeline.py runs the demo this way).  summary.json holds the measured figures.
 Exits non-zero if any stage failed.
 """
+import argparse
 import json
-import threading
 import os
+import threading
 import shutil
 import subprocess
 import sys
@@ -27,16 +30,17 @@ from rclpy.executors import MultiThreadedExecutor
 from sensor_msgs.msg import JointState
 
 from manip_learning_msgs.action import ExecuteJointTrajectory
-from manip_learning_msgs.msg import ContactEvents, SkillModel, TaskContext
+from manip_learning_msgs.msg import ContactEvents, RewardWeights, SkillModel, TaskContext
 from manip_learning_msgs.srv import (AdaptMovement, GenerateMovement, ImitateMovement, PlanSequence, ReplaySession,
                                      ResetScene, SetObjectPose)
 from manip_learning_ros import conversions as cv
+from manip_learning_ros import storage
 from manip_learning_ros.arm_motion import execution_timing, lead_in_time
 from manip_learning_ros.graph import load_graph
 from manip_learning_ros.graph_runner import GraphProcesses
 from manip_learning_ros.kinematics import BaxterArm
 from manip_learning_ros.mcap_recorder import McapRecorder
-from manip_learning_ros.node_tools import LATCHED, wait_for
+from manip_learning_ros.node_tools import LATCHED, WEIGHTS_QOS, wait_for
 from manip_learning_ros.paths import share_path
 from manip_learning_ros.promp import ProMP
 from manip_learning_ros.transfer_demonstrations import load_demos, obstacle_situation
@@ -54,6 +58,10 @@ RECORDED = {'/robot/joint_states': 'sensor_msgs/msg/JointState', '/demonstration
             '/visualization/adapted': 'visualization_msgs/msg/MarkerArray'}
 
 
+PARKED_BOWL_XY = np.array([1.0, -0.35])   # table corner outside the left arm's transfer workspace
+FEEDBACK_ROUNDS = 3
+
+
 class StageFailed(Exception):
     pass
 
@@ -62,11 +70,13 @@ class Demo:
     def __init__(self, node):
         self.node = node
         self.arm = BaxterArm('left')
-        self.lines, self.failed = [], False
+        self.lines, self.failed, self.measured = [], False, {}
         self.skills, self.contacts, self.contexts = [], [], []
         node.create_subscription(SkillModel, '/skills', self.skills.append, LATCHED)
         node.create_subscription(ContactEvents, '/robot/contacts', self.contacts.append, 100)
         node.create_subscription(TaskContext, '/perception/task_context', self.contexts.append, 10)
+        self.weights = []
+        node.create_subscription(RewardWeights, '/reward_weights', self.weights.append, WEIGHTS_QOS)
         self.joints = None
         node.create_subscription(JointState, '/robot/joint_states', self.on_joints, 10)
         self.action = ActionClient(node, ExecuteJointTrajectory, '/robot/limb/left/follow_joint_trajectory')
@@ -129,6 +139,13 @@ class Demo:
             raise StageFailed('no task context from perception')
         return self.contexts[-1]
 
+    def door_angle(self):
+        context = self.context()
+        names = list(context.object_joint_names)
+        if 'microwave/door_hinge' not in names:
+            raise StageFailed(f'the door angle is not perceived (joints {names})')
+        return float(context.object_joint_positions[names.index('microwave/door_hinge')])
+
     @staticmethod
     def perceived_bowl(context):
         bowl = [o for o in context.obstacles if o.name == 'bowl']
@@ -151,6 +168,8 @@ class Demo:
         skill = next(s for s in self.skills if s.name == 'chop')
         truth = json.load(open(share_path('data', 'demonstrations', 'chop_train.json')))
         strokes = sum(seg.label.startswith('manipulation') for seg in skill.segments) // 2
+        self.measured['learn'] = {'strokes': strokes, 'demonstrated_strokes': truth['stroke_count'],
+                                  'grasp_time_s': skill.key_times[0], 'true_grasp_time_s': truth['grasp_time']}
         if strokes != truth['stroke_count']:
             raise StageFailed(f'{strokes} strokes found, the demonstration has {truth["stroke_count"]}')
         return (f'chop v{skill.version}: {len(skill.segments)} DMPs, {strokes} strokes (demonstrated '
@@ -170,6 +189,8 @@ class Demo:
         path = cv.points_to_array(reply.positions)
         d_grasp = np.min(np.linalg.norm(path - grasp, axis=1))
         d_release = np.min(np.linalg.norm(path - release, axis=1))
+        self.measured['generate'] = {'rms_error_m': reply.execution_rms_error, 'grasp_error_m': d_grasp,
+                                     'release_error_m': d_release}
         plot_path('stage3_chop.png', 'Chop, object shifted 10 cm in y', {'generated hand path': path},
                   points={'grasp': grasp, 'release': release})
         if reply.execution_rms_error > 0.02 or d_grasp > 0.01 or d_release > 0.01:
@@ -193,16 +214,22 @@ class Demo:
         if not reply.success:
             raise StageFailed(reply.message)
         _, times, y_D, _ = cv.trajectory_with_variance_to_arrays(reply.imitation, self.arm.joint_names)
+        # the arm goes to the new start with the bowl out of the way (the move there is not obstacle-aware),
+        # then the bowl is put where this situation wants it
+        self.place_bowl(PARKED_BOWL_XY, keep_height=True)
+        self.execute(np.array([0.0, 0.5]), np.array([start, start]))
         return reply.imitation, times, y_D, self.place_bowl(centre)
 
-    def place_bowl(self, centre):
+    def place_bowl(self, centre, keep_height=False):
         """Put the bowl so that its perceived sphere is centred at `centre` (it stands on a stand: on the
-        table top its sphere would lie below the demonstrated transfer paths)."""
+        table top its sphere would lie below the demonstrated transfer paths); with keep_height only
+        centre's x, y are used."""
         context = self.context()
         position, orientation = cv.pose_to_arrays(context.object_poses[list(context.object_names).index('bowl')])
         offset = self.perceived_bowl(context)[:3] - position
+        target = np.r_[centre[:2], position[2]] if keep_height else np.asarray(centre) - offset
         moved = self.call(SetObjectPose, '/baxter_sim/set_object_pose', SetObjectPose.Request(
-            name='bowl', pose=cv.arrays_to_pose(centre - offset, orientation)))
+            name='bowl', pose=cv.arrays_to_pose(target, orientation)))
         if not moved.success:
             raise StageFailed(moved.message)
         time.sleep(0.3)
@@ -219,6 +246,10 @@ class Demo:
         exec_times, velocities = execution_timing(self.arm, y, nominal=float(times[-1]))
         rms, touched = self.execute(exec_times, y, velocities)
         side = passing_side(self.arm.fk_positions(y), p_D, bowl)
+        self.measured[label] = {'side': side, 'contacts': touched, 'rms_error_m': rms,
+                                'imitation_clearance_m': imitation_clearance,
+                                'adapted_clearance_m': min(reply.min_clearance),
+                                'mpc_step_s': reply.mean_step_time}
         plot_path(f'{label}.png', f'{label}: imitation vs adapted around the bowl',
                   {'imitation': p_D, 'adapted': self.arm.fk_positions(y)}, sphere=bowl)
         if any(t.endswith('-bowl') for t in touched):
@@ -235,15 +266,45 @@ class Demo:
         return text
 
     def feedback(self):
-        tool = subprocess.run(['feedback_tool', 'nudge', 'around'], capture_output=True, text=True, timeout=180)
-        if tool.returncode != 0:
-            raise StageFailed(f'feedback_tool failed: {tool.stderr.strip() or tool.stdout.strip()}')
-        error = next((line for line in tool.stdout.splitlines() if 'e(i)' in line), '')
-        imitation, times, y_D, bowl = self.situation(2)
-        side, text = self.adapt_and_execute(imitation, times, y_D, bowl, 'stage5_after_feedback')
-        if side != 'around':
-            raise StageFailed(f'after "around" feedback the new situation passes {side}: {text}')
-        return f'{error.strip()}; new situation: {text}'
+        """Algorithm 2 with a scripted operator: "around" feedback (feedback_tool nudge around) on the last
+        executed adaptation, then a new situation; repeated (at most FEEDBACK_ROUNDS) while the robot does
+        not go around in the new one."""
+        errors = []
+        for rounds in range(1, FEEDBACK_ROUNDS + 1):
+            tool = subprocess.run(['feedback_tool', 'nudge', 'around'], capture_output=True, text=True, timeout=180)
+            if tool.returncode != 0:
+                raise StageFailed(f'feedback_tool failed: {tool.stderr.strip() or tool.stdout.strip()}')
+            errors += [line.split('e(i)')[-1].strip(' :=') for line in tool.stdout.splitlines() if 'e(i)' in line]
+            imitation, times, y_D, bowl = self.situation(1 + rounds)
+            side, text = self.adapt_and_execute(imitation, times, y_D, bowl, 'stage5_after_feedback')
+            self.measured['stage5_after_feedback']['feedback_rounds'] = rounds
+            if side == 'around':
+                return f'{rounds} feedback(s), e(i) {", ".join(errors)}; new situation: {text}'
+        raise StageFailed(f'after {FEEDBACK_ROUNDS} "around" feedbacks the new situation still passes {side}: {text}')
+
+    def crash(self, graph, name):
+        """Kill `name` as a crash would and start it again: it must come back with what it learned (for
+        coactive_feedback: the bottle's weights and iteration count from before the crash)."""
+        before = [w for w in self.weights if w.object_type == 'bottle']
+        graph.crash_and_restart(name)
+        del self.weights[:]
+        if not wait_for(lambda: (name, '/') in self.node.get_node_names_and_namespaces(), 30.0):
+            raise StageFailed(f'{name} did not come back after the crash')
+        if name != 'coactive_feedback':
+            return f'{name} killed (SIGKILL) and back up'
+        if not before:
+            raise StageFailed('no bottle weights were published before the crash')
+        if not wait_for(lambda: any(w.object_type == 'bottle' for w in self.weights), 30.0):
+            raise StageFailed('coactive_feedback did not republish the bottle weights after the restart')
+        after = next(w for w in self.weights if w.object_type == 'bottle')
+        kept = after.iteration == before[-1].iteration and np.allclose(after.response, before[-1].response) \
+            and np.allclose(after.imitation, before[-1].imitation)
+        self.measured['crash'] = {'node': name, 'iteration_before': before[-1].iteration,
+                                  'iteration_after': after.iteration, 'weights_kept': bool(kept)}
+        if not kept:
+            raise StageFailed(f'weights changed over the restart: iteration {before[-1].iteration} -> {after.iteration}')
+        return (f'{name} killed (SIGKILL) and restarted: bottle weights of iteration {after.iteration} '
+                f'republished unchanged')
 
     def sequence(self):
         """The microwave at a new pose (inside the training range, off the training grid) opened by the
@@ -257,9 +318,11 @@ class Demo:
         time.sleep(0.5)
         reply = self.call(PlanSequence, '/sequential_planner/plan', PlanSequence.Request(
             task='microwave', execute=True), timeout=600.0)
+        door = self.door_angle()
+        self.measured['sequence'] = {'success': reply.success, 'door_angle_rad': door, 'subgoals': list(reply.subgoals)}
         if not reply.success:
             raise StageFailed(reply.message)
-        return f'microwave at {position.tolist()}, yaw {yaw}: subgoals {np.round(reply.subgoals, 3).tolist()}, {reply.message}'
+        return f'perceived door angle {door:.2f} rad; microwave at {position.tolist()}, yaw {yaw}: subgoals {np.round(reply.subgoals, 3).tolist()}, {reply.message}'
 
 
 def passing_side(positions, imitation_positions, obstacle):
@@ -296,7 +359,14 @@ def plot_path(name, title, paths, points=None, sphere=None):
     plt.close(fig)
 
 
-def main():
+def main(argv=None):
+    global REPORT
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--report', default=REPORT, help='report folder (emptied first)')
+    parser.add_argument('--crash', choices=[s.name for s in load_graph()],
+                        help='after stage 5, kill this node (SIGKILL) and restart it; it must keep what it learned')
+    args = parser.parse_args(argv)
+    REPORT = os.path.abspath(args.report)
     shutil.rmtree(REPORT, ignore_errors=True)
     os.makedirs(REPORT)
     os.environ['MANIP_LEARNING_HOME'] = os.path.join(REPORT, 'learned')  # the nodes' skill library, weights, ...
@@ -323,6 +393,8 @@ def main():
             demo.stage(3, 'generate+execute', demo.generate)
             demo.stage(4, 'imitate+adapt+execute', demo.imitate_adapt)
             demo.stage(5, 'feedback+adapt', demo.feedback)
+            if args.crash:
+                demo.stage('5b', f'crash+restart {args.crash}', lambda: demo.crash(graph, args.crash))
             demo.stage(6, 'sequential task', demo.sequence)
             if graph.failed():
                 demo.failed = True
@@ -338,6 +410,8 @@ def main():
         '', f'total {total:.0f} s; recorded {sum(recorder.counts.values())} messages on {len(RECORDED)} topics '
         f'to run.mcap; node output in nodes.log'])
     open(os.path.join(REPORT, 'summary.md'), 'w').write(summary + '\n')
+    storage.atomic_write_json(os.path.join(REPORT, 'summary.json'), {
+        'failed': demo.failed, 'lines': demo.lines, 'measured': demo.measured, 'total_s': total})
     print(f'demo {"FAILED" if demo.failed else "passed"} in {total:.0f} s; report in {REPORT}')
     return 1 if demo.failed else 0
 

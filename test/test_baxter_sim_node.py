@@ -6,12 +6,14 @@ import pytest
 from rclpy.action import ActionClient
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from visualization_msgs.msg import Marker, MarkerArray
 
 from manip_learning_msgs.action import ExecuteJointTrajectory
 from manip_learning_msgs.msg import ContactEvents, GripperState, JointCommand, TaskContext
 from manip_learning_msgs.srv import ResetScene, SetObjectPose
 from manip_learning_ros import conversions as cv
 from manip_learning_ros.kinematics import LEFT_ARM_JOINTS, BaxterArm
+from manip_learning_ros.node_tools import LATCHED
 from ros_harness import Client, NodeProcess, stop_all, wait_until
 
 pytestmark = pytest.mark.integration
@@ -26,6 +28,7 @@ def sim():
     client.contacts = client.collect(ContactEvents, '/robot/contacts')
     client.contexts = client.collect(TaskContext, '/perception/task_context')
     client.clock = client.collect(Clock, '/clock')
+    client.scene_markers = client.collect(MarkerArray, '/visualization/scene', LATCHED)
     client.grippers = client.collect(GripperState, '/robot/end_effector/left_gripper/state')
     client.commands = client.node.create_publisher(JointCommand, '/robot/limb/left/joint_command', 10)
     client.action = ActionClient(client.node, ExecuteJointTrajectory, '/robot/limb/left/follow_joint_trajectory')
@@ -67,6 +70,11 @@ def test_joint_states_clock_and_task_context(sim):
     ctx = sim.contexts[-1]
     assert 'bowl' in ctx.object_names and any(o.name == 'bowl' and o.radius > 0.03 for o in ctx.obstacles)
     assert ctx.table_surface.z == pytest.approx(-0.1)
+    wait_until(lambda: sim.scene_markers, 10.0, 'no scene markers')
+    markers = {m.ns: m for m in sim.scene_markers[-1].markers if m.action == Marker.ADD}
+    bowl = next(o for o in ctx.obstacles if o.name == 'bowl')
+    assert markers['table'].type == Marker.CUBE and markers['table'].pose.position.z < -0.1
+    assert markers['obstacle/bowl'].scale.x == pytest.approx(2 * bowl.radius, abs=1e-6)
 
 
 def test_trajectory_is_tracked_with_feedback(sim):

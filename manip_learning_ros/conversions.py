@@ -353,6 +353,21 @@ def scene_markers(table, obstacles, frame_id='base'):
     return markers
 
 
+def roadmap_markers(vertex_positions, path_positions, frame_id='base'):
+    """visualization_msgs/MarkerArray of a roadmap: its vertices (gripper positions (N,3)) as points and the
+    planned gripper path (M,3) as a line strip."""
+    from visualization_msgs.msg import Marker
+    markers = path_markers('plan', path_positions, (0.1, 0.8, 0.8), frame_id)
+    points = Marker(ns='roadmap', id=1, type=Marker.POINTS, action=Marker.ADD)
+    points.header.frame_id = frame_id
+    points.pose.orientation.w = 1.0
+    points.scale.x = points.scale.y = 0.01
+    points.color.r, points.color.g, points.color.b, points.color.a = 0.5, 0.5, 0.5, 0.8
+    points.points = array_to_points(vertex_positions)
+    markers.markers.append(points)
+    return markers
+
+
 def subgoal_policy_to_msg(policy, info=None):
     """SubgoalPolicy message of a subgoal_learning.SubgoalPolicy (mu_g = W phi(s), eq. 4.12)."""
     from manip_learning_msgs.msg import SubgoalPolicy

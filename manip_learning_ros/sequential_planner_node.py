@@ -13,10 +13,12 @@ import time
 import numpy as np
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
+from visualization_msgs.msg import MarkerArray
 
 from manip_learning_msgs.msg import SubgoalPolicy as SubgoalPolicyMsg
 from manip_learning_msgs.srv import PlanSequence
 from manip_learning_ros import conversions as cv
+from manip_learning_ros.kinematics import BaxterArm
 from manip_learning_ros.node_tools import LATCHED, Status, declare, spin
 from manip_learning_ros.ros_robot import RosRobot
 from manip_learning_ros.sequential_tasks import EpisodeRunner, load_task
@@ -38,6 +40,8 @@ class SequentialPlannerNode(Node):
         group = ReentrantCallbackGroup()
         self.create_subscription(SubgoalPolicyMsg, '/subgoal_policy', self.on_policy, LATCHED, callback_group=group)
         self.robot = RosRobot(self)
+        self.arm = BaxterArm('left')
+        self.marker_pub = self.create_publisher(MarkerArray, '/visualization/roadmap', LATCHED)
         self.create_service(PlanSequence, '~/plan', self.on_plan, callback_group=group)
         self.busy = threading.Lock()
         self.status.report('ok', f'ready to plan {self.task.name}')
@@ -78,6 +82,8 @@ class SequentialPlannerNode(Node):
             if runner is not None:
                 runner.close()
             self.busy.release()
+        if 'path' in info:
+            self.publish_roadmap(info['roadmap'], info['path'])
         response.success = bool(info['success'])
         response.subgoals = [float(g) for g in info.get('subgoals', [])]
         response.planning_time = float(sum(info['plan_times']) + sum(info['update_times']))
@@ -99,10 +105,18 @@ class SequentialPlannerNode(Node):
         if not edges:
             response.success, response.message = False, 'no path on the spatiotemporal roadmap'
             return response
+        self.publish_roadmap(roadmap.V, np.vstack([roadmap.q_start] + [
+            step[1] for e in edges for step in e.steps if step[0] == 'move']))
         response.success = True
         response.subgoals = [float(g) for g in roadmap.chosen_subgoals(edges)]
         response.message = f'planned with {self.policy_source}: cost {cost:.3f}, {response.planning_time:.2f} s'
         return response
+
+
+    def publish_roadmap(self, configurations, path):
+        """The p1 roadmap's vertices (gripper positions) and the gripper path of the plan as markers."""
+        vertices = self.arm.fk_positions(np.reshape(configurations, (-1, self.arm.dof))).reshape(-1, 3)
+        self.marker_pub.publish(cv.roadmap_markers(vertices, self.arm.fk_positions(path)))
 
 
 def main(args=None):

@@ -305,7 +305,8 @@ def run_closed_loop(runner, policy, state, perturb=None, update_period=0.5, n_sa
 
     perturb(sim) is called at every perception update before perceiving (to move the microwave in the
     simulation). If no sequence of the sampled subgoals is feasible, up to `resample` new subgoal sets are
-    drawn from the current distribution. Returns a dict: success, reason, subgoals, re-plans, planning times, door angle.
+    drawn from the current distribution. Returns a dict: success, reason, subgoals, re-plans, planning times, door angle,
+    the p1 roadmap's configurations ('roadmap') and the joint path of the last plan ('path').
     """
     runner.set_state(state)
     sim = runner.sim
@@ -364,6 +365,8 @@ def run_closed_loop(runner, policy, state, perturb=None, update_period=0.5, n_sa
         info['reason'] = 'too many cycles'
         return info
     info['subgoals'] = st.chosen_subgoals(plan_edges).tolist()
+    info['roadmap'] = st.V
+    info['path'] = np.vstack([st.q_start] + [step[1] for e in plan_edges for step in e.steps if step[0] == 'move'])
     replanned_insert = False
     for e in plan_edges[rest_index:]:
         if e.src[0] == 'ret' and abs(sim.door_angle(runner.task.object) - st.samples[e.src[2], 1]) > DOOR_TOLERANCE:

@@ -3,6 +3,7 @@ simulated Baxter with the shipped subgoal policy; the subgoal learner learns (th
 import os
 
 import pytest
+from visualization_msgs.msg import Marker, MarkerArray
 
 from manip_learning_msgs.msg import SubgoalPolicy, TaskContext
 from manip_learning_msgs.srv import LearnSubgoals, PlanSequence
@@ -23,6 +24,7 @@ def graph(tmp_path_factory):
     client.nodes, client.learner_params, client.home = nodes, learner_params, home
     client.policies = client.collect(SubgoalPolicy, '/subgoal_policy', LATCHED)
     client.contexts = client.collect(TaskContext, '/perception/task_context')
+    client.roadmaps = client.collect(MarkerArray, '/visualization/roadmap', LATCHED)
     try:
         yield client
     finally:
@@ -48,6 +50,10 @@ def test_planner_opens_the_microwave(graph):
     # most runs but not all (the pull is physically marginal), so that is reported, not asserted
     assert door_angle(graph) >= 0.5, reply.message
     assert reply.success == (door_angle(graph) >= 1.45)
+    wait_until(lambda: graph.roadmaps, 10.0, 'no roadmap markers')
+    markers = {m.ns: m for m in graph.roadmaps[-1].markers}
+    assert markers['roadmap'].type == Marker.POINTS and markers['roadmap'].points
+    assert len(markers['plan'].points) > 10
     wrong = graph.call(PlanSequence, '/sequential_planner/plan', PlanSequence.Request(task='dishwasher'))
     assert not wrong.success and 'dishwasher' in wrong.message
 

@@ -103,12 +103,13 @@ class BaxterArm:
         return rng.uniform(self.lower + margin, self.upper - margin)
 
     def ik(self, position, orientation=None, q0=None, tol=1e-4, rot_tol=1e-3, max_iter=200, damping=1e-2,
-           restarts=20, rng=None, limit_margin=0.0):
+           restarts=20, rng=None, limit_margin=0.0, fallback=True):
         """Damped least squares IK within joint limits; random restarts when a start does not converge.
 
         Solves for the gripper `position` (and `orientation` as a 3x3 rotation when given), keeping every
-        joint `limit_margin` rad inside its limits. Returns an IKResult; success is False with the reason
-        when the pose is not reached within tolerance.
+        joint `limit_margin` rad inside its limits. With fallback=False and a q0 only q0 is tried (no
+        mid-range or random restarts). Returns an IKResult; success is False with the reason when the pose
+        is not reached within tolerance.
         """
         target_p = np.asarray(position, dtype=float).reshape(-1)
         if target_p.shape != (3,) or not np.all(np.isfinite(target_p)):
@@ -124,7 +125,8 @@ class BaxterArm:
         lower, upper = self.lower + limit_margin, self.upper - limit_margin
         mid = 0.5 * (self.lower + self.upper)
         seeds = [np.clip(self.check_configuration(q0), lower, upper)] if q0 is not None else []
-        seeds += [mid] + [self.random_configuration(rng, margin=max(limit_margin, 0.05)) for _ in range(restarts)]
+        if fallback or q0 is None:
+            seeds += [mid] + [self.random_configuration(rng, margin=max(limit_margin, 0.05)) for _ in range(restarts)]
         best = None
         for seed in seeds:
             result = self._dls(seed, target_p, target_R, tol, rot_tol, max_iter, damping, lower, upper)

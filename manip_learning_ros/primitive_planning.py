@@ -240,15 +240,16 @@ class PrimitivePlanner:
 
 
 def cartesian_path(arm, positions, rotations, q0, delta, max_jump=0.5):
-    """Joint path through Cartesian waypoints by IK seeded with the previous solution.
+    """Joint path through Cartesian waypoints by IK seeded with the previous solution only.
 
     Returns (path (n, 7) interpolated to steps <= delta, reason); path None with the reason on IK failure
-    or a joint jump larger than max_jump between waypoints (a branch switch of the IK).
+    or a joint jump larger than max_jump between waypoints (a branch switch of the IK). No restarts from
+    other seeds when the warm start fails: their solutions are on other branches, which max_jump rejects.
     """
     q = np.asarray(q0, dtype=float)
     out = [q]
     for k, (p, R) in enumerate(zip(positions, rotations)):
-        res = arm.ik(p, R, q0=q, restarts=2, max_iter=100, limit_margin=LIMIT_MARGIN)
+        res = arm.ik(p, R, q0=q, max_iter=100, limit_margin=LIMIT_MARGIN, fallback=False)
         if not res.success:
             return None, f'IK failed at waypoint {k}: {res.reason}'
         if np.max(np.abs(res.q - q)) > max_jump:

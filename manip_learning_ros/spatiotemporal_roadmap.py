@@ -9,14 +9,19 @@ configuration and a primitive (temporal index):
   (eqs. 4.13-4.14; the constant of the log density is dropped, so the cost is 0.5 z^2 >= 0).
 - p2 edges grasp(g1^m) -> retract(g1^m, g2^n): the Cartesian pull arc to g2^n, release and retract, plus
   the transition cost -log N(g2^n) into p3.
-- p3: transit retract(., g2^n) -> above-wedge(g2^n, g3^o) by a PRM* query of the `insert` planner, then the
-  descent and push sweep to the goal G with the transition cost -log N(g3^o).
+- p3: transit retract(., g2^n) -> above-wedge(g2^n, g3^o), then the descent and push sweep to the goal G
+  with the transition cost -log N(g3^o). The transit is warm started: the transit path found before (in this
+  or an earlier cycle) whose end configurations are nearest to the new ones is re-connected to them by
+  straight segments and re-validated in the current scene (like the lazily re-validated roadmap edges and
+  the straight edges of the pre-grasp vertices); only if it collides is the `insert` planner queried.
 The geometry-dependent edges (everything but the roadmap itself) are evaluated lazily: Dijkstra (heapq)
 runs with estimated costs for edges not evaluated yet (their -log p plus the mean length of the evaluated
 edges of the same kind, or the straight-line distance), the edges of the
 best path are then evaluated (IK, collision checks, PRM* queries) and the search repeats until the best
 path is fully evaluated (lazy shortest path). Spatial roadmap edges are re-validated lazily after every
-scene change. This keeps a re-plan cheap after a perception update.
+scene change; the IK of a pre-grasp configuration is seeded with the previous cycle's solution of the same
+sample g1^m, the IK above the wedge with the previous cycle's solution of the nearest (g2, g3). This keeps a
+re-plan cheap after a perception update.
 
 Closed loop (`run_closed_loop`): at each perception update (every `update_period` s of sim time) while the
 robot is still reaching, the perceived state s gives mu_g = W phi(s); if the object moved, the roadmap is
@@ -95,7 +100,9 @@ class SpatiotemporalRoadmap:
         self.w_c = runner.task.costs['w_c'] if w_c is None else float(w_c)
         self.samples = None
         self.edges = {}
-        self.stats = {'plans': 0, 'evaluations': 0}
+        self._ins, self._above_prev = {}, []
+        self._transit = {}  # (m, n, o) -> (q_ret, interior, q_above) of the last transit found for it
+        self.stats = {'plans': 0, 'evaluations': 0, 'transit_reused': 0, 'transit_prm': 0}
 
     # ---------------------------------------------------------------- construction / update
     def update(self, context, grow_seconds=0.05):
@@ -117,6 +124,7 @@ class SpatiotemporalRoadmap:
         self.V, rm_edges = planner.roadmap()
         fresh = not self.edges  # first update: the roadmap edges were validated by PRM* in this scene
         self.edges = {}
+        self._above_prev = [(v['subgoals'], v['q_above']) for v in self._ins.values() if v is not None]
         self._ins, self._q_ret = {}, {}
         for i, j, L in rm_edges:
             for a, b in ((i, j), (j, i)):
@@ -201,12 +209,11 @@ class SpatiotemporalRoadmap:
                 if ins is None:
                     edge.feasible = False
                 else:
-                    r.checker.set_object_joint(task.object, 'door_hinge', self.samples[n, 1])
-                    res = r.plan_between('insert', self._q_ret[(m, n)], ins['q_above'], time_limit=self.plan_time)
-                    edge.feasible = res.success
-                    if res.success:
-                        edge.steps = [('move', np.vstack([res.path, ins['descent'][1:]]), (), 0.03)]
-                        edge.length = res.length + path_length(ins['descent'])
+                    transit = self._transit_path((m, n, o), self._q_ret[(m, n)], ins['q_above'])
+                    edge.feasible = transit is not None
+                    if edge.feasible:
+                        edge.steps = [('move', np.vstack([transit, ins['descent'][1:]]), (), 0.03)]
+                        edge.length = path_length(transit) + path_length(ins['descent'])
             elif a[0] == 'above':
                 ins = self._insert(a[1], a[2])
                 edge.feasible = ins is not None
@@ -217,12 +224,46 @@ class SpatiotemporalRoadmap:
             edge.feasible = False
         return edge.feasible
 
+    def _transit_path(self, key, q_ret, q_above):
+        """p3 transit of the subgoal triple key = (m, n, o), door at g2^n, collision free with steps <= delta:
+        the known transit with the nearest ends, its interior re-connected to q_ret and q_above, if it is still
+        valid in the current scene (warm start), else a PRM* query."""
+        r = self.runner
+        r.checker.allow(())
+        r.checker.set_object_joint(r.task.object, 'door_hinge', self.samples[key[1], 1])
+        if self._transit:
+            known = list(self._transit.values())
+            gap = [np.linalg.norm(a - q_ret) + np.linalg.norm(b - q_above) for a, _, b in known]
+            interior = known[int(np.argmin(gap))][1]
+            path = interpolate_path(np.vstack([q_ret, interior, q_above]), r.delta)
+            if r.checker.path_valid(path):
+                self.stats['transit_reused'] += 1
+                self._transit[key] = (q_ret, interior, q_above)
+                return path
+        self.stats['transit_prm'] += 1
+        res = r.plan_between('insert', q_ret, q_above, time_limit=self.plan_time)
+        if not res.success:
+            return None
+        self._transit[key] = (q_ret, res.path[1:-1], q_above)
+        return res.path
+
     def _insert(self, n, o):
         key = (n, o)
         if key not in self._ins:
-            seed = self.grasps_any_q()
+            seed = self._above_seed(n, o)
             self._ins[key], _ = plan_insert(self.runner, self.geo, self.samples[n, 1], self.samples[o, 2], seed)
+            if self._ins[key] is not None:
+                self._ins[key]['subgoals'] = self.samples[[n, o], [1, 2]]
         return self._ins[key]
+
+    def _above_seed(self, n, o):
+        """IK seed above the wedge: the previous cycle's solution for the nearest subgoals (g2, g3) in units of
+        sigma (warm start after a move), else a grasp configuration."""
+        if not self._above_prev:
+            return self.grasps_any_q()
+        g = self.samples[[n, o], [1, 2]]
+        d = [np.sum(((g_prev - g) / self.policy.sigma[1:]) ** 2) for g_prev, _ in self._above_prev]
+        return self._above_prev[int(np.argmin(d))][1]
 
     def grasps_any_q(self):
         for g in self.grasps.values():

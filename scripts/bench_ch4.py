@@ -2,7 +2,7 @@
 """Chapter 4 benchmark: episodes per second (plan + execute), measured and extrapolated wall time of the
 learning run, planning / re-planning time of the spatiotemporal planner.
 
-.venv/bin/python scripts/bench_ch4.py [--episodes 20] [--workers 2]
+.venv/bin/python scripts/bench_ch4.py [--episodes 20] [--workers 2] [--only-planner]
 """
 import argparse
 import os
@@ -19,16 +19,9 @@ from manip_learning_ros.storage import atomic_write_json, read_json  # noqa: E40
 from manip_learning_ros.subgoal_learning import SubgoalPolicy, sample_subgoals  # noqa: E402
 
 
-def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument('--episodes', type=int, default=20)
-    ap.add_argument('--workers', type=int, default=2)
-    ap.add_argument('--iterations', type=int, default=3)
-    ap.add_argument('--replans', type=int, default=3)
-    ap.add_argument('--out', default='report/ch4/bench.json')
-    args = ap.parse_args()
-    task = load_task('microwave')
-    runner = EpisodeRunner(task)
+def episodes(runner, args):
+    """Episodes per second of plan + execute and the extrapolated wall time of the learning run."""
+    task = runner.task
     rng = np.random.default_rng(0)
     states = training_states(task, 2)[rng.choice(81, 2, replace=False)]
     t0 = time.time()
@@ -58,11 +51,30 @@ def main():
                               'episodes_per_s_per_worker': epi / cpu,
                               'full_625_extrapolated_h_from_run': 625 * epi / len(recs) / (epi / cpu) /
                               args.workers / 3600.0}
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument('--episodes', type=int, default=20)
+    ap.add_argument('--workers', type=int, default=2)
+    ap.add_argument('--iterations', type=int, default=3)
+    ap.add_argument('--replans', type=int, default=3)
+    ap.add_argument('--out', default='report/ch4/bench.json')
+    ap.add_argument('--only-planner', action='store_true',
+                    help='skip the episode part; only the spatiotemporal entry of --out is replaced')
+    args = ap.parse_args()
+    task = load_task('microwave')
+    runner = EpisodeRunner(task)
+    if args.only_planner:
+        out = read_json(args.out) if os.path.isfile(args.out) else {}
+    else:
+        out = episodes(runner, args)
     # spatiotemporal planner: build, plan, re-plan after the microwave moved
     import pybullet as pb
     from manip_learning_ros.spatiotemporal_roadmap import SpatiotemporalRoadmap
     policy = SubgoalPolicy.load(share_path('data', 'subgoal_policies', 'microwave.json'))
-    build, plan, update, replan, found = [], [], [], [], []
+    build, plan, update, replan, found, stats = [], [], [], [], [], []
     for k in range(args.replans):
         s = np.array([0.7, 0.1, -0.1, -0.5])
         runner.set_state(s)
@@ -82,8 +94,9 @@ def main():
         cost2, edges2 = st.plan(runner.sim.joint_positions('left'))
         replan.append(time.time() - t)
         found.append([bool(edges), bool(edges2)])
+        stats.append(dict(st.stats))
     out['spatiotemporal'] = {'build_s': build, 'plan_s': plan, 'update_s': update, 'replan_s': replan,
-                             'path_found_before_after_move': found,
+                             'path_found_before_after_move': found, 'planner_stats': stats,
                              'mean_replan_incl_update_s': float(np.mean(np.add(update, replan)))}
     atomic_write_json(args.out, out)
     for k, v in out.items():

@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from manip_learning_ros.kinematics import BaxterArm
-from manip_learning_ros.primitive_planning import (PrimitivePlanner, SceneCollisionChecker, interpolate_path,
-                                                   path_length, time_parametrize)
+from manip_learning_ros.primitive_planning import (PrimitivePlanner, SceneCollisionChecker, cartesian_path,
+                                                   interpolate_path, path_length, time_parametrize)
 
 HOME = np.array([0.0, -0.55, 0.0, 0.75, 0.0, 1.26, 0.0])
 
@@ -67,3 +67,19 @@ def test_prm_plans_valid_paths_and_reuses_roadmap(setup):
     assert not bad.success and 'limits' in bad.reason
     with pytest.raises(ValueError):
         planner.plan(HOME[:3], goal)
+
+
+def test_cartesian_path_is_warm_started_without_restarts():
+    arm = BaxterArm()
+    p0, R = arm.fk(HOME)
+    path, why = cartesian_path(arm, [p0 + [0.0, 0.0, 0.02], p0 + [0.0, 0.0, 0.04]], [R, R], HOME, 0.05)
+    assert path is not None, why
+    assert np.allclose(path[0], HOME) and np.allclose(arm.fk(path[-1])[0], p0 + [0.0, 0.0, 0.04], atol=1e-3)
+    assert np.all(np.linalg.norm(np.diff(path, axis=0), axis=1) <= 0.05 + 1e-9)
+    # an unreachable waypoint costs one DLS run from the warm start, not mid-range / random restarts
+    calls = []
+    dls = arm._dls
+    arm._dls = lambda *a: calls.append(1) or dls(*a)
+    path, why = cartesian_path(arm, [p0 + [0.0, 0.0, 0.02], [2.5, 0.0, 0.0]], [R, R], HOME, 0.05)
+    assert path is None and 'IK failed at waypoint 1' in why
+    assert len(calls) == 2

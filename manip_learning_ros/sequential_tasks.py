@@ -48,11 +48,12 @@ from manip_learning_ros.baxter_simulation import BaxterSimulation, TrajectoryRej
 from manip_learning_ros.kinematics import BaxterArm
 from manip_learning_ros.paths import share_path
 from manip_learning_ros.primitive_planning import (LIMIT_MARGIN, PrimitivePlanner, SceneCollisionChecker,
-                                                   cartesian_path, path_length, time_parametrize)
+                                                   cartesian_path, interpolate_path, path_length, time_parametrize)
 
 HOME = np.array([0.0, -0.55, 0.0, 0.75, 0.0, 1.26, 0.0])
 LIMB = 'left'
 CONTACT_FORCE = 1.0  # N: contacts below this are grazes, not collisions
+START_TOLERANCE = 1e-3  # rad: a path starting farther from the measured configuration is joined to it
 DELTA = 0.05  # rad, eq. 4.3 step bound
 
 
@@ -250,6 +251,11 @@ class EpisodeRunner:
         path = np.asarray(path)
         if len(path) < 2:
             return PrimitiveOutcome(True, 0.0)
+        q_now = self.sim.joint_positions(LIMB)
+        if np.max(np.abs(q_now - path[0])) > START_TOLERANCE:
+            # the arm is not where the path was planned to start (e.g. held back by the door while pulling):
+            # join it to the path first, so the timing covers that distance
+            path = np.vstack([interpolate_path(np.array([q_now, path[0]]), self.delta), path[1:]])
         times, vel = self.timing(path)
         t0 = self.sim.sim_time
         try:

@@ -16,10 +16,10 @@ Exits non-zero if any stage failed.
 import argparse
 import json
 import os
-import threading
 import shutil
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np

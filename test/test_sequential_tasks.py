@@ -80,3 +80,15 @@ def test_pick_place_task_runs_with_the_same_machinery():
     runner.close()
     assert res.success, res.reason
     assert np.linalg.norm(pos[:2] - np.array([0.75, 0.45])) < 0.05
+
+
+def test_a_path_planned_from_elsewhere_is_joined_to_the_measured_configuration(runner):
+    """The arm stopped 0.2 rad away from where the next path starts (a door held it back): the path is
+    joined to the measured configuration instead of being rejected for the jump."""
+    runner.set_state(GOOD_STATE)
+    q_now = runner.sim.joint_positions('left')
+    planned_start = q_now + np.r_[0.2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    path = np.array([planned_start, planned_start + np.r_[0.0, 0.05, 0.0, 0.0, 0.0, 0.0, 0.0]])
+    out = runner.execute(path, what='test')
+    assert out.success, out.reason
+    assert np.allclose(runner.sim.joint_positions('left'), path[-1], atol=0.03)

@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Chapter 4 evidence (report/ch4/): Fig. 4.4/4.5 learning curves for several lambda, held-out success rate of
-the learned subgoal policy vs the fixed initial subgoals (both executed in the simulator), and a closed-loop
-re-planning run in which the microwave moves during the task.
+the learned subgoal policy vs the fixed initial subgoals (both executed in the simulator: one episode with
+the mean subgoals, and the sequential planner of Algorithm 4 with 10 subgoal samples per primitive from
+each distribution), and closed-loop re-planning runs in which the microwave moves during the task.
 
 .venv/bin/python scripts/evidence_ch4.py [--n-test 50] [--workers 2] [--iterations 5]
 """
@@ -42,6 +43,19 @@ def evaluate_state(state, W):
     for name, g in (('learned', learned), ('fixed', task.mu0)):
         res = runner.run(g)
         out[name] = {'subgoals': g.tolist(), 'success': bool(res.success), 'reason': res.reason[:160]}
+    return out
+
+
+def planner_state(state, W):
+    """Algorithm 4 (the sequential planner: 10 subgoal samples per primitive on the spatiotemporal roadmap,
+    then executed) once with the learned subgoal distribution and once with the fixed initial one."""
+    from manip_learning_ros.spatiotemporal_roadmap import run_closed_loop
+    task = load_task('microwave')
+    runner = _runner(task)
+    out = {'state': list(state)}
+    for name, policy in (('learned', SubgoalPolicy(task, W)), ('fixed', SubgoalPolicy.fixed(task))):
+        info = run_closed_loop(runner, policy, np.asarray(state))
+        out[name] = {'success': bool(info['success']), 'reason': info['reason'][:160]}
     return out
 
 
@@ -90,9 +104,11 @@ def main():
                     for lam in args.lambdas}
         states = random_states(task, args.n_test, np.random.default_rng(123))
         test_jobs = [ex.submit(evaluate_state, s.tolist(), policy.W) for s in states]
+        planner_jobs = [ex.submit(planner_state, s.tolist(), policy.W) for s in states]
         replan_jobs = [ex.submit(replanning_run, policy.W, a, b) for a, b in REPLAN_RUNS]
         curves = {lam: f.result() for lam, f in lam_jobs.items()}
         tests = [f.result() for f in test_jobs]
+        planned = [f.result() for f in planner_jobs]
         replans = [f.result() for f in replan_jobs]
     results['wall_seconds'] = time.time() - t0
     # Fig. 4.4: subgoal samples per iteration coloured by sequential cost (lambda = 1 if present)
@@ -129,10 +145,15 @@ def main():
     sl = float(np.mean([t['learned']['success'] for t in tests]))
     sf = float(np.mean([t['fixed']['success'] for t in tests]))
     results['held_out'] = {'n': len(tests), 'success_learned': sl, 'success_fixed': sf, 'episodes': tests}
+    pl = float(np.mean([t['learned']['success'] for t in planned]))
+    pf = float(np.mean([t['fixed']['success'] for t in planned]))
+    results['held_out_planner'] = {'n': len(planned), 'success_learned': pl, 'success_fixed': pf, 'runs': planned}
     results['replanning'] = replans
     atomic_write_json(os.path.join(args.out, 'results.json'), results)
     print(f'held-out ({len(tests)} random poses): success learned {sl:.2f} vs fixed mu0 {sf:.2f} '
-          f'(+{100 * (sl - sf):.0f} percentage points)')
+          f'({100 * (sl - sf):+.0f} percentage points)')
+    print(f'held-out, sequential planner (Algorithm 4, sampled subgoals): success learned {pl:.2f} vs fixed '
+          f'{pf:.2f} ({100 * (pl - pf):+.0f} percentage points)')
     for lam, c in results['learning_curves'].items():
         print(f'lambda {lam}: mean J(Gamma_1) per iteration {np.round(c["mean_J_Gamma_1"], 2).tolist()}, '
               f'success {np.round(c["success_rate"], 2).tolist()}')

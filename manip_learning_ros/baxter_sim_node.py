@@ -133,12 +133,12 @@ class BaxterSimNode(Node):
             self.sim.clear_contacts()
             self.contact_pub.publish(events)
         if context:
-            self.context_pub.publish(self.task_context_msg(stamp))
-            self.scene_marker_pub.publish(cv.scene_markers(self.sim.task_context()['table'],
-                                                           self.sim.obstacle_spheres(self.obstacle_margin)))
+            ctx = self.sim.task_context(self.position_std, self.yaw_std)
+            spheres = self.sim.obstacle_spheres(self.obstacle_margin)
+            self.context_pub.publish(self.task_context_msg(stamp, ctx, spheres))
+            self.scene_marker_pub.publish(cv.scene_markers(ctx['table'], spheres))
 
-    def task_context_msg(self, stamp):
-        ctx = self.sim.task_context(self.position_std, self.yaw_std)
+    def task_context_msg(self, stamp, ctx, spheres):
         msg = TaskContext()
         msg.header.stamp = stamp
         msg.header.frame_id = 'base'
@@ -147,7 +147,7 @@ class BaxterSimNode(Node):
             msg.table_border_left = cv.array_to_point([0.0, table['y_left'], 0.0])
             msg.table_border_right = cv.array_to_point([0.0, table['y_right'], 0.0])
             msg.table_surface = cv.array_to_point([0.0, 0.0, table['surface_z']])
-        for name, (center, radius) in self.sim.obstacle_spheres(self.obstacle_margin).items():
+        for name, (center, radius) in spheres.items():
             msg.obstacles.append(ObstacleSphere(name=name, center=cv.array_to_point(center), radius=radius))
         for name, obj in ctx['objects'].items():
             msg.object_names.append(name)

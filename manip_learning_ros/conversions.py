@@ -304,23 +304,27 @@ def joint_state_positions(msg, joint_names):
     return finite_array([msg.position[index[n]] for n in joint_names], 'joint positions')
 
 
+def _marker(namespace, marker_id, kind, rgba, frame_id):
+    """An ADD visualization_msgs/Marker of type `kind` (a Marker constant name) with colour rgba."""
+    from visualization_msgs.msg import Marker
+    marker = Marker(ns=namespace, id=marker_id, type=getattr(Marker, kind), action=Marker.ADD)
+    marker.header.frame_id = frame_id
+    marker.pose.orientation.w = 1.0
+    marker.color.r, marker.color.g, marker.color.b, marker.color.a = (float(c) for c in rgba)
+    return marker
+
+
 def path_markers(namespace, positions, rgb, frame_id='base', width=0.01, variance_radius=None):
     """visualization_msgs/MarkerArray with a line strip through positions (N,3); with variance_radius (N,)
     also spheres of that radius along the path (the ProMP variance band)."""
-    from visualization_msgs.msg import Marker, MarkerArray
-    line = Marker(ns=namespace, id=0, type=Marker.LINE_STRIP, action=Marker.ADD)
-    line.header.frame_id = frame_id
+    from visualization_msgs.msg import MarkerArray
+    line = _marker(namespace, 0, 'LINE_STRIP', (*rgb[:3], 1.0), frame_id)
     line.scale.x = width
-    line.color.r, line.color.g, line.color.b, line.color.a = float(rgb[0]), float(rgb[1]), float(rgb[2]), 1.0
-    line.pose.orientation.w = 1.0
     line.points = array_to_points(positions)
     markers = MarkerArray(markers=[line])
     if variance_radius is not None:
-        band = Marker(ns=namespace + '_variance', id=1, type=Marker.SPHERE_LIST, action=Marker.ADD)
-        band.header.frame_id = frame_id
-        band.pose.orientation.w = 1.0
+        band = _marker(namespace + '_variance', 1, 'SPHERE_LIST', (*rgb[:3], 0.2), frame_id)
         band.scale.x = band.scale.y = band.scale.z = float(2 * np.max(variance_radius))
-        band.color.r, band.color.g, band.color.b, band.color.a = float(rgb[0]), float(rgb[1]), float(rgb[2]), 0.2
         band.points = array_to_points(positions)
         markers.markers.append(band)
     return markers
@@ -333,36 +337,27 @@ def scene_markers(table, obstacles, frame_id='base'):
     from visualization_msgs.msg import Marker, MarkerArray
     markers = MarkerArray(markers=[Marker(action=Marker.DELETEALL)])
     if table:
-        top = Marker(ns='table', id=0, type=Marker.CUBE, action=Marker.ADD)
+        top = _marker('table', 0, 'CUBE', (0.6, 0.45, 0.3, 1.0), frame_id)
         top.pose.position = array_to_point([0.5 * (table['x_min'] + table['x_max']),
                                             0.5 * (table['y_left'] + table['y_right']),
                                             table['surface_z'] - 0.5 * table['thickness']])
         top.scale.x, top.scale.y = table['x_max'] - table['x_min'], table['y_left'] - table['y_right']
         top.scale.z = table['thickness']
-        top.color.r, top.color.g, top.color.b, top.color.a = 0.6, 0.45, 0.3, 1.0
         markers.markers.append(top)
     for k, (name, (centre, radius)) in enumerate(sorted(obstacles.items())):
-        sphere = Marker(ns=f'obstacle/{name}', id=k, type=Marker.SPHERE, action=Marker.ADD)
+        sphere = _marker(f'obstacle/{name}', k, 'SPHERE', (1.0, 0.2, 0.2, 0.35), frame_id)
         sphere.pose.position = array_to_point(centre)
         sphere.scale.x = sphere.scale.y = sphere.scale.z = 2.0 * float(radius)
-        sphere.color.r, sphere.color.g, sphere.color.b, sphere.color.a = 1.0, 0.2, 0.2, 0.35
         markers.markers.append(sphere)
-    for m in markers.markers[1:]:
-        m.header.frame_id = frame_id
-        m.pose.orientation.w = 1.0
     return markers
 
 
 def roadmap_markers(vertex_positions, path_positions, frame_id='base'):
     """visualization_msgs/MarkerArray of a roadmap: its vertices (gripper positions (N,3)) as points and the
     planned gripper path (M,3) as a line strip."""
-    from visualization_msgs.msg import Marker
     markers = path_markers('plan', path_positions, (0.1, 0.8, 0.8), frame_id)
-    points = Marker(ns='roadmap', id=1, type=Marker.POINTS, action=Marker.ADD)
-    points.header.frame_id = frame_id
-    points.pose.orientation.w = 1.0
+    points = _marker('roadmap', 1, 'POINTS', (0.5, 0.5, 0.5, 0.8), frame_id)
     points.scale.x = points.scale.y = 0.01
-    points.color.r, points.color.g, points.color.b, points.color.a = 0.5, 0.5, 0.5, 0.8
     points.points = array_to_points(vertex_positions)
     markers.markers.append(points)
     return markers

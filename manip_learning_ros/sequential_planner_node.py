@@ -105,13 +105,11 @@ class SequentialPlannerNode(Node):
         if not edges:
             response.success, response.message = False, 'no path on the spatiotemporal roadmap'
             return response
-        self.publish_roadmap(roadmap.V, np.vstack([roadmap.q_start] + [
-            step[1] for e in edges for step in e.steps if step[0] == 'move']))
+        self.publish_roadmap(roadmap.V, roadmap.joint_path(edges))
         response.success = True
         response.subgoals = [float(g) for g in roadmap.chosen_subgoals(edges)]
         response.message = f'planned with {self.policy_source}: cost {cost:.3f}, {response.planning_time:.2f} s'
         return response
-
 
     def publish_roadmap(self, configurations, path):
         """The p1 roadmap's vertices (gripper positions) and the gripper path of the plan as markers."""

@@ -317,6 +317,10 @@ class SpatiotemporalRoadmap:
                     break
         return INF, []
 
+    def joint_path(self, path_edges):
+        """The joint path of a plan: the start configuration and every 'move' step of its edges (N, 7)."""
+        return np.vstack([self.q_start] + [step[1] for e in path_edges for step in e.steps if step[0] == 'move'])
+
     def chosen_subgoals(self, path_edges):
         m = n = o = None
         for e in path_edges:
@@ -407,7 +411,7 @@ def run_closed_loop(runner, policy, state, perturb=None, update_period=0.5, n_sa
         return info
     info['subgoals'] = st.chosen_subgoals(plan_edges).tolist()
     info['roadmap'] = st.V
-    info['path'] = np.vstack([st.q_start] + [step[1] for e in plan_edges for step in e.steps if step[0] == 'move'])
+    info['path'] = st.joint_path(plan_edges)
     replanned_insert = False
     for e in plan_edges[rest_index:]:
         if e.src[0] == 'ret' and abs(sim.door_angle(runner.task.object) - st.samples[e.src[2], 1]) > DOOR_TOLERANCE:

@@ -55,6 +55,7 @@ GRIPPER_JOINTS = {'left': ('l_gripper_l_finger_joint', 'l_gripper_r_finger_joint
                   'right': ('r_gripper_l_finger_joint', 'r_gripper_r_finger_joint')}
 GRIPPER_STROKE = 0.020833  # m, travel of each finger (URDF limit)
 GRIPPER_EFFORT = 20.0  # N, URDF effort of the finger joints
+GRAVITY_REUSE_TOLERANCE = 1e-2  # rad: gravity torques are recomputed when a joint moved this far
 POSITION_MODE, VELOCITY_MODE, TORQUE_MODE, RAW_POSITION_MODE = 1, 2, 3, 4
 MODES = {POSITION_MODE: 'POSITION', VELOCITY_MODE: 'VELOCITY', TORQUE_MODE: 'TORQUE',
          RAW_POSITION_MODE: 'RAW_POSITION'}
@@ -265,6 +266,7 @@ class BaxterSimulation:
         self._gripper = {limb: {'command': 100.0, 'max_force': GRIPPER_EFFORT, 'setpoint': GRIPPER_STROKE,
                                 'constraint': None, 'object': None, 'gripping': False} for limb in LIMBS}
         self._torque_limbs = set()
+        self._gravity_cache = None
         for limb in LIMBS:
             self._hold(limb)
         self.scene.reset()
@@ -410,10 +412,17 @@ class BaxterSimulation:
     def _apply_gravity_compensation(self):
         """Gravity torques g(q) of both arms (inverse dynamics at rest) applied as joint torques through
         equal and opposite link torques about each joint axis: stands in for Baxter's gravity compensation
-        (springs on s1 and the controller's model-based term) that the URDF efforts alone cannot carry."""
+        (springs on s1 and the controller's model-based term) that the URDF efforts alone cannot carry.
+        The torques are recomputed when a joint moved by GRAVITY_REUSE_TOLERANCE since the last computation
+        (the change of g(q) below that is far below the motors' resolution)."""
         c = self.client
         states = pb.getJointStates(self.robot, self._movable, physicsClientId=c)
         q = [st[0] for st in states]
+        cached = self._gravity_cache
+        if cached is not None and max(abs(a - b) for a, b in zip(q, cached[0])) < GRAVITY_REUSE_TOLERANCE:
+            for j, torque in zip(self._arm_joints, cached[1]):
+                pb.applyExternalTorque(self.robot, j, torque, pb.WORLD_FRAME, physicsClientId=c)
+            return
         zeros = [0.0] * len(q)
         tau = np.asarray(pb.calculateInverseDynamics(self.robot, q, zeros, zeros, physicsClientId=c))[self._arm_dof]
         quats = np.array([st[5] for st in pb.getLinkStates(self.robot, self._arm_joints, physicsClientId=c)])
@@ -424,6 +433,7 @@ class BaxterSimulation:
         net = torques.copy()
         for k, parent_row in self._arm_parent_row:
             net[parent_row] -= torques[k]
+        self._gravity_cache = (q, net.tolist())
         for j, torque in zip(self._arm_joints, net.tolist()):
             pb.applyExternalTorque(self.robot, j, torque, pb.WORLD_FRAME, physicsClientId=c)
 
@@ -702,13 +712,19 @@ class BaxterSimulation:
         g = self._gripper[limb]
         target = GRIPPER_STROKE * g['command'] / 100.0
         rate = 0.1 * self.time_step  # 0.1 m/s finger speed
-        g['setpoint'] += float(np.clip(target - g['setpoint'], -rate, rate))
+        g['setpoint'] += min(max(target - g['setpoint'], -rate), rate)
+        if g.get('sent') == (g['setpoint'], g['max_force']):
+            return  # the motors keep their last command
+        g['sent'] = (g['setpoint'], g['max_force'])
         pb.setJointMotorControlArray(self.robot, self._finger_idx[limb], pb.POSITION_CONTROL,
                                      targetPositions=[g['setpoint'], -g['setpoint']],
                                      forces=[g['max_force']] * 2, physicsClientId=self.client)
 
     def _update_grip(self, limb):
         g = self._gripper[limb]
+        if g['constraint'] is None and g['command'] >= 100.0:  # fully open and holding nothing
+            g['gripping'], g['object'] = False, None
+            return
         ql, qr = (pb.getJointState(self.robot, j, physicsClientId=self.client)[0] for j in self._finger_idx[limb])
         opening = (ql - qr) / 2
         contact, _ = self._finger_contact(limb)

@@ -14,7 +14,12 @@ gamma_i in C (joint limits, eq. 4.4) and h(gamma_i) = 0 (collision free, eq. 4.5
   eq. 4.3, and returned paths are interpolated to steps <= delta. The roadmap is kept between queries
   (clearQuery only), so all episodes of one scene reuse and grow the same roadmap. The optimisation
   objective is path length with a cost threshold of `stretch` x the straight-line distance, so a query
-  returns as soon as a good enough path is in the roadmap instead of spending the whole time budget.
+  returns as soon as a good enough path is in the roadmap instead of spending the whole time budget; OMPL's
+  path simplifier then shortens it. A free straight segment or a re-joined earlier solution is returned
+  without a search.
+- `time_parametrize` gives executed paths a velocity ramp at both ends and slows down at corners: the
+  simulated arm lagged up to 4 cm behind a path that started or turned at full speed, more than the
+  planning margin.
 - Pulling/pushing along the door arc are Cartesian paths: IK per waypoint, seeded with the previous
   solution (`cartesian_path`), each joint step then bounded by delta and collision checked.
 """
@@ -62,12 +67,34 @@ def interpolate_path(path, delta):
     return np.array(out)
 
 
-def time_parametrize(path, velocity_limits, ratio=0.5, min_dt=0.02):
-    """Waypoint times (n,) such that each segment moves every joint at <= ratio x its velocity limit."""
+def time_parametrize(path, velocity_limits, ratio=0.5, min_dt=0.02, ramp=0.3, corner_jump=0.3):
+    """Waypoint times (n,): every joint moves at <= ratio (scalar or per segment) x its velocity limit; at a corner of the path the
+    speed is capped so that no joint velocity changes by more than corner_jump (rad/s) there; and the speed
+    along the path changes with a constant acceleration that reaches full speed in `ramp` seconds
+    (forward/backward pass over the segments), from rest to rest. Without the ramp and the corner caps a
+    path would start, and turn corners, at full speed within one 20 ms segment: the arm then lags or cuts
+    the corner by centimetres."""
     path = np.asarray(path, dtype=float)
-    steps = np.abs(np.diff(path, axis=0)) / (ratio * np.asarray(velocity_limits))
-    dt = np.maximum(steps.max(axis=1), min_dt) if len(path) > 1 else np.zeros(0)
-    return np.concatenate([[0.0], np.cumsum(dt)])
+    if len(path) < 2:
+        return np.zeros(len(path))
+    step = np.diff(path, axis=0)
+    ratio = np.broadcast_to(np.asarray(ratio, dtype=float), (len(step),))  # scalar or one per segment
+    L = (np.abs(step) / (ratio[:, None] * np.asarray(velocity_limits))).max(axis=1)  # durations at full speed
+    v = step / np.maximum(L, 1e-12)[:, None]  # joint velocities at full speed per segment
+    jump = np.abs(np.diff(v, axis=0)).max(axis=1) if len(v) > 1 else np.zeros(0)
+    u = np.ones(len(path))  # speed at each waypoint as a fraction of full speed
+    u[1:-1] = np.minimum(1.0, corner_jump / np.maximum(jump, 1e-12))
+    u[0] = u[-1] = 0.0
+    if ramp > 0:
+        acc = 1.0 / float(ramp)
+        for k in range(len(L)):
+            u[k + 1] = min(u[k + 1], np.sqrt(u[k] ** 2 + 2 * acc * L[k]))
+        for k in range(len(L) - 1, -1, -1):
+            u[k] = min(u[k], np.sqrt(u[k + 1] ** 2 + 2 * acc * L[k]))
+        dt = 2 * L / np.maximum(u[:-1] + u[1:], 1e-9)
+    else:
+        dt = L
+    return np.concatenate([[0.0], np.cumsum(np.maximum(dt, min_dt))])
 
 
 class SceneCollisionChecker:
@@ -157,9 +184,15 @@ class SceneCollisionChecker:
 
 
 class PrimitivePlanner:
-    """PRM* (OMPL) for one primitive with roadmap reuse between queries; validity = limits + checker."""
+    """PRM* (OMPL) for one primitive with roadmap reuse between queries; validity = limits + checker.
 
-    def __init__(self, checker, lower, upper, delta=0.05, stretch=1.5, planner='PRMstar'):
+    A query first tries the straight segment (the shortest path when it is free), then the interior of the
+    known solution with the nearest ends re-joined to the new ends (warm start: the episodes of one scene
+    ask nearly the same queries), then PRM*; a PRM* solution is shortened by OMPL's path simplifier.
+    """
+    KNOWN = 8
+
+    def __init__(self, checker, lower, upper, delta=0.05, stretch=3.0, planner='PRMstar', simplify_time=0.1):
         lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
         if lower.shape != upper.shape or lower.ndim != 1 or np.any(lower >= upper):
             raise ValueError('lower/upper joint limits must be equal-length vectors with lower < upper')
@@ -180,7 +213,9 @@ class PrimitivePlanner:
         self.ss.setPlanner(self.planner)
         self.objective = ob.PathLengthOptimizationObjective(self.si)
         self.ss.setOptimizationObjective(self.objective)
-        self.queries = 0
+        self.simplify_time = float(simplify_time)
+        self.queries = self.direct = self.reused = 0
+        self._known = []  # (start, interior waypoints, goal) of the last PRM* solutions
 
     def _valid(self, state):
         q = np.array([state[i] for i in range(self.dim)])
@@ -208,14 +243,28 @@ class PrimitivePlanner:
         if why_s or why_g:
             return PlanResult(False, np.zeros((0, self.dim)), np.inf, why_s or why_g)
         self.queries += 1
+        straight = interpolate_path(np.array([q_start, q_goal]), self.delta)
+        if self.checker.path_valid(straight[1:-1]):  # the shortest path of all: no search needed
+            self.direct += 1
+            return PlanResult(True, straight, path_length(straight))
+        if self._known:  # warm start: the known path with the nearest ends, re-joined to this query's ends
+            gap = [np.linalg.norm(a - q_start) + np.linalg.norm(b - q_goal) for a, _, b in self._known]
+            interior = self._known[int(np.argmin(gap))][1]
+            path = interpolate_path(np.vstack([q_start, interior, q_goal]), self.delta)
+            if self.checker.path_valid(path[1:-1]):
+                self.reused += 1
+                return PlanResult(True, path, path_length(path))
         self.planner.clearQuery()
         self.ss.setStartAndGoalStates(self._state(q_start), self._state(q_goal))
         self.objective.setCostThreshold(ob.Cost(self.stretch * float(np.linalg.norm(q_goal - q_start)) + 1e-6))
         status = self.ss.solve(float(time_limit))
         if not self.ss.haveExactSolutionPath():
             return PlanResult(False, np.zeros((0, self.dim)), np.inf, f'PRM* found no path ({status})')
+        if self.simplify_time > 0:
+            self.ss.simplifySolution(self.simplify_time)
         p = self.ss.getSolutionPath()
         path = np.array([[p.getState(k)[i] for i in range(self.dim)] for k in range(p.getStateCount())])
+        self._known = (self._known + [(q_start, path[1:-1], q_goal)])[-self.KNOWN:]
         path = interpolate_path(path, self.delta)
         return PlanResult(True, path, path_length(path))
 

@@ -205,13 +205,14 @@ class EpisodeRunner:
     from the home posture and returns an EpisodeResult.
     """
 
-    def __init__(self, task, delta=DELTA, plan_time=1.0, speed=0.6, robot=None):
+    def __init__(self, task, delta=DELTA, plan_time=1.0, speed=0.6, transit_speed=0.9, robot=None):
         self.task = load_task(task)
         self.arm = BaxterArm(LIMB)
         # robot: an in-process BaxterSimulation (default, for learning episodes) or any object with its
         # interface, e.g. ros_robot.RosRobot for the robot on the ROS graph
         self.sim = BaxterSimulation(self.task.scene) if robot is None else robot
-        self.delta, self.plan_time, self.speed = float(delta), float(plan_time), float(speed)
+        self.delta, self.plan_time = float(delta), float(plan_time)
+        self.speed, self.transit_speed = float(speed), float(transit_speed)
         self.state = None
         self.checker = None
         self.planners = {}
@@ -246,8 +247,9 @@ class EpisodeRunner:
         return ctx
 
     # ------------------------------------------------------------- execution helpers
-    def execute(self, path, planned_links=(), what='', goal_tolerance=0.03):
-        """Run a joint path in the sim; fail on rejection/abort or an unplanned contact (> CONTACT_FORCE)."""
+    def execute(self, path, planned_links=(), what='', goal_tolerance=0.03, transit=0):
+        """Run a joint path in the sim (its first `transit` segments are free-space motion at transit_speed);
+        fail on rejection/abort or an unplanned contact (> CONTACT_FORCE)."""
         path = np.asarray(path)
         if len(path) < 2:
             return PrimitiveOutcome(True, 0.0)
@@ -255,8 +257,12 @@ class EpisodeRunner:
         if np.max(np.abs(q_now - path[0])) > START_TOLERANCE:
             # the arm is not where the path was planned to start (e.g. held back by the door while pulling):
             # join it to the path first, so the timing covers that distance
-            path = np.vstack([interpolate_path(np.array([q_now, path[0]]), self.delta), path[1:]])
-        times, vel = self.timing(path)
+            join = interpolate_path(np.array([q_now, path[0]]), self.delta)
+            path = np.vstack([join, path[1:]])
+            fast = slice(len(join) - 1, len(join) - 1 + transit)  # the join itself stays slow
+        else:
+            fast = slice(0, transit)
+        times, vel = self.timing(path, fast)
         t0 = self.sim.sim_time
         try:
             status, _ = self.sim.execute_trajectory(LIMB, self.arm.joint_names, times[1:], path[1:], vel[1:],
@@ -271,10 +277,13 @@ class EpisodeRunner:
             return PrimitiveOutcome(False, 0.0, f'{what}: trajectory {status.state}: {status.error_string}')
         return PrimitiveOutcome(True, path_length(path))
 
-    def timing(self, path):
-        """Waypoint times and shape-preserving (PCHIP) knot velocities, zero at both ends: the Hermite
-        spline of the simulator then cannot overshoot the waypoints (no joint-limit violations)."""
-        times = time_parametrize(path, self.arm.velocity_limits, self.speed) + 0.02
+    def timing(self, path, fast=slice(0, 0)):
+        """Waypoint times (the segments `fast` at transit_speed, the rest at speed) and shape-preserving
+        (PCHIP) knot velocities, zero at both ends: the Hermite spline of the simulator then cannot
+        overshoot the waypoints (no joint-limit violations)."""
+        ratio = np.full(len(path) - 1, self.speed)
+        ratio[fast] = self.transit_speed
+        times = time_parametrize(path, self.arm.velocity_limits, ratio) + 0.02
         times[0] = 0.0
         vel = PchipInterpolator(times, path, axis=0).derivative()(times)
         vel[0] = vel[-1] = 0.0
@@ -496,7 +505,8 @@ def reach_grasp(runner, g1):
     plan = runner.plan_to('reach', grasp['q_pre'])
     if not plan.success:
         return PrimitiveOutcome(False, 0.0, f'reach: {plan.reason}')
-    out = runner.execute(np.vstack([plan.path, grasp['approach'][1:]]), ('handle',), 'reach')
+    out = runner.execute(np.vstack([plan.path, grasp['approach'][1:]]), ('handle',), 'reach',
+                         transit=len(plan.path) - 1)
     if not out.success:
         return out
     hold = close_on_handle(runner)
@@ -528,17 +538,18 @@ def pull_open(runner, g2):
     return PrimitiveOutcome(True, out.cost_path + out2.cost_path)
 
 
-def insert_push(runner, g3):
-    """p3: PRM* above the wedge, lower the gripper (pitch g3) into it, sweep the arc to push the door open."""
+def insert_push(runner, g3, seed=None):
+    """p3: PRM* above the wedge, lower the gripper (pitch g3) into it, sweep the arc to push the door open.
+    seed: IK seed above the wedge (default the current configuration)."""
     geo, ctx = _microwave(runner)
     theta = ctx['objects'][runner.task.object]['joints']['door_hinge']
-    ins, why = plan_insert(runner, geo, theta, g3, runner.sim.joint_positions(LIMB))
+    ins, why = plan_insert(runner, geo, theta, g3, runner.sim.joint_positions(LIMB) if seed is None else seed)
     if ins is None:
         return PrimitiveOutcome(False, 0.0, why)
     plan = runner.plan_to('insert', ins['q_above'])
     if not plan.success:
         return PrimitiveOutcome(False, 0.0, f'transit: {plan.reason}')
-    out = runner.execute(np.vstack([plan.path, ins['descent'][1:]]), (), 'insert')
+    out = runner.execute(np.vstack([plan.path, ins['descent'][1:]]), (), 'insert', transit=len(plan.path) - 1)
     if not out.success:
         return out
     out2 = runner.execute(ins['push'], ('door', 'handle'), 'push', goal_tolerance=0.25)

@@ -417,7 +417,8 @@ def run_closed_loop(runner, policy, state, perturb=None, update_period=0.5, n_sa
         if e.src[0] == 'ret' and abs(sim.door_angle(runner.task.object) - st.samples[e.src[2], 1]) > DOOR_TOLERANCE:
             # p3 was planned for the door at the sampled pull angle g2; it stopped elsewhere: re-plan p3
             # (transit, descent, push) from the current state and the perceived door
-            out = insert_push(runner, st.samples[e.dst[2], 2])
+            planned = st._ins.get((e.src[2], e.dst[2]))  # its IK solution above the wedge seeds the re-plan
+            out = insert_push(runner, st.samples[e.dst[2], 2], None if planned is None else planned['q_above'])
             info['replans'] += 1
             replanned_insert = True
             if not out.success:

@@ -36,6 +36,24 @@ def test_time_parametrization_respects_velocity():
     assert np.all(v <= np.array([0.5, 1.0]) + 1e-9)
 
 
+def test_time_parametrization_ramps_and_slows_at_corners():
+    vmax = np.array([1.0, 1.0])
+    straight = interpolate_path(np.array([[0.0, 0.0], [2.0, 0.0]]), 0.05)
+    t = time_parametrize(straight, vmax, ratio=1.0, ramp=0.3)
+    v = np.diff(straight[:, 0]) / np.diff(t)
+    assert v[0] < 0.3 and v[-1] < 0.3 and v.max() == pytest.approx(1.0, abs=0.02)
+    mid = (t[1:] + t[:-1]) / 2
+    assert np.all(np.abs(np.diff(v)) / np.diff(mid) <= 1.0 / 0.3 * 1.05)  # acceleration <= full speed / ramp
+    assert t[-1] == pytest.approx(2.0 + 0.3, abs=0.05)  # full speed except the two ramps
+    corner = interpolate_path(np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]), 0.05)
+    tc = time_parametrize(corner, vmax, ratio=1.0, ramp=0.3, corner_jump=0.2)
+    k = int(np.argmin(np.linalg.norm(corner - [1.0, 0.0], axis=1)))
+    speed_in = 0.05 / (tc[k] - tc[k - 1])
+    assert speed_in < 0.5  # slowed down into the corner (x: 1 -> 0, y: 0 -> 1), full speed would be 1
+    per_segment = time_parametrize(straight, vmax, ratio=np.r_[np.full(20, 1.0), np.full(20, 0.5)], ramp=0.0)
+    assert np.diff(per_segment)[0] == pytest.approx(0.05) and np.diff(per_segment)[-1] == pytest.approx(0.1)
+
+
 def test_collision_checker(setup):
     arm, checker = setup
     assert not checker.in_collision(HOME)
@@ -59,6 +77,8 @@ def test_prm_plans_valid_paths_and_reuses_roadmap(setup):
     assert np.allclose(res.path[0], HOME) and np.allclose(res.path[-1], goal)
     assert np.all(np.linalg.norm(np.diff(res.path, axis=0), axis=1) <= 0.05 + 1e-9)
     assert checker.path_valid(res.path)
+    # this goal is in free space: the straight segment is the path, no search
+    assert planner.direct == 1 and res.length == pytest.approx(np.linalg.norm(goal - HOME))
     n0 = len(planner.roadmap()[0])
     planner.grow(0.2)
     verts, edges = planner.roadmap()

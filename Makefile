@@ -12,7 +12,7 @@ COLCON_ARGS := --cmake-args -DBUILD_TESTING=OFF -DPython3_EXECUTABLE=$(CURDIR)/$
 MSG_SOURCES := $(shell find msg_defs -type f)
 PKG_SOURCES := setup.py setup.cfg package.xml $(shell find config launch models data resource -type f 2>/dev/null)
 
-.PHONY: setup demo test bench evidence clean
+.PHONY: setup demo test bench evidence learn-subgoals clean
 
 setup: install/.pkg.stamp
 
@@ -44,6 +44,14 @@ bench: setup
 
 evidence: setup
 	$(ENV) status=0; for s in scripts/evidence_*.py; do echo "== $$s"; python $$s || status=1; done; exit $$status
+
+# Algorithm 3 on the thesis' full 625-state grid (resumable: finished states are kept); replaces the shipped
+# policy. STRIDE=2 learns on the 81-state grid instead, WORKERS sets the local pool size.
+STRIDE ?= 1
+WORKERS ?= 2
+learn-subgoals: setup
+	$(ENV) python scripts/learn_subgoals.py --grid-stride $(STRIDE) --workers $(WORKERS) --resume \
+		--out data/subgoal_policies/microwave.json
 
 clean:
 	rm -rf build install log report

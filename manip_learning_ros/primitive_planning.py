@@ -157,13 +157,14 @@ class SceneCollisionChecker:
         pb.resetJointStatesMultiDof(self.robot, self.arm_joints, [[float(v)] for v in q],
                                     physicsClientId=self.client)
 
-    def colliding_pairs(self, q):
-        """List of (robot link, object name, object link) closer than the margin at configuration q."""
+    def colliding_pairs(self, q, margin=None):
+        """List of (robot link, object name, object link) closer than the margin (default the checker's) at q."""
         self._set_q(q)
         self.checks += 1
         out = []
+        margin = self.margin if margin is None else float(margin)
         for body in self.bodies:
-            for c in pb.getClosestPoints(self.robot, body, self.margin, physicsClientId=self.client):
+            for c in pb.getClosestPoints(self.robot, body, margin, physicsClientId=self.client):
                 if c[3] not in self.arm_links:
                     continue
                 obj = self.scene.object_by_body(body)
@@ -175,8 +176,8 @@ class SceneCollisionChecker:
                 out.append((self.link_name[c[3]], name, link))
         return out
 
-    def in_collision(self, q):
-        return bool(self.colliding_pairs(q))
+    def in_collision(self, q, margin=None):
+        return bool(self.colliding_pairs(q, margin))
 
     def path_valid(self, path):
         """True if every configuration of the path (already interpolated to <= delta) is collision free."""
@@ -189,10 +190,13 @@ class PrimitivePlanner:
     A query first tries the straight segment (the shortest path when it is free), then the interior of the
     known solution with the nearest ends re-joined to the new ends (warm start: the episodes of one scene
     ask nearly the same queries), then PRM*; a PRM* solution is shortened by OMPL's path simplifier.
+    Free means `clearance` (2 cm) from the scene except near the query's ends: shortest paths graze
+    obstacles, and the executed arm deviates from the plan by a few millimetres.
     """
-    KNOWN = 8
+    KNOWN = 32  # known solutions kept for warm starts
 
-    def __init__(self, checker, lower, upper, delta=0.05, stretch=3.0, planner='PRMstar', simplify_time=0.1):
+    def __init__(self, checker, lower, upper, delta=0.05, stretch=3.0, planner='PRMstar', simplify_time=0.1,
+                 clearance=0.02, relax=0.3):
         lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
         if lower.shape != upper.shape or lower.ndim != 1 or np.any(lower >= upper):
             raise ValueError('lower/upper joint limits must be equal-length vectors with lower < upper')
@@ -214,12 +218,22 @@ class PrimitivePlanner:
         self.objective = ob.PathLengthOptimizationObjective(self.si)
         self.ss.setOptimizationObjective(self.objective)
         self.simplify_time = float(simplify_time)
+        self.clearance, self.relax = float(clearance), float(relax)
+        self._ends = ()
         self.queries = self.direct = self.reused = 0
-        self._known = []  # (start, interior waypoints, goal) of the last PRM* solutions
+        self._known = []  # (start, interior waypoints, goal) of the last solutions (PRM* or warm started)
+
+    def _free(self, q):
+        """Validity of a configuration: `clearance` from the scene, or only the checker's margin within
+        `relax` (joint-space distance) of the query's start or goal, which may lie close to an object."""
+        near = any(np.linalg.norm(q - e) < self.relax for e in self._ends)
+        return not self.checker.in_collision(q, None if near else self.clearance)
+
+    def _path_free(self, path):
+        return all(self._free(q) for q in path)
 
     def _valid(self, state):
-        q = np.array([state[i] for i in range(self.dim)])
-        return not self.checker.in_collision(q)
+        return self._free(np.array([state[i] for i in range(self.dim)]))
 
     def _state(self, q):
         s = self.space.allocState()
@@ -243,16 +257,18 @@ class PrimitivePlanner:
         if why_s or why_g:
             return PlanResult(False, np.zeros((0, self.dim)), np.inf, why_s or why_g)
         self.queries += 1
+        self._ends = (q_start, q_goal)
         straight = interpolate_path(np.array([q_start, q_goal]), self.delta)
-        if self.checker.path_valid(straight[1:-1]):  # the shortest path of all: no search needed
+        if self._path_free(straight[1:-1]):  # the shortest path of all: no search needed
             self.direct += 1
             return PlanResult(True, straight, path_length(straight))
         if self._known:  # warm start: the known path with the nearest ends, re-joined to this query's ends
             gap = [np.linalg.norm(a - q_start) + np.linalg.norm(b - q_goal) for a, _, b in self._known]
             interior = self._known[int(np.argmin(gap))][1]
             path = interpolate_path(np.vstack([q_start, interior, q_goal]), self.delta)
-            if self.checker.path_valid(path[1:-1]):
+            if self._path_free(path[1:-1]):
                 self.reused += 1
+                self._known = (self._known + [(q_start, interior, q_goal)])[-self.KNOWN:]
                 return PlanResult(True, path, path_length(path))
         self.planner.clearQuery()
         self.ss.setStartAndGoalStates(self._state(q_start), self._state(q_goal))
@@ -267,6 +283,12 @@ class PrimitivePlanner:
         self._known = (self._known + [(q_start, path[1:-1], q_goal)])[-self.KNOWN:]
         path = interpolate_path(path, self.delta)
         return PlanResult(True, path, path_length(path))
+
+    def known_solutions(self, known=None):
+        """The solutions kept for warm starts; with an argument, replace them (e.g. for a rebuilt roadmap)."""
+        if known is not None:
+            self._known = list(known)[-self.KNOWN:]
+        return list(self._known)
 
     def grow(self, seconds):
         """Expand the roadmap (Algorithm 4: add waypoints in each re-planning cycle)."""

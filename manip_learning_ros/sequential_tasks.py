@@ -328,14 +328,15 @@ class EpisodeRunner:
         return self.plan_between(key, self.sim.joint_positions(LIMB), q_goal, allowed)
 
     def plan_between(self, key, q_start, q_goal, allowed=(), time_limit=None):
-        """PRM* query on the roadmap `key`; a path that is invalid in the current scene (roadmap built for
-        another door angle) makes the roadmap be rebuilt once."""
+        """Query of the planner `key` (straight, warm start, PRM*); a path that is invalid in the current scene
+        (roadmap built for another door angle) makes the roadmap be rebuilt once, keeping the known solutions."""
         self.checker.allow(allowed)
         q = np.clip(q_start, self.arm.lower + LIMIT_MARGIN, self.arm.upper - LIMIT_MARGIN)
         limit = self.plan_time if time_limit is None else float(time_limit)
         res = self.planner(key).plan(q, q_goal, limit)
         if res.success and not self.checker.path_valid(res.path):
-            self.planners.pop(key)
+            known = self.planners.pop(key).known_solutions()  # re-validated whenever they are reused
+            self.planner(key).known_solutions(known)
             res = self.planner(key).plan(q, q_goal, limit)
         return res
 

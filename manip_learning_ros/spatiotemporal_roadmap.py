@@ -10,10 +10,10 @@ configuration and a primitive (temporal index):
 - p2 edges grasp(g1^m) -> retract(g1^m, g2^n): the Cartesian pull arc to g2^n, release and retract, plus
   the transition cost -log N(g2^n) into p3.
 - p3: transit retract(., g2^n) -> above-wedge(g2^n, g3^o), then the descent and push sweep to the goal G
-  with the transition cost -log N(g3^o). The transit is warm started: the transit path found before (in this
-  or an earlier cycle) whose end configurations are nearest to the new ones is re-connected to them by
-  straight segments and re-validated in the current scene (like the lazily re-validated roadmap edges and
-  the straight edges of the pre-grasp vertices); only if it collides is the `insert` planner queried.
+  with the transition cost -log N(g3^o). The transit is a query of the `insert` planner, which is warm
+  started (primitive_planning.PrimitivePlanner): the transit found before (in this or an earlier cycle)
+  whose end configurations are nearest to the new ones is re-connected to them by straight segments and
+  re-validated in the current scene; only if it collides does PRM* search.
 The geometry-dependent edges (everything but the roadmap itself) are evaluated lazily: Dijkstra (heapq)
 runs with estimated costs for edges not evaluated yet (their -log p plus the mean length of the evaluated
 edges of the same kind, or the straight-line distance), the edges of the
@@ -97,12 +97,12 @@ class SpatiotemporalRoadmap:
         self.plan_time = float(plan_time)
         self.n, self.knn = int(n_samples), int(knn)
         self.rng = np.random.default_rng(seed)
+        self.spread = 1.0  # subgoals are sampled from N(mu_g, (spread sigma_g)^2); the costs use sigma_g
         self.w_c = runner.task.costs['w_c'] if w_c is None else float(w_c)
         self.samples = None
         self.edges = {}
         self._ins, self._above_prev = {}, []
-        self._transit = {}  # (m, n, o) -> (q_ret, interior, q_above) of the last transit found for it
-        self.stats = {'plans': 0, 'evaluations': 0, 'transit_reused': 0, 'transit_prm': 0}
+        self.stats = {'plans': 0, 'evaluations': 0}
 
     # ---------------------------------------------------------------- construction / update
     def update(self, context, grow_seconds=0.05):
@@ -114,7 +114,7 @@ class SpatiotemporalRoadmap:
         self.mu = self.policy.mean(features(context, self.runner.task))
         sigma = self.policy.sigma
         if self.samples is None:
-            self.samples = sample_subgoals(self.mu, sigma, self.runner.task.bounds, self.n, self.rng)
+            self.samples = sample_subgoals(self.mu, self.spread * sigma, self.runner.task.bounds, self.n, self.rng)
         self.nlp = np.array([[neg_log_prob(g, m, s) for g, m, s in zip(row, self.mu, sigma)] for row in self.samples])
         planner = self.runner.planner('reach')
         if grow_seconds > 0:
@@ -225,27 +225,14 @@ class SpatiotemporalRoadmap:
         return edge.feasible
 
     def _transit_path(self, key, q_ret, q_above):
-        """p3 transit of the subgoal triple key = (m, n, o), door at g2^n, collision free with steps <= delta:
-        the known transit with the nearest ends, its interior re-connected to q_ret and q_above, if it is still
-        valid in the current scene (warm start), else a PRM* query."""
+        """p3 transit of the subgoal triple key = (m, n, o), door at g2^n, collision free with steps <= delta: a
+        query of the `insert` planner (straight segment, else the known transit with the nearest ends
+        re-connected and re-validated in the current scene, else PRM*)."""
         r = self.runner
         r.checker.allow(())
         r.checker.set_object_joint(r.task.object, 'door_hinge', self.samples[key[1], 1])
-        if self._transit:
-            known = list(self._transit.values())
-            gap = [np.linalg.norm(a - q_ret) + np.linalg.norm(b - q_above) for a, _, b in known]
-            interior = known[int(np.argmin(gap))][1]
-            path = interpolate_path(np.vstack([q_ret, interior, q_above]), r.delta)
-            if r.checker.path_valid(path):
-                self.stats['transit_reused'] += 1
-                self._transit[key] = (q_ret, interior, q_above)
-                return path
-        self.stats['transit_prm'] += 1
         res = r.plan_between('insert', q_ret, q_above, time_limit=self.plan_time)
-        if not res.success:
-            return None
-        self._transit[key] = (q_ret, res.path[1:-1], q_above)
-        return res.path
+        return res.path if res.success else None
 
     def _insert(self, n, o):
         key = (n, o)
@@ -345,12 +332,14 @@ def _reach_path(path_edges):
 
 
 def run_closed_loop(runner, policy, state, perturb=None, update_period=0.5, n_samples=10, seed=0,
-                    max_cycles=40, tolerance=(0.01, 0.02), resample=2):
+                    max_cycles=40, tolerance=(0.01, 0.02), resample=3):
     """Algorithm 4 in the simulator: perceive, update the roadmap, re-plan, execute until the next update.
 
     perturb(sim) is called at every perception update before perceiving (to move the microwave in the
     simulation). If no sequence of the sampled subgoals is feasible, up to `resample` new subgoal sets are
-    drawn from the current distribution. Returns a dict: success, reason, subgoals, re-plans, planning times, door angle,
+    drawn from the current distribution, the k-th with its standard deviations widened k + 1 times (the
+    learned mean can sit outside a narrow feasible band, e.g. of the pitch g3; the transition costs keep
+    using sigma_g, so the likeliest feasible subgoals still win). Returns a dict: success, reason, subgoals, re-plans, planning times, door angle,
     the p1 roadmap's configurations ('roadmap') and the joint path of the last plan ('path').
     """
     runner.set_state(state)
@@ -375,10 +364,10 @@ def run_closed_loop(runner, policy, state, perturb=None, update_period=0.5, n_sa
             info['update_times'].append(time.time() - t0)
             t0 = time.time()
             cost, plan_edges = st.plan(sim.joint_positions(LIMB))
-            for _ in range(int(resample)):
+            for k in range(int(resample)):
                 if plan_edges:
                     break
-                st.samples = None  # no feasible sequence among the samples: draw new subgoals
+                st.samples, st.spread = None, k + 2.0  # no feasible sequence: draw wider subgoal samples
                 st.update(ctx, grow_seconds=0.05)
                 cost, plan_edges = st.plan(sim.joint_positions(LIMB))
             info['plan_times'].append(time.time() - t0)

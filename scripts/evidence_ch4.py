@@ -77,6 +77,16 @@ def replanning_run(W, start, moved_to):
     return info
 
 
+def paired(rows):
+    """Paired comparison over the same poses: counts of poses where only the learned / only the fixed
+    policy succeeded, and the exact two-sided McNemar p-value (binomial test on those discordant poses)."""
+    from scipy.stats import binomtest
+    only_l = sum(r['learned']['success'] and not r['fixed']['success'] for r in rows)
+    only_f = sum(r['fixed']['success'] and not r['learned']['success'] for r in rows)
+    p = binomtest(only_l, only_l + only_f).pvalue if only_l + only_f else 1.0
+    return {'only_learned': only_l, 'only_fixed': only_f, 'mcnemar_p': float(p)}
+
+
 def savefig(fig, path):
     import io
     buf = io.BytesIO()
@@ -144,16 +154,21 @@ def main():
     savefig(fig, os.path.join(args.out, 'fig4_5_learning_curve.png'))
     sl = float(np.mean([t['learned']['success'] for t in tests]))
     sf = float(np.mean([t['fixed']['success'] for t in tests]))
-    results['held_out'] = {'n': len(tests), 'success_learned': sl, 'success_fixed': sf, 'episodes': tests}
+    results['held_out'] = {'n': len(tests), 'success_learned': sl, 'success_fixed': sf, **paired(tests),
+                           'episodes': tests}
     pl = float(np.mean([t['learned']['success'] for t in planned]))
     pf = float(np.mean([t['fixed']['success'] for t in planned]))
-    results['held_out_planner'] = {'n': len(planned), 'success_learned': pl, 'success_fixed': pf, 'runs': planned}
+    results['held_out_planner'] = {'n': len(planned), 'success_learned': pl, 'success_fixed': pf,
+                                   **paired(planned), 'runs': planned}
     results['replanning'] = replans
     atomic_write_json(os.path.join(args.out, 'results.json'), results)
-    print(f'held-out ({len(tests)} random poses): success learned {sl:.2f} vs fixed mu0 {sf:.2f} '
-          f'({100 * (sl - sf):+.0f} percentage points)')
-    print(f'held-out, sequential planner (Algorithm 4, sampled subgoals): success learned {pl:.2f} vs fixed '
-          f'{pf:.2f} ({100 * (pl - pf):+.0f} percentage points)')
+    for what, key in (('one episode with the mean subgoals', 'held_out'),
+                      ('sequential planner (Algorithm 4, sampled subgoals)', 'held_out_planner')):
+        r = results[key]
+        print(f'held-out ({r["n"]} random poses), {what}: success learned {r["success_learned"]:.2f} vs fixed '
+              f'{r["success_fixed"]:.2f} ({100 * (r["success_learned"] - r["success_fixed"]):+.0f} percentage '
+              f'points; only learned {r["only_learned"]}, only fixed {r["only_fixed"]}, McNemar p = '
+              f'{r["mcnemar_p"]:.3f})')
     for lam, c in results['learning_curves'].items():
         print(f'lambda {lam}: mean J(Gamma_1) per iteration {np.round(c["mean_J_Gamma_1"], 2).tolist()}, '
               f'success {np.round(c["success_rate"], 2).tolist()}')

@@ -89,6 +89,45 @@ def test_prm_plans_valid_paths_and_reuses_roadmap(setup):
         planner.plan(HOME[:3], goal)
 
 
+class _BallChecker:
+    """Stub h(q): balls of radius 0.3 around `centres` in joint space are in collision."""
+
+    def __init__(self, *centres):
+        self.centres = [np.asarray(c, float) for c in centres]
+
+    def colliding_pairs(self, q, margin=None):
+        return [('ball', str(k), '') for k, c in enumerate(self.centres) if np.linalg.norm(q - c) <= 0.3]
+
+    def in_collision(self, q, margin=None):
+        return bool(self.colliding_pairs(np.asarray(q)))
+
+    def path_valid(self, path):
+        return not any(self.in_collision(q) for q in path)
+
+
+def test_queries_are_straight_or_warm_started_before_prm():
+    e = np.eye(7)
+    checker = _BallChecker(e[0])
+    planner = PrimitivePlanner(checker, np.full(7, -3.0), np.full(7, 3.0), delta=0.05)
+    a, b = np.zeros(7), 2.0 * e[0]  # the straight segment crosses the ball
+    first = planner.plan(a, b, time_limit=2.0)
+    assert first.success and planner.queries == 1 and planner.direct == 0 and planner.reused == 0
+    assert checker.path_valid(first.path)
+    free = planner.plan(a, -e[0])
+    assert free.success and planner.direct == 1 and len(free.path) == 21  # straight, interpolated
+    # nearby ends: the known solution re-joined to them, no search
+    a2, b2 = a + 0.04, b - 0.04
+    path = planner.plan(a2, b2).path
+    assert planner.reused == 1 and np.allclose(path[0], a2) and np.allclose(path[-1], b2)
+    assert np.max(np.linalg.norm(np.diff(path, axis=0), axis=1)) <= 0.05 + 1e-9 and checker.path_valid(path)
+    assert path_length(path) == pytest.approx(first.length, abs=0.2)
+    # an obstacle on the known solution: it is not reused, PRM* searches again
+    checker.centres.append(first.path[len(first.path) // 2])
+    again = planner.plan(a2, b2, time_limit=2.0)
+    assert planner.reused == 1 and (not again.success or checker.path_valid(again.path))
+    assert len(planner.known_solutions()) >= 2
+
+
 def test_cartesian_path_is_warm_started_without_restarts():
     arm = BaxterArm()
     p0, R = arm.fk(HOME)

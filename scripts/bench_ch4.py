@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """Chapter 4 benchmark: episodes per second (plan + execute), measured and extrapolated wall time of the
-learning run, planning / re-planning time of the spatiotemporal planner.
+learning run (Algorithm 3 on --grid-sample random states of the full grid, 2 workers, extrapolated to 625),
+planning / re-planning time of the spatiotemporal planner.
 
 .venv/bin/python scripts/bench_ch4.py [--episodes 20] [--workers 2] [--only-planner]
 """
@@ -16,7 +17,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from manip_learning_ros.paths import share_path  # noqa: E402
 from manip_learning_ros.sequential_tasks import EpisodeRunner, load_task, training_states  # noqa: E402
 from manip_learning_ros.storage import atomic_write_json, read_json  # noqa: E402
-from manip_learning_ros.subgoal_learning import SubgoalPolicy, sample_subgoals  # noqa: E402
+from manip_learning_ros.subgoal_learning import SubgoalPolicy, learn_policy, sample_subgoals  # noqa: E402
 
 
 def episodes(runner, args):
@@ -40,17 +41,17 @@ def episodes(runner, args):
            'mean_sim_seconds_per_episode': sim_time / n, 'realtime_factor': sim_time / wall,
            'full_run_episodes': full,
            'full_run_extrapolated_h': full / (eps * args.workers) / 3600.0}
-    states_file = share_path('data', 'subgoal_policies', 'microwave.json') + '.states.json'
-    if os.path.isfile(states_file):
-        recs = read_json(states_file)['states']
-        cpu = sum(r['seconds'] for r in recs)
-        epi = sum(r['episodes'] for r in recs)
-        pol = read_json(share_path('data', 'subgoal_policies', 'microwave.json'))
-        out['reduced_run'] = {'states': len(recs), 'episodes': epi, 'worker_seconds': cpu,
-                              'wall_estimate_s': cpu / args.workers, 'grid_stride': pol.get('grid_stride'),
-                              'episodes_per_s_per_worker': epi / cpu,
-                              'full_625_extrapolated_h_from_run': 625 * epi / len(recs) / (epi / cpu) /
-                              args.workers / 3600.0}
+    # Algorithm 3 itself (learn_policy, the local pool) on random states of the full grid: the full run's
+    # wall time extrapolated from their mean wall time per state
+    grid = training_states(task, 1)
+    sample = grid[rng.choice(len(grid), args.grid_sample, replace=False)]
+    t0 = time.time()
+    _, recs, _ = learn_policy(task, sample, args.iterations, 10, 1.0, workers=args.workers, progress=None)
+    wall = time.time() - t0
+    out['learning_sample'] = {'states': len(sample), 'workers': args.workers, 'wall_s': wall,
+                              'wall_s_per_state': wall / len(sample),
+                              'worker_s_per_episode': sum(r['seconds'] for r in recs) / sum(r['episodes'] for r in recs),
+                              'full_625_extrapolated_h': len(grid) * wall / len(sample) / 3600.0}
     return out
 
 
@@ -59,6 +60,7 @@ def main():
     ap.add_argument('--episodes', type=int, default=20)
     ap.add_argument('--workers', type=int, default=2)
     ap.add_argument('--iterations', type=int, default=3)
+    ap.add_argument('--grid-sample', type=int, default=8, help='random grid states learned for the run time')
     ap.add_argument('--replans', type=int, default=3)
     ap.add_argument('--out', default='report/ch4/bench.json')
     ap.add_argument('--only-planner', action='store_true',

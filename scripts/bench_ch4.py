@@ -46,7 +46,7 @@ def episodes(runner, args):
     grid = training_states(task, 1)
     sample = grid[rng.choice(len(grid), args.grid_sample, replace=False)]
     t0 = time.time()
-    _, recs, _ = learn_policy(task, sample, args.iterations, 10, 1.0, workers=args.workers, progress=None)
+    _, recs, _ = learn_policy(task, sample, args.iterations, 10, 1.0, workers=args.workers, progress=sys.stdout)
     wall = time.time() - t0
     out['learning_sample'] = {'states': len(sample), 'workers': args.workers, 'wall_s': wall,
                               'wall_s_per_state': wall / len(sample),

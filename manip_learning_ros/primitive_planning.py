@@ -68,9 +68,9 @@ def interpolate_path(path, delta):
 
 
 def time_parametrize(path, velocity_limits, ratio=0.5, min_dt=0.02, ramp=0.3, corner_jump=0.3):
-    """Waypoint times (n,): every joint moves at <= ratio (scalar or per segment) x its velocity limit; at a corner of the path the
-    speed is capped so that no joint velocity changes by more than corner_jump (rad/s) there; and the speed
-    along the path changes with a constant acceleration that reaches full speed in `ramp` seconds
+    """Waypoint times (n,): every joint moves at <= ratio (scalar or per segment) x its velocity limit; at a
+    corner of the path the speed is capped so that no joint velocity changes by more than corner_jump (rad/s)
+    there; and the speed along the path changes with a constant acceleration that reaches full speed in `ramp` seconds
     (forward/backward pass over the segments), from rest to rest. Without the ramp and the corner caps a
     path would start, and turn corners, at full speed within one 20 ms segment: the arm then lags or cuts
     the corner by centimetres."""

@@ -339,8 +339,9 @@ def run_closed_loop(runner, policy, state, perturb=None, update_period=0.5, n_sa
     simulation). If no sequence of the sampled subgoals is feasible, up to `resample` new subgoal sets are
     drawn from the current distribution, the k-th with its standard deviations widened k + 1 times (the
     learned mean can sit outside a narrow feasible band, e.g. of the pitch g3; the transition costs keep
-    using sigma_g, so the likeliest feasible subgoals still win). Returns a dict: success, reason, subgoals, re-plans, planning times, door angle,
-    the p1 roadmap's configurations ('roadmap') and the joint path of the last plan ('path').
+    using sigma_g, so the likeliest feasible subgoals still win). Returns a dict: success, reason, subgoals,
+    re-plans, planning times, door angle, the p1 roadmap's configurations ('roadmap') and the joint path of
+    the last plan ('path').
     """
     runner.set_state(state)
     sim = runner.sim

@@ -50,7 +50,8 @@ def episodes(runner, args):
     wall = time.time() - t0
     out['learning_sample'] = {'states': len(sample), 'workers': args.workers, 'wall_s': wall,
                               'wall_s_per_state': wall / len(sample),
-                              'worker_s_per_episode': sum(r['seconds'] for r in recs) / sum(r['episodes'] for r in recs),
+                              'worker_s_per_episode': (sum(r['seconds'] for r in recs) /
+                                                       sum(r['episodes'] for r in recs)),
                               'full_625_extrapolated_h': len(grid) * wall / len(sample) / 3600.0}
     return out
 

@@ -474,8 +474,22 @@ def plan_insert(runner, geo, theta, g3, q_seed):
     return {'q_above': q_above, 'descent': descent, 'push': push}, ''
 
 
+def settle(runner, timeout=0.5, period=0.05, tolerance=1e-3):
+    """Wait (sim time, at most `timeout`) until the arm has stopped: a trajectory counts as finished within
+    its goal tolerance, and the fingers must not close while the arm still creeps towards the handle."""
+    q = runner.sim.joint_positions(LIMB)
+    for _ in range(int(round(timeout / period))):
+        runner.sim.run(period)
+        q_next = runner.sim.joint_positions(LIMB)
+        if np.max(np.abs(q_next - q)) < tolerance:
+            return
+        q = q_next
+
+
 def close_on_handle(runner):
-    """Close the gripper on the handle; PrimitiveOutcome (fails if the handle is not held)."""
+    """Close the gripper on the handle once the arm has settled; PrimitiveOutcome (fails if the handle is
+    not held)."""
+    settle(runner)
     runner.sim.command_gripper(LIMB, 0.0)
     hold = runner.wait(0.35, ('handle',), 'grasp')
     if not hold.success:

@@ -187,13 +187,14 @@ class SceneCollisionChecker:
 class PrimitivePlanner:
     """PRM* (OMPL) for one primitive with roadmap reuse between queries; validity = limits + checker.
 
-    A query first tries the straight segment (the shortest path when it is free), then the interior of the
-    known solution with the nearest ends re-joined to the new ends (warm start: the episodes of one scene
+    A query first tries the straight segment (the shortest path when it is free), then the interiors of the
+    known solutions with the nearest ends re-joined to the new ends (warm start: the episodes of one scene
     ask nearly the same queries), then PRM*; a PRM* solution is shortened by OMPL's path simplifier.
     Free means `clearance` (2 cm) from the scene except near the query's ends: shortest paths graze
     obstacles, and the executed arm deviates from the plan by a few millimetres.
     """
     KNOWN = 32  # known solutions kept for warm starts
+    WARM = 3  # of which the nearest are tried before PRM* searches
 
     def __init__(self, checker, lower, upper, delta=0.05, stretch=3.0, planner='PRMstar', simplify_time=0.1,
                  clearance=0.02, relax=0.3):
@@ -262,9 +263,10 @@ class PrimitivePlanner:
         if self._path_free(straight[1:-1]):  # the shortest path of all: no search needed
             self.direct += 1
             return PlanResult(True, straight, path_length(straight))
-        if self._known:  # warm start: the known path with the nearest ends, re-joined to this query's ends
-            gap = [np.linalg.norm(a - q_start) + np.linalg.norm(b - q_goal) for a, _, b in self._known]
-            interior = self._known[int(np.argmin(gap))][1]
+        # warm start: the known paths with the nearest ends (up to WARM of them), re-joined to this query's ends
+        gap = [np.linalg.norm(a - q_start) + np.linalg.norm(b - q_goal) for a, _, b in self._known]
+        for k in np.argsort(gap)[:self.WARM]:
+            interior = self._known[k][1]
             path = interpolate_path(np.vstack([q_start, interior, q_goal]), self.delta)
             if self._path_free(path[1:-1]):
                 self.reused += 1

@@ -177,10 +177,12 @@ def test_scene_services(sim):
     moved = sim.call(SetObjectPose, '/sim_under_test/set_object_pose', SetObjectPose.Request(
         name='microwave', pose=cv.arrays_to_pose([0.85, 0.25, -0.1], [0.0, 0.0, 0.0, 1.0])))
     assert moved.success, moved.message
-    del sim.contexts[:]
-    wait_until(lambda: sim.contexts, 10.0, 'no task context')
-    ctx = sim.contexts[-1]
-    pose = ctx.object_poses[list(ctx.object_names).index('microwave')]
-    assert pose.position.x == pytest.approx(0.85, abs=1e-3)
+
+    def microwave_x():
+        ctx = sim.contexts[-1]
+        return ctx.object_poses[list(ctx.object_names).index('microwave')].position.x
+    # a context published before the move may still be in flight: wait for the moved pose to be perceived
+    wait_until(lambda: sim.contexts and abs(microwave_x() - 0.85) < 1e-3, 10.0,
+               'the task context does not show the moved microwave')
     unknown = sim.call(SetObjectPose, '/sim_under_test/set_object_pose', SetObjectPose.Request(name='nothing'))
     assert not unknown.success and 'nothing' in unknown.message

@@ -70,8 +70,8 @@ def interpolate_path(path, delta):
 def time_parametrize(path, velocity_limits, ratio=0.5, min_dt=0.02, ramp=0.3, corner_jump=0.3):
     """Waypoint times (n,): every joint moves at <= ratio (scalar or per segment) x its velocity limit; at a
     corner of the path the speed is capped so that no joint velocity changes by more than corner_jump (rad/s)
-    there; and the speed along the path changes with a constant acceleration that reaches full speed in `ramp` seconds
-    (forward/backward pass over the segments), from rest to rest. Without the ramp and the corner caps a
+    there; and the speed along the path changes with a constant acceleration that reaches full speed in
+    `ramp` seconds (forward/backward pass over the segments), from rest to rest. Without the ramp and the corner caps a
     path would start, and turn corners, at full speed within one 20 ms segment: the arm then lags or cuts
     the corner by centimetres."""
     path = np.asarray(path, dtype=float)
@@ -189,7 +189,9 @@ class PrimitivePlanner:
 
     A query first tries the straight segment (the shortest path when it is free), then the interiors of the
     known solutions with the nearest ends re-joined to the new ends (warm start: the episodes of one scene
-    ask nearly the same queries), then PRM*; a PRM* solution is shortened by OMPL's path simplifier.
+    ask nearly the same queries), then PRM*; a PRM* solution is shortened by OMPL's path simplifier, and
+    if it collides in the current scene (the roadmap was built in another one) the roadmap is dropped and
+    searched once more.
     Free means `clearance` (2 cm) from the scene except near the query's ends: shortest paths graze
     obstacles, and the executed arm deviates from the plan by a few millimetres.
     """
@@ -272,24 +274,29 @@ class PrimitivePlanner:
                 self.reused += 1
                 self._known = (self._known + [(q_start, interior, q_goal)])[-self.KNOWN:]
                 return PlanResult(True, path, path_length(path))
-        self.planner.clearQuery()
-        self.ss.setStartAndGoalStates(self._state(q_start), self._state(q_goal))
         self.objective.setCostThreshold(ob.Cost(self.stretch * float(np.linalg.norm(q_goal - q_start)) + 1e-6))
-        status = self.ss.solve(float(time_limit))
-        if not self.ss.haveExactSolutionPath():
-            return PlanResult(False, np.zeros((0, self.dim)), np.inf, f'PRM* found no path ({status})')
-        if self.simplify_time > 0:
-            self.ss.simplifySolution(self.simplify_time)
-        p = self.ss.getSolutionPath()
-        path = np.array([[p.getState(k)[i] for i in range(self.dim)] for k in range(p.getStateCount())])
-        self._known = (self._known + [(q_start, path[1:-1], q_goal)])[-self.KNOWN:]
-        path = interpolate_path(path, self.delta)
+        for attempt in range(2):
+            self.planner.clearQuery()
+            self.ss.setStartAndGoalStates(self._state(q_start), self._state(q_goal))
+            status = self.ss.solve(float(time_limit))
+            if not self.ss.haveExactSolutionPath():
+                return PlanResult(False, np.zeros((0, self.dim)), np.inf, f'PRM* found no path ({status})')
+            if self.simplify_time > 0:
+                self.ss.simplifySolution(self.simplify_time)
+            p = self.ss.getSolutionPath()
+            waypoints = np.array([[p.getState(k)[i] for i in range(self.dim)] for k in range(p.getStateCount())])
+            path = interpolate_path(waypoints, self.delta)
+            if self.checker.path_valid(path):
+                break
+            # the roadmap was built in another scene (e.g. another door angle): drop it, search once more
+            self.planner.clear()
+        else:
+            return PlanResult(False, np.zeros((0, self.dim)), np.inf, 'PRM* path in collision after a rebuild')
+        self._known = (self._known + [(q_start, waypoints[1:-1], q_goal)])[-self.KNOWN:]
         return PlanResult(True, path, path_length(path))
 
-    def known_solutions(self, known=None):
-        """The solutions kept for warm starts; with an argument, replace them (e.g. for a rebuilt roadmap)."""
-        if known is not None:
-            self._known = list(known)[-self.KNOWN:]
+    def known_solutions(self):
+        """The solutions kept for warm starts: (start, interior waypoints, goal)."""
         return list(self._known)
 
     def grow(self, seconds):

@@ -328,17 +328,12 @@ class EpisodeRunner:
         return self.plan_between(key, self.sim.joint_positions(LIMB), q_goal, allowed)
 
     def plan_between(self, key, q_start, q_goal, allowed=(), time_limit=None):
-        """Query of the planner `key` (straight, warm start, PRM*); a path that is invalid in the current scene
-        (roadmap built for another door angle) makes the roadmap be rebuilt once, keeping the known solutions."""
+        """Query of the planner `key` (straight segment, warm start, PRM*; see PrimitivePlanner.plan) from
+        q_start kept inside the joint limits."""
         self.checker.allow(allowed)
         q = np.clip(q_start, self.arm.lower + LIMIT_MARGIN, self.arm.upper - LIMIT_MARGIN)
         limit = self.plan_time if time_limit is None else float(time_limit)
-        res = self.planner(key).plan(q, q_goal, limit)
-        if res.success and not self.checker.path_valid(res.path):
-            known = self.planners.pop(key).known_solutions()  # re-validated whenever they are reused
-            self.planner(key).known_solutions(known)
-            res = self.planner(key).plan(q, q_goal, limit)
-        return res
+        return self.planner(key).plan(q, q_goal, limit)
 
     # ------------------------------------------------------------- episode
     def run(self, subgoals):

@@ -209,7 +209,7 @@ class SpatiotemporalRoadmap:
                 if ins is None:
                     edge.feasible = False
                 else:
-                    transit = self._transit_path((m, n, o), self._q_ret[(m, n)], ins['q_above'])
+                    transit = self._transit_path(n, self._q_ret[(m, n)], ins['q_above'])
                     edge.feasible = transit is not None
                     if edge.feasible:
                         edge.steps = [('move', np.vstack([transit, ins['descent'][1:]]), (), 0.03)]
@@ -224,13 +224,13 @@ class SpatiotemporalRoadmap:
             edge.feasible = False
         return edge.feasible
 
-    def _transit_path(self, key, q_ret, q_above):
-        """p3 transit of the subgoal triple key = (m, n, o), door at g2^n, collision free with steps <= delta: a
-        query of the `insert` planner (straight segment, else the known transit with the nearest ends
-        re-connected and re-validated in the current scene, else PRM*)."""
+    def _transit_path(self, n, q_ret, q_above):
+        """p3 transit with the door at g2^n, collision free with steps <= delta: a query of the `insert`
+        planner (straight segment, else the known transits with the nearest ends re-connected and re-validated
+        in the current scene, else PRM*)."""
         r = self.runner
         r.checker.allow(())
-        r.checker.set_object_joint(r.task.object, 'door_hinge', self.samples[key[1], 1])
+        r.checker.set_object_joint(r.task.object, 'door_hinge', self.samples[n, 1])
         res = r.plan_between('insert', q_ret, q_above, time_limit=self.plan_time)
         return res.path if res.success else None
 

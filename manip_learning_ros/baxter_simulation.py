@@ -56,6 +56,7 @@ GRIPPER_JOINTS = {'left': ('l_gripper_l_finger_joint', 'l_gripper_r_finger_joint
 GRIPPER_STROKE = 0.020833  # m, travel of each finger (URDF limit)
 GRIPPER_EFFORT = 20.0  # N, URDF effort of the finger joints
 GRAVITY_REUSE_TOLERANCE = 1e-2  # rad: gravity torques are recomputed when a joint moved this far
+SAMPLE_CHUNK = 240  # trajectory setpoints tabulated per vectorised spline evaluation (1 s at 240 Hz)
 POSITION_MODE, VELOCITY_MODE, TORQUE_MODE, RAW_POSITION_MODE = 1, 2, 3, 4
 MODES = {POSITION_MODE: 'POSITION', VELOCITY_MODE: 'VELOCITY', TORQUE_MODE: 'TORQUE',
          RAW_POSITION_MODE: 'RAW_POSITION'}
@@ -144,10 +145,17 @@ class _Trajectory:
             self.spline = CubicHermiteSpline(times, positions, velocities, axis=0)
         self.dspline = self.spline.derivative()
         self.final = positions[-1]
+        self._table_start, self._table = 0, None
 
-    def sample(self, t):
-        t = min(max(t, 0.0), self.duration)
-        return self.spline(t), self.dspline(t)
+    def sample_step(self, step, time_step):
+        """Desired (q, dq) at sim step `step` (time step * time_step - start_time, clamped to the trajectory):
+        tabulated SAMPLE_CHUNK steps ahead by one vectorised spline evaluation."""
+        k = step - self._table_start
+        if self._table is None or not 0 <= k < SAMPLE_CHUNK:
+            self._table_start, k = step, 0
+            t = np.clip(np.arange(step, step + SAMPLE_CHUNK) * time_step - self.start_time, 0.0, self.duration)
+            self._table = (self.spline(t), self.dspline(t))
+        return self._table[0][k].copy(), self._table[1][k].copy()
 
 
 class BaxterSimulation:
@@ -607,7 +615,7 @@ class BaxterSimulation:
         traj = self._traj[limb]
         st = self._status[limb]
         t_rel = self.sim_time - traj.start_time
-        q_des, dq_des = traj.sample(t_rel)
+        q_des, dq_des = traj.sample_step(self._step_count, self.time_step)
         if t_rel < 0:
             dq_des = np.zeros(7)
         self._motor(limb, q_des, dq_des)

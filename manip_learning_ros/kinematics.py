@@ -16,6 +16,7 @@ from manip_learning_ros.paths import baxter_urdf_path
 LEFT_ARM_JOINTS = ['left_s0', 'left_s1', 'left_e0', 'left_e1', 'left_w0', 'left_w1', 'left_w2']
 RIGHT_ARM_JOINTS = [name.replace('left_', 'right_') for name in LEFT_ARM_JOINTS]
 GRIPPER_DOWN = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])  # gripper z axis pointing down
+STALL_WINDOW, STALL_RATIO = 20, 0.9  # IK start abandoned: error not 10 % lower after 20 iterations
 _AXES = {'JointModelRX': (1.0, 0.0, 0.0), 'JointModelRY': (0.0, 1.0, 0.0), 'JointModelRZ': (0.0, 0.0, 1.0)}
 
 
@@ -109,7 +110,9 @@ class BaxterArm:
         Solves for the gripper `position` (and `orientation` as a 3x3 rotation when given), keeping every
         joint `limit_margin` rad inside its limits. With fallback=False and a q0 only q0 is tried (no
         mid-range or random restarts). Returns an IKResult; success is False with the reason when the pose
-        is not reached within tolerance.
+        is not reached within tolerance. A start is abandoned once its error fell by less than
+        1 - STALL_RATIO over STALL_WINDOW iterations (held at joint limits or near a singularity, it would
+        not converge within max_iter either).
         """
         target_p = np.asarray(position, dtype=float).reshape(-1)
         if target_p.shape != (3,) or not np.all(np.isfinite(target_p)):
@@ -140,11 +143,17 @@ class BaxterArm:
         return best
 
     def _dls(self, q, target_p, target_R, tol, rot_tol, max_iter, damping, lower, upper):
-        q = q.copy()
+        model, data, fid = self.model, self.data, self.frame_id
         rows = 6 if target_R is not None else 3
-        for _ in range(max_iter):
-            p, R = self.fk(q)
-            err = np.zeros(rows)
+        regularizer = damping ** 2 * np.eye(rows)
+        q = q.copy()
+        checkpoint = np.inf
+        for it in range(max_iter + 1):
+            pin.computeJointJacobians(model, data, q)  # forward kinematics and joint Jacobians in one pass
+            pin.updateFramePlacements(model, data)
+            placement = data.oMf[fid]
+            p, R = placement.translation, placement.rotation
+            err = np.empty(rows)
             err[:3] = target_p - p
             rot_err = 0.0
             if target_R is not None:
@@ -153,15 +162,18 @@ class BaxterArm:
             pos_err = float(np.linalg.norm(err[:3]))
             if pos_err < tol and rot_err < rot_tol:
                 return IKResult(True, q, pos_err, rot_err)
-            J = self.jacobian(q)[:rows]
-            dq = J.T @ np.linalg.solve(J @ J.T + damping ** 2 * np.eye(rows), err)
+            if it == max_iter:
+                return IKResult(False, q, pos_err, rot_err)
+            if it % STALL_WINDOW == 0:
+                if pos_err + rot_err > STALL_RATIO * checkpoint:
+                    return IKResult(False, q, pos_err, rot_err)  # stalled (joint limits or singularity)
+                checkpoint = pos_err + rot_err
+            J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[:rows]
+            dq = J.T @ np.linalg.solve(J @ J.T + regularizer, err)
             step = np.linalg.norm(dq)
             if step > 0.5:
                 dq *= 0.5 / step
             q = np.clip(q + dq, lower, upper)
-        p, R = self.fk(q)
-        rot_err = float(np.linalg.norm(pin.log3(R.T @ target_R))) if target_R is not None else 0.0
-        return IKResult(False, q, float(np.linalg.norm(target_p - p)), rot_err)
 
     def casadi_fk_position(self, q):
         """Symbolic gripper position E(q) (casadi 3x1) for a casadi 7x1 q (SX or MX)."""

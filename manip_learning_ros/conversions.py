@@ -368,8 +368,10 @@ def subgoal_policy_to_msg(policy, info=None):
     from manip_learning_msgs.msg import SubgoalPolicy
     info = info or {}
     msg = SubgoalPolicy(task=policy.task.name, subgoal_names=[p.subgoal for p in policy.task.primitives],
-                        feature_names=list(policy.to_dict()['features']), weights=policy.W.ravel().tolist(),
+                        feature_names=policy.feature_names(), weights=policy.W.ravel().tolist(),
                         subgoal_std=np.asarray(policy.sigma, dtype=float).tolist(),
+                        kernel_centres=[] if policy.centres is None else policy.centres.ravel().tolist(),
+                        kernel_bandwidth=0.0 if policy.centres is None else policy.bandwidth,
                         train_error=float(np.mean(info.get('train_rmse', [np.nan]))),
                         test_error=float(np.mean(info.get('test_rmse', [np.nan]))),
                         n_training_states=int(info.get('n_states', 0)))
@@ -383,4 +385,11 @@ def msg_to_subgoal_policy(msg):
     weights = finite_array(msg.weights, 'policy weights')
     if weights.size != n * m:
         raise ValueError(f'policy has {weights.size} weights for {n} subgoals x {m} features')
-    return SubgoalPolicy(msg.task, weights.reshape(n, m), finite_array(msg.subgoal_std, 'subgoal std'))
+    centres = None
+    if msg.kernel_bandwidth != 0.0:
+        centres = finite_array(msg.kernel_centres, 'kernel centres')
+        if centres.size != 5 * m:
+            raise ValueError(f'policy has {centres.size} kernel centre values for {m} kernels x 5 pose features')
+        centres = centres.reshape(m, 5)
+    return SubgoalPolicy(msg.task, weights.reshape(n, m), finite_array(msg.subgoal_std, 'subgoal std'), centres,
+                         msg.kernel_bandwidth if centres is not None else None)

@@ -46,11 +46,14 @@ class SubgoalLearnerNode(Node):
         self.policy_file = declare(self, 'policy_file', '', 'where the learned policy is persisted (empty: '
                                    '$MANIP_LEARNING_HOME/subgoal_policies/<task>.json)') or \
             data_home('subgoal_policies', f'{self.task}.json')
-        self.iterations = declare(self, 'iterations', 3, 'reinforcement-learning iterations per state', 1, 100)
+        self.iterations = declare(self, 'iterations', 2, 'reinforcement-learning iterations per state', 1, 100)
         self.samples = declare(self, 'samples', 10, 'K subgoal samples (episodes) per iteration', 2, 100)
         self.temperature = declare(self, 'temperature', 1.0, 'lambda of the probability weights, eq. 4.10',
                                    1e-3, 100.0)
         self.workers = declare(self, 'workers', 2, 'parallel episode processes', 1, 64)
+        self.bandwidth = declare(self, 'kernel_bandwidth', 0.5, 'features of eq. 4.12: 0 linear in the handle '
+                                 'pose, > 0 normalised kernels around the training states, this many grid '
+                                 'spacings wide', 0.0, 10.0)
         self.status = Status(self)
         self.pub = self.create_publisher(SubgoalPolicyMsg, '/subgoal_policy', LATCHED)
         self.create_service(LearnSubgoals, '~/learn', self.on_learn)
@@ -95,7 +98,8 @@ class SubgoalLearnerNode(Node):
         try:
             policy, _, info = learn_policy(self.task, states, self.iterations, self.samples, self.temperature,
                                            executor=pool, results_path=results, resume=resume,
-                                           progress=_ProgressToStatus(self.status))
+                                           progress=_ProgressToStatus(self.status),
+                                           bandwidth=self.bandwidth or None)
         except Exception as exc:  # noqa: BLE001 - report any failure of the background run, keep the node
             self.status.report('error', f'subgoal learning failed: {exc!r}')
             return

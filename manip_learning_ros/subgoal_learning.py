@@ -5,10 +5,15 @@ Inner loop (per training state s^j): in each iteration K subgoal vectors are dra
 as an episode (sequential_tasks.EpisodeRunner), the per-primitive costs J(T_i) (eqs. 4.6-4.8) give the
 sequential costs J(Gamma_i) (eq. 4.9), the probability weights P(Gamma_i)_k = softmax_k(-J(Gamma_i)_k / lambda)
 (eq. 4.10) and the mean of every primitive's subgoal is updated with its own weights (eq. 4.11).
-Outer loop: linear regression mu_g = W phi(s) (eq. 4.12) on the tuned means, 4:1 train/test split.
-Reading chosen here: states in which no episode succeeded in any iteration are left out of the regression
-(all their costs are equal, so eq. 4.11 only averages random samples and carries no information), and a
-small ridge term (bias unpenalised) keeps the fit well-posed on a reduced grid.
+Outer loop: regression mu_g = W phi(s) (eq. 4.12) on the tuned means, 4:1 train/test split, with one of two
+feature maps phi: the handle pose (x, y, z, cos/sin yaw, bias; least squares, a small ridge term with the
+bias unpenalised keeps it well-posed on a reduced grid), or normalised Gaussian kernels of the pose around
+the training states (W = their tuned means: Nadaraya-Watson regression, fit_policy(bandwidth=...)).
+Readings chosen here: states in which no episode succeeded in any iteration are left out of the regression
+(all their costs are equal, so eq. 4.11 only averages random samples and carries no information). The
+tools default to kernels 0.5 grid spacings wide: on the 625-state grid the tuned subgoals depend on the pose
+in a way the linear map does not carry to new poses, the kernels do better (README, measured on validation
+poses). L = 2 iterations by default: a third one did not improve the tuned means (README).
 
 Parallelism: the unit of work is one training state (all its iterations run in one worker, so the per-state
 PRM* roadmaps are reused by all K x L episodes). `learn_policy(executor=...)` takes anything with a
@@ -28,6 +33,7 @@ import numpy as np
 from manip_learning_ros.sequential_tasks import EpisodeRunner, features, load_task
 from manip_learning_ros.storage import atomic_write_json, read_json
 
+POSE_SCALE = np.array([0.05, 0.05, 0.05, 0.25, 0.25])  # training-grid spacing in the pose features (m, m, m, -, -)
 _RUNNERS = {}
 
 
@@ -68,7 +74,7 @@ def _runner(task):
     return _RUNNERS[key]
 
 
-def learn_state(task, state, iterations=3, k=10, lam=1.0, seed=0, mu0=None):
+def learn_state(task, state, iterations=2, k=10, lam=1.0, seed=0, mu0=None):
     """Algorithm 3 inner loop for one training state; returns a JSON-able record with the history."""
     task = load_task(task)
     rng = np.random.default_rng(seed)
@@ -91,34 +97,70 @@ def learn_state(task, state, iterations=3, k=10, lam=1.0, seed=0, mu0=None):
             'history': history, 'seconds': time.time() - t0, 'episodes': int(iterations) * int(k)}
 
 
-def fit_policy(phi, mu, test_fraction=0.2, seed=0, ridge=0.0):
-    """Eq. 4.12 by (ridge-regularised, bias unpenalised) least squares on a random train split (4:1);
-    returns (W (N, F), train RMSE, test RMSE)."""
+def kernel_features(phi, centres, bandwidth):
+    """Normalised Gaussian kernels of pose features phi ((F,) or (P, F); the first 5 are used) around the
+    centres (M, 5), widths bandwidth x POSE_SCALE: (P, M), each row summing to 1."""
+    phi = np.atleast_2d(np.asarray(phi, float))[:, :5]
+    d2 = np.sum(((phi[:, None, :] - np.asarray(centres, float)[None]) / (bandwidth * POSE_SCALE)) ** 2, axis=2)
+    k = np.exp(-0.5 * (d2 - d2.min(axis=1, keepdims=True)))
+    return k / k.sum(axis=1, keepdims=True)
+
+
+def fit_policy(phi, mu, test_fraction=0.2, seed=0, ridge=0.0, bandwidth=None):
+    """Eq. 4.12 mu_g = W phi(s) on a random train split (4:1) of the tuned means; returns (W, centres, train
+    RMSE, test RMSE).
+
+    bandwidth None: phi(s) are the pose features themselves and W (N, F) is the (ridge-regularised, bias
+    unpenalised) least-squares fit; centres is None. bandwidth > 0: phi(s) are the normalised kernels around
+    the training states (kernel_features; centres (M, 5) their pose features) and W (N, M) their tuned means,
+    i.e. Nadaraya-Watson regression."""
     phi, mu = np.asarray(phi, float), np.asarray(mu, float)
     if phi.ndim != 2 or mu.ndim != 2 or len(phi) != len(mu) or len(phi) < 2:
         raise ValueError('need matching (M, F) features and (M, N) subgoal means with M >= 2')
+    if bandwidth is not None and not bandwidth > 0:
+        raise ValueError(f'kernel bandwidth must be > 0, got {bandwidth}')
     rng = np.random.default_rng(seed)
     idx = rng.permutation(len(phi))
     n_test = max(1, int(round(test_fraction * len(phi)))) if len(phi) >= 5 else 0
     test, train = idx[:n_test], idx[n_test:]
-    X = phi[train]
-    penalty = ridge * np.eye(X.shape[1])
-    penalty[-1, -1] = 0.0
-    W = np.linalg.solve(X.T @ X + penalty + 1e-12 * np.eye(X.shape[1]), X.T @ mu[train]).T
-    rmse = lambda sel: np.sqrt(np.mean((phi[sel] @ W.T - mu[sel]) ** 2, axis=0)) if len(sel) else \
+    if bandwidth is None:
+        centres, X = None, phi[train]
+        penalty = ridge * np.eye(X.shape[1])
+        penalty[-1, -1] = 0.0
+        W = np.linalg.solve(X.T @ X + penalty + 1e-12 * np.eye(X.shape[1]), X.T @ mu[train]).T
+        predict = lambda sel: phi[sel] @ W.T
+    else:
+        centres, W = phi[train, :5], mu[train].T
+        predict = lambda sel: kernel_features(phi[sel], centres, bandwidth) @ W.T
+    rmse = lambda sel: np.sqrt(np.mean((predict(sel) - mu[sel]) ** 2, axis=0)) if len(sel) else \
         np.full(mu.shape[1], np.nan)
-    return W, rmse(train), rmse(test)
+    return W, centres, rmse(train), rmse(test)
 
 
 class SubgoalPolicy:
-    """Learned subgoal distribution N(W phi(s), Sigma_g) of a task (diagonal Sigma_g)."""
+    """Learned subgoal distribution N(mu_g(s), Sigma_g) of a task, mu_g(s) = W phi(s) (eq. 4.12), diagonal
+    Sigma_g. phi(s) are the pose features (sequential_tasks.features; W (N, 6)) or, given centres (M, 5) and
+    a bandwidth, the normalised kernels around the training states (kernel_features; W (N, M))."""
 
-    def __init__(self, task, W, sigma=None):
+    def __init__(self, task, W, sigma=None, centres=None, bandwidth=None):
         self.task = load_task(task)
         self.W = np.asarray(W, float)
         self.sigma = self.task.sigma if sigma is None else np.asarray(sigma, float)
-        if self.W.shape != (len(self.task.primitives), 6):
-            raise ValueError(f'W must be ({len(self.task.primitives)}, 6), got {self.W.shape}')
+        n = len(self.task.primitives)
+        if centres is None:
+            self.centres, self.bandwidth = None, None
+            if self.W.shape != (n, 6):
+                raise ValueError(f'W must be ({n}, 6), got {self.W.shape}')
+        else:
+            self.centres, self.bandwidth = np.asarray(centres, float), float(bandwidth)
+            m = len(self.centres)
+            if self.centres.shape != (m, 5) or self.W.shape != (n, m) or m < 1:
+                raise ValueError(f'kernel policy needs centres (M, 5) and W ({n}, M), got {self.centres.shape} '
+                                 f'and {self.W.shape}')
+            if not (self.bandwidth > 0 and np.all(np.isfinite(self.centres))):
+                raise ValueError('kernel policy needs finite centres and a bandwidth > 0')
+        if not np.all(np.isfinite(self.W)):
+            raise ValueError('policy weights must be finite')
 
     @classmethod
     def fixed(cls, task):
@@ -129,20 +171,32 @@ class SubgoalPolicy:
         return cls(task, W)
 
     def mean(self, phi):
-        mu = self.W @ np.asarray(phi, float)
-        return np.clip(mu, self.task.bounds[:, 0], self.task.bounds[:, 1])
+        x = np.asarray(phi, float) if self.centres is None else \
+            kernel_features(phi, self.centres, self.bandwidth)[0]
+        return np.clip(self.W @ x, self.task.bounds[:, 0], self.task.bounds[:, 1])
+
+    def feature_names(self):
+        if self.centres is None:
+            return ['handle_x', 'handle_y', 'handle_z', 'cos_yaw', 'sin_yaw', 'bias']
+        return [f'kernel_{m}' for m in range(len(self.centres))]
 
     def to_dict(self):
-        return {'task': self.task.name, 'W': self.W.tolist(), 'sigma': self.sigma.tolist(),
-                'features': ['handle_x', 'handle_y', 'handle_z', 'cos_yaw', 'sin_yaw', 'bias']}
+        d = {'task': self.task.name, 'W': self.W.tolist(), 'sigma': self.sigma.tolist(),
+             'features': self.feature_names()}
+        if self.centres is not None:
+            d.update(centres=self.centres.tolist(), bandwidth=self.bandwidth)
+        return d
+
+    @classmethod
+    def from_dict(cls, d):
+        return cls(d['task'], d['W'], d['sigma'], d.get('centres'), d.get('bandwidth'))
 
     def save(self, path, extra=None):
         atomic_write_json(path, {**self.to_dict(), **(extra or {})})
 
     @classmethod
     def load(cls, path):
-        d = read_json(path)
-        return cls(d['task'], d['W'], d['sigma'])
+        return cls.from_dict(read_json(path))
 
 
 class RayExecutor:
@@ -165,9 +219,10 @@ class RayExecutor:
         return _Future()
 
 
-def learn_policy(task, states, iterations=3, k=10, lam=1.0, executor=None, workers=2, results_path=None,
-                 resume=True, seed=0, progress=sys.stdout, ridge=1e-2):
-    """Algorithm 3 over training states (in parallel), then eq. 4.12. Returns (policy, results, fit info).
+def learn_policy(task, states, iterations=2, k=10, lam=1.0, executor=None, workers=2, results_path=None,
+                 resume=True, seed=0, progress=sys.stdout, ridge=1e-2, bandwidth=None):
+    """Algorithm 3 over training states (in parallel), then eq. 4.12 (linear in the pose features, or with
+    kernel features of the given bandwidth: fit_policy). Returns (policy, results, fit info).
 
     results_path: JSON file of finished states (updated atomically after each one; reused on resume).
     """
@@ -215,8 +270,8 @@ def learn_policy(task, states, iterations=3, k=10, lam=1.0, executor=None, worke
     used = informative if len(informative) >= 2 else recs
     phi = np.array([r['features'] for r in used])
     mu = np.array([r['mu'] for r in used])
-    W, train_rmse, test_rmse = fit_policy(phi, mu, seed=seed, ridge=ridge)
-    policy = SubgoalPolicy(task, W)
+    W, centres, train_rmse, test_rmse = fit_policy(phi, mu, seed=seed, ridge=ridge, bandwidth=bandwidth)
+    policy = SubgoalPolicy(task, W, centres=centres, bandwidth=bandwidth)
     return policy, recs, {'train_rmse': train_rmse.tolist(), 'test_rmse': test_rmse.tolist(),
                           'n_states': len(recs), 'n_states_with_success': len(informative),
                           'n_states_fitted': len(used), 'seconds': time.time() - t0}

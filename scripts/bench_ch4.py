@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
-"""Chapter 4 benchmark: episodes per second (plan + execute), measured and extrapolated wall time of the
-learning run (Algorithm 3 on --grid-sample random states of the full grid, 2 workers, extrapolated to 625),
-planning / re-planning time of the spatiotemporal planner.
+"""Chapter 4 benchmark: episodes per second (plan + execute), wall time of the learning run (the shipped
+policy's full 625-state run from its recorded per-state worker seconds; Algorithm 3 re-run now on
+--grid-sample random states of the full grid, 2 workers, extrapolated to 625 and compared with the recorded
+seconds of the same states), planning / re-planning time of the spatiotemporal planner.
 
 .venv/bin/python scripts/bench_ch4.py [--episodes 20] [--workers 2] [--only-planner]
 """
@@ -48,11 +49,21 @@ def episodes(runner, args):
     t0 = time.time()
     _, recs, _ = learn_policy(task, sample, args.iterations, 10, 1.0, workers=args.workers, progress=sys.stdout)
     wall = time.time() - t0
+    worker_s = sum(r['seconds'] for r in recs)
     out['learning_sample'] = {'states': len(sample), 'workers': args.workers, 'wall_s': wall,
                               'wall_s_per_state': wall / len(sample),
-                              'worker_s_per_episode': (sum(r['seconds'] for r in recs) /
-                                                       sum(r['episodes'] for r in recs)),
+                              'worker_s_per_episode': worker_s / sum(r['episodes'] for r in recs),
                               'full_625_extrapolated_h': len(grid) * wall / len(sample) / 3600.0}
+    # the shipped policy's full-grid run: its recorded per-state worker seconds, and the same states now
+    recorded = read_json(share_path('data', 'subgoal_policies', 'microwave.json.states.json'))
+    seconds = {tuple(np.round(r['state'], 6)): r['seconds'] for r in recorded['states']}
+    if recorded['iterations'] == args.iterations and len(seconds) == len(grid):
+        then = sum(seconds[tuple(np.round(s, 6))] for s in sample)
+        out['recorded_full_run'] = {'states': len(seconds), 'iterations': recorded['iterations'],
+                                    'worker_s': sum(seconds.values()),
+                                    'wall_h_on_2_workers': sum(seconds.values()) / 2 / 3600.0,
+                                    'sample_worker_s_recorded': then, 'sample_worker_s_now': worker_s,
+                                    'ratio_now_to_recorded': worker_s / then}
     return out
 
 
@@ -60,7 +71,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument('--episodes', type=int, default=20)
     ap.add_argument('--workers', type=int, default=2)
-    ap.add_argument('--iterations', type=int, default=3)
+    ap.add_argument('--iterations', type=int, default=2)
     ap.add_argument('--grid-sample', type=int, default=8, help='random grid states learned for the run time')
     ap.add_argument('--replans', type=int, default=3)
     ap.add_argument('--out', default='report/ch4/bench.json')

@@ -4,7 +4,7 @@ the learned subgoal policy vs the fixed initial subgoals (both executed in the s
 the mean subgoals, and the sequential planner of Algorithm 4 with 10 subgoal samples per primitive from
 each distribution), and closed-loop re-planning runs in which the microwave moves during the task.
 
-.venv/bin/python scripts/evidence_ch4.py [--n-test 50] [--workers 2] [--iterations 5]
+.venv/bin/python scripts/evidence_ch4.py [--n-test 100] [--workers 2] [--iterations 5]
 """
 import argparse
 import concurrent.futures
@@ -32,13 +32,14 @@ REPLAN_RUNS = [([0.7, 0.1, -0.1, -0.5], [0.75, 0.12, -0.1, -0.3]),
                ([0.75, 0.15, -0.05, -0.45], [0.7, 0.25, -0.1, -0.5])]
 
 
-def evaluate_state(state, W):
-    """Run one episode with the learned mean subgoals and one with the fixed initial ones."""
+def evaluate_state(state, policy):
+    """Run one episode with the learned mean subgoals (policy: SubgoalPolicy.to_dict) and one with the fixed
+    initial ones."""
     task = load_task('microwave')
     runner = _runner(task)
     runner.set_state(np.asarray(state))
     phi = features(runner.perceive(), task)
-    learned = SubgoalPolicy(task, W).mean(phi)
+    learned = SubgoalPolicy.from_dict(policy).mean(phi)
     out = {'state': list(state)}
     for name, g in (('learned', learned), ('fixed', task.mu0)):
         res = runner.run(g)
@@ -46,20 +47,20 @@ def evaluate_state(state, W):
     return out
 
 
-def planner_state(state, W):
+def planner_state(state, policy):
     """Algorithm 4 (the sequential planner: 10 subgoal samples per primitive on the spatiotemporal roadmap,
     then executed) once with the learned subgoal distribution and once with the fixed initial one."""
     from manip_learning_ros.spatiotemporal_roadmap import run_closed_loop
     task = load_task('microwave')
     runner = _runner(task)
     out = {'state': list(state)}
-    for name, policy in (('learned', SubgoalPolicy(task, W)), ('fixed', SubgoalPolicy.fixed(task))):
-        info = run_closed_loop(runner, policy, np.asarray(state))
+    for name, pol in (('learned', SubgoalPolicy.from_dict(policy)), ('fixed', SubgoalPolicy.fixed(task))):
+        info = run_closed_loop(runner, pol, np.asarray(state))
         out[name] = {'success': bool(info['success']), 'reason': info['reason'][:160]}
     return out
 
 
-def replanning_run(W, start, moved_to):
+def replanning_run(policy, start, moved_to):
     """Algorithm 4 closed loop; the microwave is moved to `moved_to` 0.8 s into the reach."""
     import pybullet as pb
     from manip_learning_ros.spatiotemporal_roadmap import run_closed_loop
@@ -72,7 +73,7 @@ def replanning_run(W, start, moved_to):
             sim.set_object_pose('microwave', moved_to[:3], pb.getQuaternionFromEuler([0, 0, moved_to[3]]))
             moved.append(sim.sim_time)
     t0 = time.time()
-    info = run_closed_loop(runner, SubgoalPolicy(task, W), np.array(start), perturb=perturb)
+    info = run_closed_loop(runner, SubgoalPolicy.from_dict(policy), np.array(start), perturb=perturb)
     info.update(start=start, moved_to=moved_to, moved_at=moved[0] if moved else None, wall=time.time() - t0)
     return info
 
@@ -97,7 +98,7 @@ def savefig(fig, path):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument('--n-test', type=int, default=50)
+    ap.add_argument('--n-test', type=int, default=100)
     ap.add_argument('--workers', type=int, default=2)
     ap.add_argument('--iterations', type=int, default=5)
     ap.add_argument('--lambdas', type=float, nargs='+', default=[0.3, 1.0, 3.0])
@@ -113,9 +114,10 @@ def main():
         lam_jobs = {lam: ex.submit(learn_state, 'microwave', LEARN_STATE, args.iterations, 10, lam, 7)
                     for lam in args.lambdas}
         states = random_states(task, args.n_test, np.random.default_rng(123))
-        test_jobs = [ex.submit(evaluate_state, s.tolist(), policy.W) for s in states]
-        planner_jobs = [ex.submit(planner_state, s.tolist(), policy.W) for s in states]
-        replan_jobs = [ex.submit(replanning_run, policy.W, a, b) for a, b in REPLAN_RUNS]
+        d = policy.to_dict()
+        test_jobs = [ex.submit(evaluate_state, s.tolist(), d) for s in states]
+        planner_jobs = [ex.submit(planner_state, s.tolist(), d) for s in states]
+        replan_jobs = [ex.submit(replanning_run, d, a, b) for a, b in REPLAN_RUNS]
         curves = {lam: f.result() for lam, f in lam_jobs.items()}
         tests = [f.result() for f in test_jobs]
         planned = [f.result() for f in planner_jobs]

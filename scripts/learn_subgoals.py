@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """Learn the subgoal policy of a sequential task (thesis Algorithm 3 + eq. 4.12) and save it atomically.
 
-Example (the shipped policy):  .venv/bin/python scripts/learn_subgoals.py --grid-stride 4 --iterations 3 \
-    --workers 2 --out data/subgoal_policies/microwave.json
+Example (the shipped policy):  .venv/bin/python scripts/learn_subgoals.py --grid-stride 1 --iterations 2 \
+    --bandwidth 0.5 --workers 2 --out data/subgoal_policies/microwave.json
 Per-state results go to <out>.states.json as they finish; --resume continues a stopped run.
 """
 import argparse
@@ -19,9 +19,11 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('--task', default='microwave')
     ap.add_argument('--grid-stride', type=int, default=1, help='keep every n-th grid value per axis')
-    ap.add_argument('--iterations', type=int, default=3)
+    ap.add_argument('--iterations', type=int, default=2)
     ap.add_argument('--samples', type=int, default=10, help='K episodes per iteration')
     ap.add_argument('--lam', type=float, default=1.0)
+    ap.add_argument('--bandwidth', type=float, default=0.5,
+                    help='eq. 4.12 with kernel features this many grid spacings wide (0: linear features)')
     ap.add_argument('--workers', type=int, default=2)
     ap.add_argument('--resume', action='store_true')
     ap.add_argument('--seed', type=int, default=0)
@@ -38,7 +40,7 @@ def main():
         executor = Client(args.dask)
     policy, recs, fit = learn_policy(task, states, args.iterations, args.samples, args.lam, executor=executor,
                                      workers=args.workers, results_path=out + '.states.json',
-                                     resume=args.resume, seed=args.seed)
+                                     resume=args.resume, seed=args.seed, bandwidth=args.bandwidth or None)
     policy.save(out, {'grid_stride': args.grid_stride, 'iterations': args.iterations, 'k': args.samples,
                       'lambda': args.lam, 'fit': fit})
     print(f'saved {out}: train RMSE {fit["train_rmse"]}, test RMSE {fit["test_rmse"]}, {fit["seconds"]:.0f} s')

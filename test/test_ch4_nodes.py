@@ -2,12 +2,15 @@
 simulated Baxter with the shipped subgoal policy; the subgoal learner learns (the 16 corner states, one iteration of 2 episodes), persists and republishes its policy."""
 import os
 
+import numpy as np
 import pytest
 from visualization_msgs.msg import Marker, MarkerArray
 
 from manip_learning_msgs.msg import SubgoalPolicy, TaskContext
 from manip_learning_msgs.srv import LearnSubgoals, PlanSequence
+from manip_learning_ros import conversions as cv
 from manip_learning_ros.node_tools import LATCHED
+from manip_learning_ros.subgoal_learning import SubgoalPolicy as Policy
 from ros_harness import Client, NodeProcess, stop_all, wait_until
 
 pytestmark = pytest.mark.integration
@@ -30,6 +33,22 @@ def graph(tmp_path_factory):
     finally:
         client.close()
         stop_all(nodes)
+
+def test_policy_messages_round_trip_and_reject_malformed_kernels():
+    phi = np.array([0.81, 0.2, 0.0, 1.0, 0.0, 1.0])
+    for policy in (Policy.fixed('microwave'),
+                   Policy('microwave', [[-0.1, -0.2], [0.8, 0.7], [0.0, 0.1]],
+                          centres=[[0.8, 0.2, 0.0, 1.0, 0.0], [0.85, 0.2, 0.0, 1.0, 0.0]], bandwidth=1.0)):
+        msg = cv.subgoal_policy_to_msg(policy)
+        assert np.allclose(cv.msg_to_subgoal_policy(msg).mean(phi), policy.mean(phi))
+    msg.kernel_centres = msg.kernel_centres[:-1]
+    with pytest.raises(ValueError, match='kernel centre'):
+        cv.msg_to_subgoal_policy(msg)
+    msg = cv.subgoal_policy_to_msg(policy)
+    msg.kernel_bandwidth = float('nan')
+    with pytest.raises(ValueError):
+        cv.msg_to_subgoal_policy(msg)
+
 
 def door_angle(graph):
     ctx = graph.contexts[-1]

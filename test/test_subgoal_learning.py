@@ -46,10 +46,35 @@ def test_linear_regression_recovers_weights():
     rng = np.random.default_rng(1)
     phi = np.column_stack([rng.uniform(size=(40, 5)), np.ones(40)])
     W = rng.normal(size=(3, 6))
-    W_hat, train, test = fit_policy(phi, phi @ W.T)
-    assert np.allclose(W_hat, W, atol=1e-8) and np.all(test < 1e-8)
+    W_hat, centres, train, test = fit_policy(phi, phi @ W.T)
+    assert centres is None and np.allclose(W_hat, W, atol=1e-8) and np.all(test < 1e-8)
     with pytest.raises(ValueError):
         fit_policy(phi[:1], (phi @ W.T)[:1])
+
+
+def test_kernel_regression_follows_a_nonlinear_optimum():
+    """Tuned means that are not linear in the pose features (a bowl in x, a product of x and yaw): the
+    normalised kernels around the training states follow them with half the linear fit's test RMSE; a
+    prediction is a convex combination of tuned means, and a narrow kernel returns the nearest one."""
+    yaws = np.repeat(np.linspace(-0.5, 0.5, 5), 8)
+    xs = np.tile(np.linspace(0.7, 0.9, 8), 5)
+    phi = np.column_stack([xs, np.full(40, 0.2), np.zeros(40), np.cos(yaws), np.sin(yaws), np.ones(40)])
+    mu = np.column_stack([-0.05 - 10 * (xs - 0.8) ** 2, np.full(40, 0.8), 4 * (xs - 0.8) * yaws])
+    _, _, _, linear_test = fit_policy(phi, mu)
+    W, centres, _, kernel_test = fit_policy(phi, mu, bandwidth=0.5)
+    assert centres.shape == (32, 5) and W.shape == (3, 32)
+    assert np.all(kernel_test[[0, 2]] < 0.6 * linear_test[[0, 2]])
+    policy = SubgoalPolicy('microwave', W, centres=centres, bandwidth=0.5)
+    g = np.array([policy.mean(p) for p in phi])
+    assert np.all(g >= W.min(axis=1) - 1e-12) and np.all(g <= W.max(axis=1) + 1e-12)
+    narrow = SubgoalPolicy('microwave', W, centres=centres, bandwidth=0.05)
+    assert np.allclose(narrow.mean(np.append(centres[3], 1.0)), W[:, 3], atol=1e-6)
+    with pytest.raises(ValueError):
+        fit_policy(phi, mu, bandwidth=0.0)
+    with pytest.raises(ValueError):
+        SubgoalPolicy('microwave', W[:, :5], centres=centres, bandwidth=0.5)
+    with pytest.raises(ValueError):
+        SubgoalPolicy('microwave', W, centres=centres, bandwidth=float('nan'))
 
 
 def test_resume_uses_persisted_states_without_running(tmp_path):
@@ -75,6 +100,12 @@ def test_policy_roundtrip_and_shipped_policy(tmp_path):
     path = os.path.join(tmp_path, 'p.json')
     fixed.save(path)
     assert np.allclose(SubgoalPolicy.load(path).W, fixed.W)
+    kernel = SubgoalPolicy('microwave', [[-0.1, -0.2], [0.8, 0.7], [0.0, 0.1]],
+                           centres=[[0.8, 0.2, 0.0, 1.0, 0.0], [0.85, 0.2, 0.0, 1.0, 0.0]], bandwidth=1.0)
+    kernel.save(path)
+    again = SubgoalPolicy.load(path)
+    phi = np.array([0.81, 0.2, 0.0, 1.0, 0.0, 1.0])
+    assert again.bandwidth == 1.0 and np.allclose(again.mean(phi), kernel.mean(phi))
     shipped = SubgoalPolicy.load(share_path('data', 'subgoal_policies', 'microwave.json'))
     mu = shipped.mean(np.array([0.55, 0.1, 0.1, 1.0, 0.0, 1.0]))
     task = load_task('microwave')

@@ -152,7 +152,8 @@ class SubgoalPolicy:
             if self.W.shape != (n, 6):
                 raise ValueError(f'W must be ({n}, 6), got {self.W.shape}')
         else:
-            self.centres, self.bandwidth = np.asarray(centres, float), float(bandwidth)
+            self.centres = np.asarray(centres, float)
+            self.bandwidth = float('nan') if bandwidth is None else float(bandwidth)
             m = len(self.centres)
             if self.centres.shape != (m, 5) or self.W.shape != (n, m) or m < 1:
                 raise ValueError(f'kernel policy needs centres (M, 5) and W ({n}, M), got {self.centres.shape} '

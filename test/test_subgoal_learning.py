@@ -73,8 +73,9 @@ def test_kernel_regression_follows_a_nonlinear_optimum():
         fit_policy(phi, mu, bandwidth=0.0)
     with pytest.raises(ValueError):
         SubgoalPolicy('microwave', W[:, :5], centres=centres, bandwidth=0.5)
-    with pytest.raises(ValueError):
-        SubgoalPolicy('microwave', W, centres=centres, bandwidth=float('nan'))
+    for bad in (float('nan'), None, -1.0):
+        with pytest.raises(ValueError):
+            SubgoalPolicy('microwave', W, centres=centres, bandwidth=bad)
 
 
 def test_resume_uses_persisted_states_without_running(tmp_path):

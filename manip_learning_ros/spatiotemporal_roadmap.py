@@ -339,7 +339,8 @@ def run_closed_loop(runner, policy, state, perturb=None, update_period=0.5, n_sa
     simulation). If no sequence of the sampled subgoals is feasible, up to `resample` new subgoal sets are
     drawn from the current distribution, the k-th with its standard deviations widened k + 1 times (the
     learned mean can sit outside a narrow feasible band, e.g. of the pitch g3; the transition costs keep
-    using sigma_g, so the likeliest feasible subgoals still win). Returns a dict: success, reason, subgoals,
+    using sigma_g, so the likeliest feasible subgoals still win). After the object moved, the samples kept
+    from before were drawn at the old pose: the first new set is then drawn at the moved pose's own spread. Returns a dict: success, reason, subgoals,
     re-plans, planning times, door angle, the p1 roadmap's configurations ('roadmap') and the joint path of
     the last plan ('path').
     """
@@ -365,10 +366,11 @@ def run_closed_loop(runner, policy, state, perturb=None, update_period=0.5, n_sa
             info['update_times'].append(time.time() - t0)
             t0 = time.time()
             cost, plan_edges = st.plan(sim.joint_positions(LIMB))
+            first = 2.0 if last_pose is None else 1.0  # after a move the samples came from the old pose
             for k in range(int(resample)):
                 if plan_edges:
                     break
-                st.samples, st.spread = None, k + 2.0  # no feasible sequence: draw wider subgoal samples
+                st.samples, st.spread = None, first + k  # no feasible sequence: draw new, wider samples
                 st.update(ctx, grow_seconds=0.05)
                 cost, plan_edges = st.plan(sim.joint_positions(LIMB))
             info['plan_times'].append(time.time() - t0)

@@ -93,5 +93,5 @@ def stop_all(nodes):
     alive = {name: node.alive() for name, node in nodes.items()}
     codes = {name: node.stop() for name, node in nodes.items()}
     broken = [name for name in nodes if not (alive[name] and codes[name] == 0)]
-    assert not broken, '\n'.join(f'{name} crashed or did not stop cleanly:\n{nodes[name].output()[-3000:]}'
-                                  for name in broken)
+    assert not broken, '\n'.join(f'{name} crashed or did not stop cleanly (running before the stop: {alive[name]}, '
+                                  f'exit code {codes[name]}):\n{nodes[name].output()[-3000:]}' for name in broken)

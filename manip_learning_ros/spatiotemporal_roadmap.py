@@ -340,9 +340,9 @@ def run_closed_loop(runner, policy, state, perturb=None, update_period=0.5, n_sa
     drawn from the current distribution, the k-th with its standard deviations widened k + 1 times (the
     learned mean can sit outside a narrow feasible band, e.g. of the pitch g3; the transition costs keep
     using sigma_g, so the likeliest feasible subgoals still win). After the object moved, the samples kept
-    from before were drawn at the old pose: the first new set is then drawn at the moved pose's own spread. Returns a dict: success, reason, subgoals,
-    re-plans, planning times, door angle, the p1 roadmap's configurations ('roadmap') and the joint path of
-    the last plan ('path').
+    from before were drawn at the old pose: the first new set is then drawn at the moved pose's own spread.
+    Returns a dict: success, reason, subgoals, re-plans, planning times, door angle, the p1 roadmap's
+    configurations ('roadmap') and the joint path of the last plan ('path').
     """
     runner.set_state(state)
     sim = runner.sim

@@ -20,9 +20,10 @@ Model and choices (documented here because the real robot and the URDF leave the
 - Gravity compensation: the URDF efforts (50 N m at s1) cannot hold the arm (50.2 N m of gravity at
   s1 already in the neutral pose), because the real Baxter carries much of it with springs and a model-based
   term. So, in every step and every mode (also torque mode, as on Baxter by default), the gravity torques
-  g(q) from inverse dynamics are applied to the arm joints as equal and opposite link torques; the motors
-  then only track (idle residual about 1 N m). With this, the neutral pose holds to 1e-6 rad and a smooth
-  3 s trajectory is tracked with a gripper-path RMS error below 1 mm.
+  g(q) from inverse dynamics are applied to the arm joints as equal and opposite link torques about the
+  joint axes; the motors then only track (idle residual 0 N m, and in torque mode with zero torque the arm
+  stays put). With this, the neutral pose holds to 1e-15 rad and a smooth 3 s trajectory is tracked with a
+  gripper-path RMS error below 1 mm.
 - Out-of-range commands and trajectories are rejected with a reason (ValueError), never clamped.
 - Trajectories (FollowJointTrajectory): the current state is prepended at t=0; with velocities the segments
   are cubic Hermite polynomials, without them a C2 cubic spline with zero velocity at both ends. Position
@@ -46,7 +47,7 @@ import numpy as np
 import pybullet as pb
 from scipy.interpolate import CubicHermiteSpline, CubicSpline
 
-from manip_learning_ros.paths import baxter_urdf_path
+from manip_learning_ros.paths import baxter_simulation_urdf_path
 from manip_learning_ros.scenes import Scene, load_scene_spec
 
 LIMBS = ('left', 'right')
@@ -63,12 +64,6 @@ MODES = {POSITION_MODE: 'POSITION', VELOCITY_MODE: 'VELOCITY', TORQUE_MODE: 'TOR
 # control_msgs/FollowJointTrajectoryResult error codes
 SUCCESSFUL, INVALID_GOAL, INVALID_JOINTS, OLD_HEADER_TIMESTAMP = 0, -1, -2, -3
 PATH_TOLERANCE_VIOLATED, GOAL_TOLERANCE_VIOLATED = -4, -5
-
-
-def _cross(a, b):
-    """Row-wise cross product of (n, 3) arrays (np.cross is slow for small arrays)."""
-    return np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
-                     a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1)
 
 
 class TrajectoryRejected(ValueError):
@@ -178,8 +173,8 @@ class BaxterSimulation:
         pb.setTimeStep(self.time_step, physicsClientId=c)
         pb.setGravity(0, 0, -9.81 if gravity else 0.0, physicsClientId=c)
         pb.setPhysicsEngineParameter(deterministicOverlappingPairs=1, physicsClientId=c)
-        self.robot = pb.loadURDF(baxter_urdf_path(), useFixedBase=True, flags=pb.URDF_USE_INERTIA_FROM_FILE,
-                                 physicsClientId=c)
+        self.robot = pb.loadURDF(baxter_simulation_urdf_path(), useFixedBase=True,
+                                 flags=pb.URDF_USE_INERTIA_FROM_FILE, physicsClientId=c)
         self._joint_index, self._link_index, self._link_name = {}, {}, {}
         lower, upper, vmax, effort = {}, {}, {}, {}
         for j in range(pb.getNumJoints(self.robot, physicsClientId=c)):
@@ -197,10 +192,13 @@ class BaxterSimulation:
         self.effort_limits = {limb: np.array([effort[n] for n in ARM_JOINTS[limb]]) for limb in LIMBS}
         self._arm_joints = self._idx['left'] + self._idx['right']
         self._arm_dof = [self._movable.index(j) for j in self._arm_joints]
-        self._arm_axes = np.array([pb.getJointInfo(self.robot, j, physicsClientId=c)[13] for j in self._arm_joints])
         parents = [pb.getJointInfo(self.robot, j, physicsClientId=c)[16] for j in self._arm_joints]
-        self._arm_parent_row = [(k, self._arm_joints.index(par)) for k, par in enumerate(parents)
-                                if par in self._arm_joints]  # parents that are not arm links are fixed to the base
+        rows = [(k, self._arm_joints.index(par)) for k, par in enumerate(parents)
+                if par in self._arm_joints]  # parents that are not arm links are fixed to the base
+        self._arm_child_rows, self._arm_parent_rows = [k for k, _ in rows], [p for _, p in rows]
+        if len(set(self._arm_parent_rows)) != len(rows):
+            raise ValueError('gravity compensation assumes arm chains (one child per arm joint)')
+        self._axis_own, self._axis_in_parent = self._joint_axes_in_link_frames()
         self._finger_idx = {limb: [self._joint_index[n] for n in GRIPPER_JOINTS[limb]] for limb in LIMBS}
         self._gripper_frame = {limb: self._link_index[f'{limb}_gripper'] for limb in LIMBS}
         self._gripper_base = {limb: self._link_index[f'{limb}_gripper_base_link'] for limb in LIMBS}
@@ -417,33 +415,36 @@ class BaxterSimulation:
                                      positionGains=[self._kp] * 7, velocityGains=[self._kd] * 7,
                                      physicsClientId=self.client)
 
+    def _joint_axes_in_link_frames(self):
+        """Each arm joint's axis in its link's centre-of-mass frame (pybullet's joint axis is given in that
+        frame), and (rows of the child joints) in the parent link's one. Both are constant: a revolute
+        joint's rotation leaves its own axis unchanged."""
+        c = self.client
+        states = pb.getLinkStates(self.robot, self._arm_joints, computeForwardKinematics=True, physicsClientId=c)
+        com = [np.array(pb.getMatrixFromQuaternion(st[1])).reshape(3, 3) for st in states]
+        own = np.array([pb.getJointInfo(self.robot, j, physicsClientId=c)[13] for j in self._arm_joints])
+        in_parent = np.array([com[p].T @ com[k] @ own[k] for k, p in zip(self._arm_child_rows, self._arm_parent_rows)])
+        return own, in_parent
+
     def _apply_gravity_compensation(self):
         """Gravity torques g(q) of both arms (inverse dynamics at rest) applied as joint torques through
-        equal and opposite link torques about each joint axis: stands in for Baxter's gravity compensation
-        (springs on s1 and the controller's model-based term) that the URDF efforts alone cannot carry.
-        The torques are recomputed when a joint moved by GRAVITY_REUSE_TOLERANCE since the last computation
-        (the change of g(q) below that is far below the motors' resolution)."""
+        equal and opposite link torques about each joint axis (in the links' frames, whose joint axes are
+        constant): stands in for Baxter's gravity compensation (springs on s1 and the controller's
+        model-based term) that the URDF efforts alone cannot carry. The torques are recomputed when a joint
+        moved by GRAVITY_REUSE_TOLERANCE since the last computation (the change of g(q) below that is far
+        below the motors' resolution)."""
         c = self.client
         states = pb.getJointStates(self.robot, self._movable, physicsClientId=c)
         q = [st[0] for st in states]
         cached = self._gravity_cache
-        if cached is not None and max(abs(a - b) for a, b in zip(q, cached[0])) < GRAVITY_REUSE_TOLERANCE:
-            for j, torque in zip(self._arm_joints, cached[1]):
-                pb.applyExternalTorque(self.robot, j, torque, pb.WORLD_FRAME, physicsClientId=c)
-            return
-        zeros = [0.0] * len(q)
-        tau = np.asarray(pb.calculateInverseDynamics(self.robot, q, zeros, zeros, physicsClientId=c))[self._arm_dof]
-        quats = np.array([st[5] for st in pb.getLinkStates(self.robot, self._arm_joints, physicsClientId=c)])
-        u, w = quats[:, :3], quats[:, 3:]
-        a = self._arm_axes
-        axes = a + 2.0 * _cross(u, _cross(u, a) + w * a)  # rotate each local joint axis to the world
-        torques = tau[:, None] * axes
-        net = torques.copy()
-        for k, parent_row in self._arm_parent_row:
-            net[parent_row] -= torques[k]
-        self._gravity_cache = (q, net.tolist())
-        for j, torque in zip(self._arm_joints, net.tolist()):
-            pb.applyExternalTorque(self.robot, j, torque, pb.WORLD_FRAME, physicsClientId=c)
+        if cached is None or max(abs(a - b) for a, b in zip(q, cached[0])) >= GRAVITY_REUSE_TOLERANCE:
+            zeros = [0.0] * len(q)
+            tau = np.asarray(pb.calculateInverseDynamics(self.robot, q, zeros, zeros, physicsClientId=c))[self._arm_dof]
+            net = tau[:, None] * self._axis_own
+            net[self._arm_parent_rows] -= tau[self._arm_child_rows, None] * self._axis_in_parent
+            cached = self._gravity_cache = (q, net.tolist())
+        for j, torque in zip(self._arm_joints, cached[1]):
+            pb.applyExternalTorque(self.robot, j, torque, pb.LINK_FRAME, physicsClientId=c)
 
     def _apply_command(self, limb):
         cmd = self._cmd[limb]

@@ -30,7 +30,7 @@ import pybullet as pb
 from ompl import base as ob, geometric as og
 from ompl import util as ou
 
-from manip_learning_ros.paths import baxter_urdf_path
+from manip_learning_ros.paths import baxter_simulation_urdf_path
 from manip_learning_ros.scenes import Scene, load_scene_spec
 
 LIMIT_MARGIN = 0.01  # rad: planned configurations stay this far inside the URDF joint limits
@@ -104,7 +104,7 @@ class SceneCollisionChecker:
         self.spec = load_scene_spec(scene, overrides)
         self.margin = float(margin)
         self.client = pb.connect(pb.DIRECT)
-        self.robot = pb.loadURDF(baxter_urdf_path(), useFixedBase=True, physicsClientId=self.client)
+        self.robot = pb.loadURDF(baxter_simulation_urdf_path(), useFixedBase=True, physicsClientId=self.client)
         self.scene = Scene(self.spec, self.client)
         prefix = 'l_gripper' if limb == 'left' else 'r_gripper'
         self.joint_index, self.link_name = {}, {}

@@ -48,6 +48,22 @@ def test_gripper_frame_agrees_with_pinocchio(sim, arm):
         assert np.linalg.norm(p - p_ref) < 1e-5
 
 
+def test_simulation_urdf_drops_only_placeholder_frames():
+    import xml.etree.ElementTree as ET
+    from manip_learning_ros.paths import baxter_simulation_urdf_path, baxter_urdf_path
+    full, sim_urdf = (ET.parse(p).getroot() for p in (baxter_urdf_path(), baxter_simulation_urdf_path()))
+    links = {link.get('name'): link for link in full.findall('link')}
+    kept = {link.get('name') for link in sim_urdf.findall('link')}
+    dropped = set(links) - kept
+    assert {'left_gripper', 'right_gripper', 'left_hand_link', 'l_gripper_l_finger_tip'} <= kept
+    assert {'left_hand_camera_link', 'head_camera_link', 'left_arm_itb'} <= dropped and len(dropped) == 15
+    assert all(links[n].find('collision') is None and float(links[n].find('inertial/mass').get('value')) <= 1e-4
+               for n in dropped)
+    movable = [j.get('name') for j in sim_urdf.findall('joint') if j.get('type') != 'fixed']
+    assert movable == [j.get('name') for j in full.findall('joint') if j.get('type') != 'fixed']
+    assert 'package://' not in ET.tostring(sim_urdf, encoding='unicode')
+
+
 def test_joint_state_lists_both_limbs(sim):
     sim.reset()
     js = sim.joint_state()
@@ -111,7 +127,9 @@ def test_torque_mode_with_gravity_compensation(sim):
     for _ in range(5):
         sim.set_joint_command('left', bs.TORQUE_MODE, sim.joint_names['left'], np.zeros(7))
         sim.run(0.1)
-    assert np.max(np.abs(sim.joint_positions("left") - q0)) < 0.15  # zero torque + gravity comp: no collapse
+    # zero torque + gravity compensation about the true joint axes: the arm stays put (it drifted 0.09 rad in
+    # 0.5 s when the torques were applied about pybullet's centre-of-mass-frame axes taken as link-frame ones)
+    assert np.max(np.abs(sim.joint_positions("left") - q0)) < 1e-4
     for _ in range(3):
         sim.set_joint_command('left', bs.TORQUE_MODE, ['left_w2'], [1.0])
         sim.run(0.1)

@@ -231,11 +231,6 @@ class Scene:
         self._rng = None
         self._build()
 
-    def _box(self, half, pos, rgba):
-        col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=self._client)
-        vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half, rgbaColor=rgba, physicsClientId=self._client)
-        return pb.createMultiBody(0.0, col, vis, basePosition=pos, physicsClientId=self._client)
-
     def _build(self):
         c = self._client
         plane = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=c)
@@ -247,16 +242,25 @@ class Scene:
             cx, cy = (table['x_min'] + table['x_max']) / 2, (table['y_left'] + table['y_right']) / 2
             hx, hy, ht = (table['x_max'] - table['x_min']) / 2, (table['y_left'] - table['y_right']) / 2, \
                 table['thickness'] / 2
-            top = self._box([hx, hy, ht], [cx, cy, table['surface_z'] - ht], [0.6, 0.45, 0.3, 1])
+            leg_h = (table['surface_z'] - 2 * ht - self.spec['floor_z']) / 2
+            top_z = table['surface_z'] - ht
+            legs = [[sx * (hx - 0.04), sy * (hy - 0.04), self.spec['floor_z'] + leg_h - top_z]
+                    for sx in (-1, 1) for sy in (-1, 1)]
+            # one body: the top as its base, the legs as fixed links (one collision query instead of five)
+            leg_col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=[0.025, 0.025, leg_h], physicsClientId=c)
+            leg_vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=[0.025, 0.025, leg_h],
+                                           rgbaColor=[0.5, 0.35, 0.2, 1], physicsClientId=c)
+            top = pb.createMultiBody(
+                0.0, pb.createCollisionShape(pb.GEOM_BOX, halfExtents=[hx, hy, ht], physicsClientId=c),
+                pb.createVisualShape(pb.GEOM_BOX, halfExtents=[hx, hy, ht], rgbaColor=[0.6, 0.45, 0.3, 1],
+                                     physicsClientId=c),
+                basePosition=[cx, cy, top_z], linkMasses=[0.0] * 4, linkCollisionShapeIndices=[leg_col] * 4,
+                linkVisualShapeIndices=[leg_vis] * 4, linkPositions=legs, linkOrientations=[[0, 0, 0, 1]] * 4,
+                linkInertialFramePositions=[[0, 0, 0]] * 4, linkInertialFrameOrientations=[[0, 0, 0, 1]] * 4,
+                linkParentIndices=[0] * 4, linkJointTypes=[pb.JOINT_FIXED] * 4, linkJointAxis=[[0, 0, 1]] * 4,
+                physicsClientId=c)
             pb.changeDynamics(top, -1, lateralFriction=1.0, physicsClientId=c)
             self.table_ids.append(top)
-            leg_h = (table['surface_z'] - 2 * ht - self.spec['floor_z']) / 2
-            for sx in (-1, 1):
-                for sy in (-1, 1):
-                    self.table_ids.append(self._box(
-                        [0.025, 0.025, leg_h],
-                        [cx + sx * (hx - 0.04), cy + sy * (hy - 0.04), self.spec['floor_z'] + leg_h],
-                        [0.5, 0.35, 0.2, 1]))
             self.static_ids += self.table_ids
         for ospec in self.spec['objects']:
             body = pb.loadURDF(ospec['model'], basePosition=ospec['position'].tolist(),

@@ -30,6 +30,12 @@ def test_scene_builds_and_objects_rest(client, name):
     if scene.table is not None:
         top = scene.table_ids[0]
         assert pb.getAABB(top, physicsClientId=client)[1][2] == pytest.approx(scene.table['surface_z'], abs=1e-6)
+        assert pb.getNumJoints(top, physicsClientId=client) == 4  # the legs are links of the top's body
+        for leg in range(4):
+            lo, hi = pb.getAABB(top, leg, physicsClientId=client)
+            assert lo[2] == pytest.approx(scene.spec['floor_z']) and hi[2] == pytest.approx(
+                scene.table['surface_z'] - scene.table['thickness'])
+        assert scene.body_name(top) == 'table' and scene.body_name(scene.floor_id) == 'floor'
     scene.remove()
 
 

@@ -11,7 +11,8 @@ Microwave ("open the microwave", 4.4), all poses derived from the perceived micr
   is 24 cm long, its stand-offs at +-0.113 m) with the gripper horizontal and normal to the door; the
   gripper closes and must hold the handle (point constraint of the simulator).
 - pull_open(g2): Cartesian arc of the grasp point about the hinge up to door angle g2 (rad), orientation
-  turning with the door; release and retract 8 cm along the door normal.
+  turning with the door, waypoints every PULL_STEP (shared by the arcs to different g2); release and
+  retract 8 cm along the door normal.
 - insert_push(g3): PRM* to a point above the wedge between the partially opened door and the frame, lower
   the gripper into the wedge (radius 0.24 m from the hinge, on the bisector of the measured opening), the
   gripper pointing down and tilted by the pitch g3 (rad, about the radial axis; > 0 leans the fingers
@@ -55,6 +56,7 @@ LIMB = 'left'
 CONTACT_FORCE = 1.0  # N: contacts below this are grazes, not collisions
 START_TOLERANCE = 1e-3  # rad: a path starting farther from the measured configuration is joined to it
 DELTA = 0.05  # rad, eq. 4.3 step bound
+PULL_STEP = 0.1  # rad: door-angle spacing of the pull arc's waypoints
 
 
 @dataclasses.dataclass
@@ -424,16 +426,80 @@ def plan_grasp(runner, geo, g1, seed=None):
     return None, f'approach: {why}'
 
 
-def plan_pull(runner, geo, g1, flip, g2, q_grasp):
-    """Cartesian pull arc from the grasp to door angle g2; returns (dict(path, end, R), '') or (None, why)."""
-    angles = np.linspace(0.0, g2, max(3, int(np.ceil(g2 / 0.1))) + 1)[1:]
-    rots = [geo.grasp_rotation(0.5 * a) * [flip, flip, 1.0] for a in angles]  # the bar may turn in the fingers
-    pts = [geo.handle(a, g1) + 0.012 * R[:, 2] for a, R in zip(angles, rots)]
-    allowed = {(runner.task.object, 'handle', 'gripper')}
-    pull, why = runner.cartesian(pts, rots, q_grasp, allowed, door=([0.0, 1.0], [0.0, g2]))
-    if pull is None:
+class PullArc:
+    """The pull arcs of one grasp (handle height g1, grasp flip, grasp configuration): the grasp point moves
+    on the circle about the hinge, the gripper turning with the door. Waypoints sit at the multiples of
+    PULL_STEP below the target angle g2 and at g2 itself, so the arcs to different g2 share their waypoints:
+    each one's IK (seeded with the previous waypoint's solution only) and the collision check of the segment
+    before it (steps <= delta, the door at the angle interpolated along the segment) are computed once.
+    The first grid waypoint that fails bounds every pull of this grasp: `failed_at` = its angle, and a pull
+    to g2 > failed_at is infeasible."""
+
+    def __init__(self, runner, geo, g1, flip, q_grasp):
+        self.runner, self.geo, self.g1, self.flip = runner, geo, float(g1), float(flip)
+        self.angles, self.q, self.segments = [0.0], [np.asarray(q_grasp, float)], []
+        self.failed_at, self.why = None, ''
+        self.allowed = {(runner.task.object, 'handle', 'gripper')}
+        hits = self._hits(self.q[0][None], 0.0, 0.0)
+        if hits:
+            self.failed_at, self.why = 0.0, f'Cartesian path in collision: {hits[0]}'
+
+    def waypoint(self, angle):
+        R = self.geo.grasp_rotation(0.5 * angle) * [self.flip, self.flip, 1.0]  # the bar may turn in the fingers
+        return self.geo.handle(angle, self.g1) + 0.012 * R[:, 2], R
+
+    def _hits(self, configs, a0, a1):
+        r = self.runner
+        r.checker.allow(self.allowed)
+        for q, door in zip(configs, np.linspace(a0, a1, len(configs))):
+            r.checker.set_object_joint(r.task.object, 'door_hinge', door)
+            hits = r.checker.colliding_pairs(q)
+            if hits:
+                return hits
+        return []
+
+    def _segment(self, q0, a0, a1):
+        """Joint path (steps <= delta) from q0 at door angle a0 to the waypoint at a1, or (None, why)."""
+        p, R = self.waypoint(a1)
+        seg, why = cartesian_path(self.runner.arm, [p], [R], q0, self.runner.delta)
+        if seg is None:
+            return None, why
+        hits = self._hits(seg[1:], a0 + (a1 - a0) / (len(seg) - 1), a1)
+        return (None, f'Cartesian path in collision: {hits[0]}') if hits else (seg, '')
+
+    def extend(self, angle):
+        """Compute the grid waypoints below `angle` (rad) not known yet; stops at the first failure."""
+        while self.failed_at is None and (len(self.angles)) * PULL_STEP < angle - 1e-9:
+            a = len(self.angles) * PULL_STEP
+            seg, why = self._segment(self.q[-1], self.angles[-1], a)
+            if seg is None:
+                self.failed_at, self.why = a, why
+                return
+            self.angles.append(a)
+            self.q.append(seg[-1])
+            self.segments.append(seg)
+
+    def path(self, g2):
+        """Joint path of the pull to g2 from the grasp configuration, or (None, reason)."""
+        self.extend(g2)
+        if self.failed_at is not None and g2 >= self.failed_at - 1e-9:
+            return None, f'IK or collision on the arc at {self.failed_at:.2f} rad: {self.why}'
+        k = int(np.searchsorted(self.angles, g2 - 1e-9)) - 1  # last grid waypoint below g2
+        last, why = self._segment(self.q[k], self.angles[k], g2)
+        if last is None:
+            return None, why
+        return np.vstack([self.q[0]] + [s[1:] for s in self.segments[:k]] + [last[1:]]), ''
+
+
+def plan_pull(runner, geo, g1, flip, g2, q_grasp, arc=None):
+    """Cartesian pull arc from the grasp to door angle g2 (PullArc; pass `arc` to share its waypoints);
+    returns (dict(path, end, R), '') or (None, why)."""
+    arc = PullArc(runner, geo, g1, flip, q_grasp) if arc is None else arc
+    path, why = arc.path(g2)
+    if path is None:
         return None, f'pull: {why}'
-    return {'path': pull, 'end': pts[-1], 'R': rots[-1]}, ''
+    end, R = arc.waypoint(g2)
+    return {'path': path, 'end': end, 'R': R}, ''
 
 
 def plan_retract(runner, end, R, q, door_angle):

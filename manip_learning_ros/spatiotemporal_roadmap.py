@@ -8,7 +8,8 @@ configuration and a primitive (temporal index):
 - transition p1 -> p2 at the grasp configuration of g1^m: approach path + -log N(g1^m; mu_1(s), sigma_1)
   (eqs. 4.13-4.14; the constant of the log density is dropped, so the cost is 0.5 z^2 >= 0).
 - p2 edges grasp(g1^m) -> retract(g1^m, g2^n): the Cartesian pull arc to g2^n, release and retract, plus
-  the transition cost -log N(g2^n) into p3.
+  the transition cost -log N(g2^n) into p3. The pulls from one grasp share one PullArc: its waypoints are
+  computed once up to the largest g2^n, and the first failing waypoint rules out every g2^n beyond it.
 - p3: transit retract(., g2^n) -> above-wedge(g2^n, g3^o), then the descent and push sweep to the goal G
   with the transition cost -log N(g3^o). The transit is a query of the `insert` planner, which is warm
   started (primitive_planning.PrimitivePlanner): the transit found before (in this or an earlier cycle)
@@ -39,7 +40,7 @@ import numpy as np
 from manip_learning_ros.primitive_planning import interpolate_path, path_length
 from manip_learning_ros.sequential_tasks import (LIMB, PrimitiveOutcome, close_on_handle, check_pulled, features,
                                                  insert_push, MicrowaveGeometry, plan_grasp, plan_insert, plan_pull,
-                                                 plan_retract)
+                                                 plan_retract, PullArc)
 from manip_learning_ros.subgoal_learning import sample_subgoals
 
 INF = float('inf')
@@ -125,7 +126,7 @@ class SpatiotemporalRoadmap:
         fresh = not self.edges  # first update: the roadmap edges were validated by PRM* in this scene
         self.edges = {}
         self._above_prev = [(v['subgoals'], v['q_above']) for v in self._ins.values() if v is not None]
-        self._ins, self._q_ret = {}, {}
+        self._ins, self._q_ret, self._arcs = {}, {}, {}
         for i, j, L in rm_edges:
             for a, b in ((i, j), (j, i)):
                 self._add(('r', a), ('r', b), length=L).evaluated = fresh
@@ -191,8 +192,7 @@ class SpatiotemporalRoadmap:
             elif a[0] == 'grasp':
                 m, n = b[1], b[2]
                 g1, g2 = self.samples[m, 0], self.samples[n, 1]
-                grasp = self.grasps[m]
-                pull, why = plan_pull(r, self.geo, g1, grasp['flip'], g2, grasp['approach'][-1])
+                pull, why = plan_pull(r, self.geo, g1, self.grasps[m]['flip'], g2, None, self._arc(m))
                 ret = None
                 if pull is not None:
                     ret, why = plan_retract(r, pull['end'], pull['R'], pull['path'][-1], g2)
@@ -223,6 +223,20 @@ class SpatiotemporalRoadmap:
         except ValueError:
             edge.feasible = False
         return edge.feasible
+
+    def _arc(self, m):
+        """The pull arc of grasp g1^m, computed up to the largest sampled g2 on first use; the pulls to the g2^n
+        at or beyond the first failing waypoint are infeasible together (their edges are marked at once)."""
+        if m not in self._arcs:
+            grasp = self.grasps[m]
+            arc = PullArc(self.runner, self.geo, self.samples[m, 0], grasp['flip'], grasp['approach'][-1])
+            arc.extend(float(np.max(self.samples[:, 1])))
+            if arc.failed_at is not None:
+                for n in np.flatnonzero(self.samples[:, 1] >= arc.failed_at - 1e-9):
+                    edge = self.edges[(('grasp', m), ('ret', m, int(n)))]
+                    edge.evaluated, edge.feasible = True, False
+            self._arcs[m] = arc
+        return self._arcs[m]
 
     def _transit_path(self, n, q_ret, q_above):
         """p3 transit with the door at g2^n, collision free with steps <= delta: a query of the `insert`

@@ -2,8 +2,8 @@ import numpy as np
 import pybullet as pb
 import pytest
 
-from manip_learning_ros.sequential_tasks import (EpisodeRunner, MicrowaveGeometry, features, load_task,
-                                                 random_states, training_states)
+from manip_learning_ros.sequential_tasks import (EpisodeRunner, MicrowaveGeometry, PullArc, features, load_task,
+                                                 plan_grasp, plan_pull, random_states, training_states)
 
 GOOD_STATE = np.array([0.7, 0.1, -0.1, -0.5])
 
@@ -55,6 +55,42 @@ def test_geometry_matches_simulated_microwave(runner):
     runner.sim.reset()
     phi = features(runner.sim.task_context(), 'microwave')
     assert phi.shape == (6,) and np.allclose(phi[:3], handle) and phi[-1] == 1.0
+
+
+def test_pull_arcs_share_their_waypoints_and_a_failure_bounds_them(runner):
+    runner.set_state(GOOD_STATE)
+    geo = MicrowaveGeometry(GOOD_STATE[:3], GOOD_STATE[3])
+    grasp, why = plan_grasp(runner, geo, 0.0)
+    assert grasp is not None, why
+    q = grasp['approach'][-1]
+    arc = PullArc(runner, geo, 0.0, grasp['flip'], q)
+    short, _ = plan_pull(runner, geo, 0.0, grasp['flip'], 0.65, None, arc)
+    assert np.allclose(arc.angles, np.arange(7) * 0.1)  # the grid below 0.65
+    long, _ = plan_pull(runner, geo, 0.0, grasp['flip'], 0.9, None, arc)
+    fresh, _ = plan_pull(runner, geo, 0.0, grasp['flip'], 0.65, q)
+    assert np.array_equal(short['path'], fresh['path']) and np.allclose(short['end'], geo.handle(0.65, 0.0) +
+                                                                         0.012 * short['R'][:, 2])
+    k = len(arc.segments[0]) - 1  # the arcs share the segments up to 0.6 rad
+    assert np.array_equal(short['path'][:k + 1], long['path'][:k + 1])
+    assert np.max(np.abs(np.diff(long['path'], axis=0))) <= runner.delta + 1e-9
+
+    # a grid waypoint in collision (here: the checker reports one at door angles above 0.45) rules out the
+    # pulls beyond it, while pulls ending before it are still evaluated
+    door = runner.checker.scene.objects['microwave']
+    real = runner.checker.colliding_pairs
+
+    def colliding_beyond(q, margin=None):
+        angle = pb.getJointState(door.body_id, door.joints['door_hinge'], physicsClientId=runner.checker.client)[0]
+        return [('left_wrist', 'microwave', 'door')] if angle > 0.45 else real(q, margin)
+    runner.checker.colliding_pairs = colliding_beyond
+    try:
+        arc = PullArc(runner, geo, 0.0, grasp['flip'], q)
+        arc.extend(1.2)
+        assert arc.failed_at == pytest.approx(0.5) and len(arc.angles) == 5
+        assert arc.path(0.8)[0] is None and 'at 0.50 rad' in arc.path(0.8)[1]
+        assert arc.path(0.42)[0] is not None and arc.path(0.48)[0] is None
+    finally:
+        runner.checker.colliding_pairs = real
 
 
 def test_episode_success_and_failure(runner):

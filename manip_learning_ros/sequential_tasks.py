@@ -469,7 +469,7 @@ class PullArc:
 
     def extend(self, angle):
         """Compute the grid waypoints below `angle` (rad) not known yet; stops at the first failure."""
-        while self.failed_at is None and (len(self.angles)) * PULL_STEP < angle - 1e-9:
+        while self.failed_at is None and len(self.angles) * PULL_STEP < angle - 1e-9:
             a = len(self.angles) * PULL_STEP
             seg, why = self._segment(self.q[-1], self.angles[-1], a)
             if seg is None:
@@ -480,7 +480,9 @@ class PullArc:
             self.segments.append(seg)
 
     def path(self, g2):
-        """Joint path of the pull to g2 from the grasp configuration, or (None, reason)."""
+        """Joint path of the pull to g2 > 0 from the grasp configuration, or (None, reason)."""
+        if not g2 > 0:
+            raise ValueError(f'a pull angle must be > 0, got {g2}')
         self.extend(g2)
         if self.failed_at is not None and g2 >= self.failed_at - 1e-9:
             return None, f'IK or collision on the arc at {self.failed_at:.2f} rad: {self.why}'

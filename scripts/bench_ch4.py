@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Chapter 4 benchmark: episodes per second (plan + execute), wall time of the learning run (the shipped
-policy's full 625-state run from its recorded per-state worker seconds; Algorithm 3 re-run now on
+policy's full 625-state run: its recorded wall and per-state worker seconds; Algorithm 3 re-run now on
 --grid-sample random states of the full grid, 2 workers, extrapolated to 625 and compared with the recorded
 seconds of the same states), planning / re-planning time of the spatiotemporal planner.
 
@@ -59,8 +59,9 @@ def episodes(runner, args):
     seconds = {tuple(np.round(r['state'], 6)): r['seconds'] for r in recorded['states']}
     if recorded['iterations'] == args.iterations and len(seconds) == len(grid):
         then = sum(seconds[tuple(np.round(s, 6))] for s in sample)
+        fit = read_json(share_path('data', 'subgoal_policies', 'microwave.json')).get('fit', {})
         out['recorded_full_run'] = {'states': len(seconds), 'iterations': recorded['iterations'],
-                                    'worker_s': sum(seconds.values()),
+                                    'wall_s': fit.get('seconds'), 'worker_s': sum(seconds.values()),
                                     'wall_h_on_2_workers': sum(seconds.values()) / 2 / 3600.0,
                                     'sample_worker_s_recorded': then, 'sample_worker_s_now': worker_s,
                                     'ratio_now_to_recorded': worker_s / then}

@@ -89,7 +89,9 @@ class SequentialPlannerNode(Node):
         response.planning_time = float(sum(info['plan_times']) + sum(info['update_times']))
         door = info.get('door_angle')
         response.message = (f"{'succeeded' if response.success else 'failed'} with {self.policy_source}: "
-                            f"{info['reason'] or 'door open'}; door {door if door is None else round(door, 2)} rad, "
+                            f"{info['reason'] or 'door open'}; perceived state {np.round(state, 3).tolist()}, "
+                            f"subgoals {np.round(response.subgoals, 3).tolist()}; "
+                            f"door {door if door is None else round(door, 2)} rad, "
                             f"{info['replans']} re-plan(s), planning {response.planning_time:.2f} s, "
                             f"total {time.monotonic() - started:.1f} s")
         self.status.report('ok' if response.success else 'warn', response.message)

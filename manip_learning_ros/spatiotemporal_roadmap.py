@@ -393,6 +393,7 @@ def run_closed_loop(runner, policy, state, perturb=None, update_period=0.5, n_sa
             if not plan_edges:
                 info['reason'] = 'no plan'
                 return info
+            info['subgoals'] = st.chosen_subgoals(plan_edges).tolist()  # also reported when execution fails
             reach, rest_index = _reach_path(plan_edges)
             out = _start(runner, reach)
             if not out.success:
@@ -415,7 +416,6 @@ def run_closed_loop(runner, policy, state, perturb=None, update_period=0.5, n_sa
     else:
         info['reason'] = 'too many cycles'
         return info
-    info['subgoals'] = st.chosen_subgoals(plan_edges).tolist()
     info['roadmap'] = st.V
     info['path'] = st.joint_path(plan_edges)
     replanned_insert = False

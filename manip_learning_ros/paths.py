@@ -56,15 +56,9 @@ def baxter_simulation_urdf_path(keep=('left_gripper', 'right_gripper')):
     geometry (camera, range finder, accelerometer, display, interface-button frames; 0.1 g each) except the
     frames in `keep` (the gripper endpoints the simulator reads). Every link is one more body of the
     multibody in every physics step; without these 15 a step takes about 12 % less time. Mesh references
-    become absolute paths. Written once per source URDF (atomically) to the temporary directory."""
-    src = baxter_urdf_path()
-    with open(src, 'rb') as fh:
-        text = fh.read()
-    digest = hashlib.sha1(text + repr(sorted(keep)).encode()).hexdigest()[:12]
-    out = os.path.join(tempfile.gettempdir(), f'{PACKAGE}-{os.getuid()}', f'baxter_sim_{digest}.urdf')
-    if os.path.isfile(out):
-        return out
-    root = ET.fromstring(text)
+    become absolute paths. The file is named by its content's hash and written (atomically) to the temporary
+    directory if it is not there yet."""
+    root = ET.parse(baxter_urdf_path()).getroot()
     links = {link.get('name'): link for link in root.findall('link')}
     pruned = True
     while pruned:  # a frame whose only children were pruned becomes a leaf
@@ -79,11 +73,14 @@ def baxter_simulation_urdf_path(keep=('left_gripper', 'right_gripper')):
                 pruned = True
     body = ET.tostring(root, encoding='unicode').replace(
         'package://example-robot-data/robots/baxter_description/', baxter_description_dir() + '/')
-    os.makedirs(os.path.dirname(out), exist_ok=True)
-    tmp = f'{out}.{os.getpid()}.tmp'
-    with open(tmp, 'w') as fh:
-        fh.write(body)
-    os.replace(tmp, out)
+    digest = hashlib.sha1(body.encode()).hexdigest()[:12]
+    out = os.path.join(tempfile.gettempdir(), f'{PACKAGE}-{os.getuid()}', f'baxter_sim_{digest}.urdf')
+    if not os.path.isfile(out):
+        os.makedirs(os.path.dirname(out), exist_ok=True)
+        tmp = f'{out}.{os.getpid()}.tmp'
+        with open(tmp, 'w') as fh:
+            fh.write(body)
+        os.replace(tmp, out)
     return out
 
 

@@ -431,7 +431,8 @@ class PullArc:
     on the circle about the hinge, the gripper turning with the door. Waypoints sit at the multiples of
     PULL_STEP below the target angle g2 and at g2 itself, so the arcs to different g2 share their waypoints:
     each one's IK (seeded with the previous waypoint's solution only) and the collision check of the segment
-    before it (steps <= delta, the door at the angle interpolated along the segment) are computed once.
+    before it (EpisodeRunner.cartesian: steps <= delta, the door at the angle interpolated along the
+    segment) are computed once.
     The first grid waypoint that fails bounds every pull of this grasp: `failed_at` = its angle, and a pull
     to g2 > failed_at is infeasible."""
 
@@ -439,33 +440,16 @@ class PullArc:
         self.runner, self.geo, self.g1, self.flip = runner, geo, float(g1), float(flip)
         self.angles, self.q, self.segments = [0.0], [np.asarray(q_grasp, float)], []
         self.failed_at, self.why = None, ''
-        self.allowed = {(runner.task.object, 'handle', 'gripper')}
-        hits = self._hits(self.q[0][None], 0.0, 0.0)
-        if hits:
-            self.failed_at, self.why = 0.0, f'Cartesian path in collision: {hits[0]}'
 
     def waypoint(self, angle):
         R = self.geo.grasp_rotation(0.5 * angle) * [self.flip, self.flip, 1.0]  # the bar may turn in the fingers
         return self.geo.handle(angle, self.g1) + 0.012 * R[:, 2], R
 
-    def _hits(self, configs, a0, a1):
-        r = self.runner
-        r.checker.allow(self.allowed)
-        for q, door in zip(configs, np.linspace(a0, a1, len(configs))):
-            r.checker.set_object_joint(r.task.object, 'door_hinge', door)
-            hits = r.checker.colliding_pairs(q)
-            if hits:
-                return hits
-        return []
-
     def _segment(self, q0, a0, a1):
         """Joint path (steps <= delta) from q0 at door angle a0 to the waypoint at a1, or (None, why)."""
         p, R = self.waypoint(a1)
-        seg, why = cartesian_path(self.runner.arm, [p], [R], q0, self.runner.delta)
-        if seg is None:
-            return None, why
-        hits = self._hits(seg[1:], a0 + (a1 - a0) / (len(seg) - 1), a1)
-        return (None, f'Cartesian path in collision: {hits[0]}') if hits else (seg, '')
+        return self.runner.cartesian([p], [R], q0, {(self.runner.task.object, 'handle', 'gripper')},
+                                     door=([0.0, 1.0], [a0, a1]))
 
     def extend(self, angle):
         """Compute the grid waypoints below `angle` (rad) not known yet; stops at the first failure."""

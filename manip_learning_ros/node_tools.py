@@ -1,14 +1,17 @@
 """What every node of the graph shares: described, range-checked parameters; a diagnostics status topic;
-latched QoS; and a main() that spins until Ctrl-C and shuts down cleanly."""
+latched QoS; a main() that spins until Ctrl-C and shuts down cleanly; and a way for a single-threaded node
+to block in a callback."""
 import os
 import sys
+import threading
 import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
 
 from manip_learning_ros.storage import atomic_write_json, read_json
 
@@ -90,13 +93,37 @@ def wait_for(predicate, timeout, poll=0.005):
     return bool(predicate())
 
 
+async def in_thread(node, function, *args):
+    """Await function(*args) run in a thread of its own, for a callback of a node on a single-threaded
+    executor that must block (e.g. on trajectory execution): the executor keeps taking the node's other
+    messages meanwhile. Exceptions propagate to the awaiting callback. Give that callback a callback group
+    of its own: its group stays busy while it awaits, so what the function waits for must be in another."""
+    future = Future()
+
+    def work():
+        try:
+            future.set_result(function(*args))
+        except Exception as exc:  # noqa: BLE001 - handed to the awaiting callback
+            future.set_exception(exc)
+        node.executor.wake()
+
+    threading.Thread(target=work, daemon=True).start()
+    return await future
+
+
 def spin(node_class, args=None, threads=2):
-    """Create the node, spin it on a multi-threaded executor until Ctrl-C, then shut down cleanly."""
+    """Create the node, spin it until Ctrl-C, then shut down cleanly.
+
+    threads=1: a single-threaded executor. Nodes with an action client use it (their blocking callbacks go
+    through in_thread): while an action client has a goal under way, rclpy's (Jazzy) multi-threaded executor
+    took only 10-14 of 100 joint states per second (30 of 300), so the clock, the joint states and the
+    action result came late.
+    """
     rclpy.init(args=args if args is not None else sys.argv)
     node = None
     try:
         node = node_class()
-        executor = MultiThreadedExecutor(num_threads=threads)
+        executor = SingleThreadedExecutor() if threads == 1 else MultiThreadedExecutor(num_threads=threads)
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):

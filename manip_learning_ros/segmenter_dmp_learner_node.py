@@ -8,7 +8,6 @@ trajectory by IK (gripper pointing down) and, when asked, executes it on the arm
 the gripper following the learned finger gap.
 """
 import os
-import threading
 import time
 
 import numpy as np
@@ -26,7 +25,8 @@ from manip_learning_ros.arm_motion import PathNotExecutable, cartesian_to_joint_
     gap_to_gripper_percent, lead_in_time
 from manip_learning_ros.hand_skill import SkillLibrary, generate, learn_skill
 from manip_learning_ros.kinematics import BaxterArm
-from manip_learning_ros.node_tools import DEMONSTRATIONS_QOS, LATCHED, SeenDemonstrations, Status, declare, spin
+from manip_learning_ros.node_tools import DEMONSTRATIONS_QOS, LATCHED, SeenDemonstrations, Status, declare, \
+    in_thread, spin
 from manip_learning_ros.paths import data_home
 
 
@@ -41,19 +41,16 @@ class SegmenterDmpLearnerNode(Node):
         self.path_rate = declare(self, 'trajectory_rate', 10.0, 'joint trajectory points per second', 1.0, 100.0)
         self.status = Status(self)
         self.arm = BaxterArm('left')
-        group = ReentrantCallbackGroup()
         self.skill_pub = self.create_publisher(SkillModel, '/skills', LATCHED)
         self.marker_pub = self.create_publisher(MarkerArray, '/visualization/hand_paths', LATCHED)
         self.gripper_pub = self.create_publisher(GripperCommand, '/robot/end_effector/left_gripper/command', 10)
         self.seen = SeenDemonstrations(os.path.join(self.library.directory, '.learned_demonstrations.json'))
-        self.create_subscription(Demonstration, '/demonstrations', self.on_demonstration, DEMONSTRATIONS_QOS,
-                                 callback_group=group)
-        self.create_subscription(JointState, '/robot/joint_states', self.on_joint_state, 10, callback_group=group)
-        self.create_service(GenerateMovement, '~/generate', self.on_generate, callback_group=group)
-        self.action = ActionClient(self, ExecuteJointTrajectory, '/robot/limb/left/follow_joint_trajectory',
-                                   callback_group=group)
+        self.create_subscription(Demonstration, '/demonstrations', self.on_demonstration, DEMONSTRATIONS_QOS)
+        self.create_subscription(JointState, '/robot/joint_states', self.on_joint_state, 10)
+        # its own group: while it awaits the execution, the default group's callbacks (the action client) run
+        self.create_service(GenerateMovement, '~/generate', self.on_generate, callback_group=ReentrantCallbackGroup())
+        self.action = ActionClient(self, ExecuteJointTrajectory, '/robot/limb/left/follow_joint_trajectory')
         self.joints = None
-        self.learn_lock = threading.Lock()
         self.status.report('ok', 'ready', skills=len(self.library.list()), library=self.library.directory)
 
     def on_joint_state(self, msg):
@@ -71,23 +68,26 @@ class SegmenterDmpLearnerNode(Node):
         if msg.joint_trajectory.points:
             return  # joint-space demonstrations are for the ProMP imitator
         skill_name = task or name
-        with self.learn_lock:
-            if msg in self.seen:
-                return
-            started = time.perf_counter()
-            try:
-                skill = learn_skill(times, palm, gap, lam=self.lam, n_basis=self.n_basis, name=skill_name)
-            except ValueError as exc:
-                self.status.report('warn', f'cannot learn {skill_name} from {name}: {exc}')
-                return
-            version = self.library.save(skill)
-            self.seen.add(msg)
+        if msg in self.seen:
+            return
+        started = time.perf_counter()
+        try:
+            skill = learn_skill(times, palm, gap, lam=self.lam, n_basis=self.n_basis, name=skill_name)
+        except ValueError as exc:
+            self.status.report('warn', f'cannot learn {skill_name} from {name}: {exc}')
+            return
+        version = self.library.save(skill)
+        self.seen.add(msg)
         self.skill_pub.publish(cv.hand_skill_to_msg(skill, version, task))
         self.status.report('ok', f'learned skill {skill_name} v{version} from {name}',
                            dmps=len(skill.dmps), j_whole=f"{skill.errors['j_whole']:.4f}",
                            seconds=f'{time.perf_counter() - started:.2f}')
 
-    def on_generate(self, request, response):
+    async def on_generate(self, request, response):
+        # execution blocks on the trajectory action, whose messages this node's executor keeps taking meanwhile
+        return await in_thread(self, self.generate_movement, request, response)
+
+    def generate_movement(self, request, response):
         try:
             skill = self.library.load(request.skill_name, request.version or None)
             motion = generate(skill, cv.point_to_array(request.start), cv.point_to_array(request.grasp),
@@ -162,7 +162,7 @@ def wait(future, timeout):
 
 
 def main(args=None):
-    spin(SegmenterDmpLearnerNode, args, threads=4)
+    spin(SegmenterDmpLearnerNode, args, threads=1)
 
 
 if __name__ == '__main__':

@@ -19,7 +19,7 @@ from manip_learning_msgs.msg import SubgoalPolicy as SubgoalPolicyMsg
 from manip_learning_msgs.srv import PlanSequence
 from manip_learning_ros import conversions as cv
 from manip_learning_ros.kinematics import BaxterArm
-from manip_learning_ros.node_tools import LATCHED, Status, declare, spin
+from manip_learning_ros.node_tools import LATCHED, Status, declare, in_thread, spin
 from manip_learning_ros.ros_robot import RosRobot
 from manip_learning_ros.sequential_tasks import EpisodeRunner, load_task
 from manip_learning_ros.spatiotemporal_roadmap import SpatiotemporalRoadmap, run_closed_loop
@@ -37,12 +37,12 @@ class SequentialPlannerNode(Node):
         self.status = Status(self)
         self.policy = SubgoalPolicy.fixed(self.task.name)
         self.policy_source = 'the initial subgoals'
-        group = ReentrantCallbackGroup()
-        self.create_subscription(SubgoalPolicyMsg, '/subgoal_policy', self.on_policy, LATCHED, callback_group=group)
+        self.create_subscription(SubgoalPolicyMsg, '/subgoal_policy', self.on_policy, LATCHED)
         self.robot = RosRobot(self)
         self.arm = BaxterArm('left')
         self.marker_pub = self.create_publisher(MarkerArray, '/visualization/roadmap', LATCHED)
-        self.create_service(PlanSequence, '~/plan', self.on_plan, callback_group=group)
+        # its own group: while it awaits the closed loop, the default group's callbacks (the robot's) run
+        self.create_service(PlanSequence, '~/plan', self.on_plan, callback_group=ReentrantCallbackGroup())
         self.busy = threading.Lock()
         self.status.report('ok', f'ready to plan {self.task.name}')
 
@@ -56,7 +56,11 @@ class SequentialPlannerNode(Node):
             return
         self.status.report('ok', f'using the subgoal policy learned on {msg.n_training_states} states')
 
-    def on_plan(self, request, response):
+    async def on_plan(self, request, response):
+        # the closed loop blocks on the robot, whose messages this node's executor keeps taking meanwhile
+        return await in_thread(self, self.plan, request, response)
+
+    def plan(self, request, response):
         if request.task and request.task != self.task.name:
             response.success, response.message = False, f'this node plans {self.task.name!r}, not {request.task!r}'
             return response
@@ -120,7 +124,7 @@ class SequentialPlannerNode(Node):
 
 
 def main(args=None):
-    spin(SequentialPlannerNode, args, threads=4)
+    spin(SequentialPlannerNode, args, threads=1)
 
 
 if __name__ == '__main__':

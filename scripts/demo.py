@@ -26,7 +26,7 @@ import numpy as np
 import rclpy
 from geometry_msgs.msg import Point
 from rclpy.action import ActionClient
-from rclpy.executors import MultiThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 
 from manip_learning_msgs.action import ExecuteJointTrajectory
@@ -375,7 +375,7 @@ def main(argv=None):
     started = time.monotonic()
     rclpy.init()
     node = rclpy.create_node('demo_operator')
-    executor = MultiThreadedExecutor(num_threads=2)
+    executor = SingleThreadedExecutor()  # see node_tools.spin: the multi-threaded one drops messages
     executor.add_node(node)
     threading.Thread(target=executor.spin, daemon=True).start()
     recorder = McapRecorder(node, os.path.join(REPORT, 'run.mcap'), RECORDED)

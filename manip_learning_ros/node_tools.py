@@ -111,13 +111,13 @@ async def in_thread(node, function, *args):
     return await future
 
 
-def spin(node_class, args=None, threads=2):
+def spin(node_class, args=None, threads=1):
     """Create the node, spin it until Ctrl-C, then shut down cleanly.
 
-    threads=1: a single-threaded executor. Nodes with an action client use it (their blocking callbacks go
-    through in_thread): while an action client has a goal under way, rclpy's (Jazzy) multi-threaded executor
-    took only 10-14 of 100 joint states per second (30 of 300), so the clock, the joint states and the
-    action result came late.
+    threads=1: a single-threaded executor; callbacks that must block go through in_thread. While an action
+    client had a goal under way, rclpy's (Jazzy) multi-threaded executor took only 10-14 of 100 joint states
+    per second (30 of 300), so the clock, the joint states and the action result came late. threads > 1: a
+    multi-threaded executor, for an action server whose execute callbacks block (baxter_sim).
     """
     rclpy.init(args=args if args is not None else sys.argv)
     node = None

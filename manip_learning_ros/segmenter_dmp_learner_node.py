@@ -162,7 +162,7 @@ def wait(future, timeout):
 
 
 def main(args=None):
-    spin(SegmenterDmpLearnerNode, args, threads=1)
+    spin(SegmenterDmpLearnerNode, args)
 
 
 if __name__ == '__main__':

@@ -124,7 +124,7 @@ class SequentialPlannerNode(Node):
 
 
 def main(args=None):
-    spin(SequentialPlannerNode, args, threads=1)
+    spin(SequentialPlannerNode, args)
 
 
 if __name__ == '__main__':

@@ -61,7 +61,7 @@ def result_of(result_future, timeout=60.0):
 
 
 def test_joint_states_clock_and_task_context(sim):
-    # the first messages after discovery can arrive sparsely (seen once: 6 states 0.04-1.4 s apart in sim time)
+    # every state arrives (a multi-threaded client executor took only some: gaps of up to 1.4 s of sim time)
     wait_until(lambda: len(sim.states) >= 40, 30.0, 'fewer than 40 joint states')
     state = sim.states[-1]
     assert set(LEFT_ARM_JOINTS) <= set(state.name) and len(state.velocity) == len(state.name)

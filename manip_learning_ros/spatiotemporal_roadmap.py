@@ -312,6 +312,11 @@ class SpatiotemporalRoadmap:
             path_edges = [self.edges[(a, b)] for a, b in zip(nodes[:-1], nodes[1:])]
             todo = [e for e in path_edges if not e.evaluated]
             if not todo:
+                for e in path_edges:
+                    if e.src[0] == e.dst[0] == 'r' and not e.steps:  # validated by PRM*: its straight segment
+                        path = interpolate_path(np.array([self._config(e.src), self._config(e.dst)]),
+                                                self.runner.delta)
+                        e.steps = [('move', path, (), 0.03)]
                 return cost, path_edges
             for e in todo:
                 if not self._evaluate(e):

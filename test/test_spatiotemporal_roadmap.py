@@ -42,6 +42,20 @@ def test_above_wedge_ik_is_seeded_with_the_nearest_previous_solution():
     assert np.array_equal(st._above_seed(2, 5), qa)
 
 
+def test_plan_through_roadmap_edges_moves_along_them_in_steps_of_delta():
+    st = _stub_roadmap()
+    st.knn = 1
+    st.runner.checker = SimpleNamespace(allow=lambda pairs: None, set_object_joint=lambda *a: None,
+                                        path_valid=lambda path: True)
+    st.V, st.grasps = np.array([np.zeros(7), np.full(7, 0.4)]), {}
+    st._add(('r', 0), ('r', 1), length=np.linalg.norm(st.V[1])).evaluated = True  # validated by PRM*
+    st._add(('r', 1), ('G',)).evaluated = True
+    cost, edges = st.plan(np.full(7, -0.1))
+    assert [e.dst for e in edges] == [('r', 0), ('r', 1), ('G',)]
+    path = st.joint_path(edges)
+    assert np.allclose(path[-1], st.V[1]) and np.max(np.abs(np.diff(path, axis=0))) <= 0.05 + 1e-9
+
+
 def test_replanning_after_the_microwave_moves():
     runner = EpisodeRunner('microwave')
     moved = []

@@ -30,6 +30,7 @@ import pybullet as pb
 from ompl import base as ob, geometric as og
 from ompl import util as ou
 
+from manip_learning_ros.baxter_simulation import GRIPPER_JOINTS, GRIPPER_STROKE
 from manip_learning_ros.paths import baxter_simulation_urdf_path
 from manip_learning_ros.scenes import Scene, load_scene_spec
 
@@ -113,6 +114,10 @@ class SceneCollisionChecker:
             self.joint_index[info[1].decode()] = j
             self.link_name[j] = info[12].decode()
         self.arm_joints = [self.joint_index[f'{limb}_{n}'] for n in ('s0', 's1', 'e0', 'e1', 'w0', 'w1', 'w2')]
+        # the fingers open, as the robot moves with them (when they hold an object, the open ones are the
+        # wider model): they reach 2 cm further out than at the URDF's zero (a finger-table contact was missed)
+        for name, sign in zip(GRIPPER_JOINTS[limb], (1.0, -1.0)):
+            pb.resetJointState(self.robot, self.joint_index[name], sign * GRIPPER_STROKE, physicsClientId=self.client)
         self.arm_links = {j for j, n in self.link_name.items()
                           if (n.startswith(f'{limb}_') or n.startswith(prefix))
                           and n not in (f'{limb}_arm_mount', f'{limb}_torso_itb')}

@@ -489,10 +489,12 @@ def plan_pull(runner, geo, g1, flip, g2, q_grasp, arc=None):
 
 
 def plan_retract(runner, end, R, q, door_angle):
-    """Retract 8 cm along the gripper axis after releasing the handle (door at door_angle)."""
+    """Retract 8 cm along the gripper axis after releasing the handle (door at door_angle); the fingers start
+    opened against the door, as the release left them."""
     runner.checker.set_object_joint(runner.task.object, 'door_hinge', door_angle)
     back = [end - s * R[:, 2] for s in (0.04, 0.08)]
-    path, why = runner.cartesian(back, [R, R], q, {(runner.task.object, 'handle', 'gripper')})
+    path, why = runner.cartesian(back, [R, R], q, {(runner.task.object, 'handle', 'gripper'),
+                                                   (runner.task.object, 'door', 'gripper')})
     return path, (f'retract: {why}' if path is None else '')
 
 

@@ -1,6 +1,8 @@
 import numpy as np
+import pybullet as pb
 import pytest
 
+from manip_learning_ros.baxter_simulation import BaxterSimulation
 from manip_learning_ros.kinematics import BaxterArm
 from manip_learning_ros.primitive_planning import (PrimitivePlanner, SceneCollisionChecker, cartesian_path,
                                                    interpolate_path, path_length, time_parametrize)
@@ -68,10 +70,24 @@ def test_collision_checker(setup):
         checker.set_object_pose('microwave', [0.8, np.nan, 0.0], 0.0)
 
 
+def test_checker_fingers_are_where_the_simulated_open_gripper_has_them(setup):
+    _, checker = setup
+    sim = BaxterSimulation(scene='microwave')
+    q = sim.joint_positions('left')
+    checker._set_q(q)
+    assert sim.gripper_state('left')['position'] > 99
+    for name in ('l_gripper_l_finger_tip', 'l_gripper_r_finger_tip'):
+        link = next(j for j, n in checker.link_name.items() if n == name)
+        in_checker = pb.getLinkState(checker.robot, link, physicsClientId=checker.client)[0]
+        in_sim = pb.getLinkState(sim.robot, sim._link_index[name], physicsClientId=sim.client)[0]
+        assert np.allclose(in_checker, in_sim, atol=1e-4), name
+    sim.close()
+
+
 def test_prm_plans_valid_paths_and_reuses_roadmap(setup):
     arm, checker = setup
     planner = PrimitivePlanner(checker, arm.lower, arm.upper, delta=0.05)
-    goal = arm.ik(np.array([0.55, 0.35, 0.25]), q0=HOME).q
+    goal = arm.ik(np.array([0.55, 0.4, 0.25]), q0=HOME).q  # 2 cm clear of the microwave, open fingers too
     res = planner.plan(HOME, goal, time_limit=2.0)
     assert res.success, res.reason
     assert np.allclose(res.path[0], HOME) and np.allclose(res.path[-1], goal)

@@ -105,7 +105,9 @@ async def in_thread(node, function, *args):
             future.set_result(function(*args))
         except Exception as exc:  # noqa: BLE001 - handed to the awaiting callback
             future.set_exception(exc)
-        node.executor.wake()
+        executor = node.executor
+        if executor is not None:  # None once the node is shut down
+            executor.wake()
 
     threading.Thread(target=work, daemon=True).start()
     return await future

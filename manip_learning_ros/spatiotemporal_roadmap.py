@@ -54,8 +54,9 @@ def neg_log_prob(g, mu, sigma):
     return 0.5 * ((float(g) - float(mu)) / float(sigma)) ** 2
 
 
-def dijkstra(adjacency, source, target):
-    """Shortest path in {u: [(v, cost)]} with non-negative costs; returns (cost, [nodes]) or (inf, [])."""
+def dijkstra(adjacency, source, target, cost=float):
+    """Shortest path in {u: [(v, c)]} with non-negative edge costs cost(c) (inf: no edge), computed when the
+    search reaches the edge; returns (cost, [nodes]) or (inf, [])."""
     dist, prev = {source: 0.0}, {}
     heap = [(0.0, 0, source)]
     counter = 1
@@ -68,7 +69,8 @@ def dijkstra(adjacency, source, target):
             return d, path[::-1]
         if d > dist.get(u, INF):
             continue
-        for v, c in adjacency.get(u, ()):
+        for v, item in adjacency.get(u, ()):
+            c = cost(item)
             if c < 0:
                 raise ValueError('edge costs must be non-negative')
             nd = d + c
@@ -272,21 +274,24 @@ class SpatiotemporalRoadmap:
                 return g['approach'][-1]
         return self.runner.sim.joint_positions(LIMB)
 
-    def _cost(self, edge, estimates):
+    def _cost(self, edge, sums):
+        """Edge cost: w_c x length + transition; for an edge not evaluated yet its straight-line length or the
+        mean evaluated length of its kind, whichever is larger (sums: kind -> [total length, count])."""
         if edge.evaluated and not edge.feasible:
             return INF
-        length = edge.length if edge.evaluated else max(edge.length, estimates.get((edge.src[0], edge.dst[0]), 0.0))
+        length = edge.length
+        if not edge.evaluated:
+            total, count = sums.get((edge.src[0], edge.dst[0]), (0.0, 0))
+            length = max(length, total / count if count else 0.0)
         return self.w_c * length + edge.transition
 
-    def _estimates(self):
-        """Mean evaluated length per edge kind: the estimate for edges of that kind not evaluated yet."""
+    def _length_sums(self):
+        """Total length and count of the evaluated feasible edges per kind (src kind, dst kind)."""
         sums = {}
         for e in self.edges.values():
             if e.evaluated and e.feasible:
-                s = sums.setdefault((e.src[0], e.dst[0]), [0.0, 0])
-                s[0] += e.length
-                s[1] += 1
-        return {k: v[0] / v[1] for k, v in sums.items()}
+                _add_length(sums, e)
+        return sums
 
     # ---------------------------------------------------------------- search
     def plan(self, q_start, max_rounds=200):
@@ -299,14 +304,12 @@ class SpatiotemporalRoadmap:
         for m, g in self.grasps.items():
             if g is not None:
                 self._add(('S',), ('pre', m), length=float(np.linalg.norm(g['q_pre'] - self.q_start)))
+        adj = {}
+        for (a, b), e in self.edges.items():
+            adj.setdefault(a, []).append((b, e))
+        sums = self._length_sums()  # kept up to date with every evaluation below
         for _ in range(max_rounds):
-            adj = {}
-            est = self._estimates()
-            for (a, b), e in self.edges.items():
-                c = self._cost(e, est)
-                if c < INF:
-                    adj.setdefault(a, []).append((b, c))
-            cost, nodes = dijkstra(adj, ('S',), ('G',))
+            cost, nodes = dijkstra(adj, ('S',), ('G',), lambda e: self._cost(e, sums))
             if not nodes:
                 return INF, []
             path_edges = [self.edges[(a, b)] for a, b in zip(nodes[:-1], nodes[1:])]
@@ -319,7 +322,10 @@ class SpatiotemporalRoadmap:
                         e.steps = [('move', path, (), 0.03)]
                 return cost, path_edges
             for e in todo:
-                if not self._evaluate(e):
+                feasible = self._evaluate(e)
+                if feasible:
+                    _add_length(sums, e)
+                else:
                     break
         return INF, []
 
@@ -337,6 +343,12 @@ class SpatiotemporalRoadmap:
             if e.dst[0] == 'above':
                 o = e.dst[2]
         return np.array([self.samples[m, 0], self.samples[n, 1], self.samples[o, 2]])
+
+
+def _add_length(sums, edge):
+    entry = sums.setdefault((edge.src[0], edge.dst[0]), [0.0, 0])
+    entry[0] += edge.length
+    entry[1] += 1
 
 
 def _reach_path(path_edges):

@@ -177,6 +177,10 @@ class SpatiotemporalRoadmap:
             return self.q_start
         raise ValueError(f'no stored configuration for {node}')
 
+    def _straight_path(self, edge):
+        """The straight joint segment of an edge between stored configurations, in steps <= delta."""
+        return interpolate_path(np.array([self._config(edge.src), self._config(edge.dst)]), self.runner.delta)
+
     # ---------------------------------------------------------------- lazy evaluation
     def _evaluate(self, edge):
         self.stats['evaluations'] += 1
@@ -185,7 +189,7 @@ class SpatiotemporalRoadmap:
         a, b = edge.src, edge.dst
         try:
             if a[0] in ('r', 'S', 'pre') and b[0] in ('r', 'pre'):
-                path = interpolate_path(np.array([self._config(a), self._config(b)]), r.delta)
+                path = self._straight_path(edge)
                 r.checker.allow(())
                 r.checker.set_object_joint(task.object, 'door_hinge', 0.0)
                 edge.feasible = r.checker.path_valid(path)
@@ -274,24 +278,21 @@ class SpatiotemporalRoadmap:
                 return g['approach'][-1]
         return self.runner.sim.joint_positions(LIMB)
 
-    def _cost(self, edge, sums):
-        """Edge cost: w_c x length + transition; for an edge not evaluated yet its straight-line length or the
-        mean evaluated length of its kind, whichever is larger (sums: kind -> [total length, count])."""
+    def _cost(self, edge, estimates):
         if edge.evaluated and not edge.feasible:
             return INF
-        length = edge.length
-        if not edge.evaluated:
-            total, count = sums.get((edge.src[0], edge.dst[0]), (0.0, 0))
-            length = max(length, total / count if count else 0.0)
+        length = edge.length if edge.evaluated else max(edge.length, estimates.get((edge.src[0], edge.dst[0]), 0.0))
         return self.w_c * length + edge.transition
 
-    def _length_sums(self):
-        """Total length and count of the evaluated feasible edges per kind (src kind, dst kind)."""
+    def _estimates(self):
+        """Mean evaluated length per edge kind: the estimate for edges of that kind not evaluated yet."""
         sums = {}
         for e in self.edges.values():
             if e.evaluated and e.feasible:
-                _add_length(sums, e)
-        return sums
+                s = sums.setdefault((e.src[0], e.dst[0]), [0.0, 0])
+                s[0] += e.length
+                s[1] += 1
+        return {k: v[0] / v[1] for k, v in sums.items()}
 
     # ---------------------------------------------------------------- search
     def plan(self, q_start, max_rounds=200):
@@ -307,9 +308,9 @@ class SpatiotemporalRoadmap:
         adj = {}
         for (a, b), e in self.edges.items():
             adj.setdefault(a, []).append((b, e))
-        sums = self._length_sums()  # kept up to date with every evaluation below
         for _ in range(max_rounds):
-            cost, nodes = dijkstra(adj, ('S',), ('G',), lambda e: self._cost(e, sums))
+            est = self._estimates()
+            cost, nodes = dijkstra(adj, ('S',), ('G',), lambda e: self._cost(e, est))
             if not nodes:
                 return INF, []
             path_edges = [self.edges[(a, b)] for a, b in zip(nodes[:-1], nodes[1:])]
@@ -317,15 +318,10 @@ class SpatiotemporalRoadmap:
             if not todo:
                 for e in path_edges:
                     if e.src[0] == e.dst[0] == 'r' and not e.steps:  # validated by PRM*: its straight segment
-                        path = interpolate_path(np.array([self._config(e.src), self._config(e.dst)]),
-                                                self.runner.delta)
-                        e.steps = [('move', path, (), 0.03)]
+                        e.steps = [('move', self._straight_path(e), (), 0.03)]
                 return cost, path_edges
             for e in todo:
-                feasible = self._evaluate(e)
-                if feasible:
-                    _add_length(sums, e)
-                else:
+                if not self._evaluate(e):
                     break
         return INF, []
 
@@ -343,12 +339,6 @@ class SpatiotemporalRoadmap:
             if e.dst[0] == 'above':
                 o = e.dst[2]
         return np.array([self.samples[m, 0], self.samples[n, 1], self.samples[o, 2]])
-
-
-def _add_length(sums, edge):
-    entry = sums.setdefault((edge.src[0], edge.dst[0]), [0.0, 0])
-    entry[0] += edge.length
-    entry[1] += 1
 
 
 def _reach_path(path_edges):

@@ -71,10 +71,50 @@ def baxter_simulation_urdf_path(keep=('left_gripper', 'right_gripper')):
                 root.remove(joint)
                 root.remove(links.pop(child))
                 pruned = True
+    return _write_urdf(root, 'baxter_sim')
+
+
+def arm_link_names(names, limb):
+    """The links of one limb's arm and gripper among `names` (its shoulder mount and torso frame excluded)."""
+    prefix = 'l_gripper' if limb == 'left' else 'r_gripper'
+    return {n for n in names if (n.startswith(f'{limb}_') or n.startswith(prefix))
+            and n not in (f'{limb}_arm_mount', f'{limb}_torso_itb')}
+
+
+def baxter_arm_collision_urdf_path(limb='left'):
+    """The simulation URDF reduced to one limb for collision checks of that arm against the scene: its arm
+    and gripper links and their ancestors (base, torso, mount), the ancestors without collision geometry.
+    pybullet's closest-point query visits every link of the robot, so the 23 links a check of this arm
+    against the scene does not need cost it 35-50 % of its time (kinematics, joint names and the arm's
+    collision geometry are those of the full model)."""
+    root = ET.parse(baxter_simulation_urdf_path()).getroot()
+    links = {link.get('name'): link for link in root.findall('link')}
+    parent = {j.find('child').get('link'): j.find('parent').get('link') for j in root.findall('joint')}
+    arm = arm_link_names(links, limb)
+    keep = set()
+    for name in arm:
+        while name is not None and name not in keep:
+            keep.add(name)
+            name = parent.get(name)
+    for joint in root.findall('joint'):
+        if joint.find('child').get('link') not in keep:
+            root.remove(joint)
+    for name, link in links.items():
+        if name not in keep:
+            root.remove(link)
+        elif name not in arm:
+            for collision in link.findall('collision'):
+                link.remove(collision)
+    return _write_urdf(root, f'baxter_{limb}_arm_collision')
+
+
+def _write_urdf(root, stem):
+    """Write a URDF tree with absolute mesh paths to the temporary directory, named by its content's hash
+    (atomically, once)."""
     body = ET.tostring(root, encoding='unicode').replace(
         'package://example-robot-data/robots/baxter_description/', baxter_description_dir() + '/')
     digest = hashlib.sha1(body.encode()).hexdigest()[:12]
-    out = os.path.join(tempfile.gettempdir(), f'{PACKAGE}-{os.getuid()}', f'baxter_sim_{digest}.urdf')
+    out = os.path.join(tempfile.gettempdir(), f'{PACKAGE}-{os.getuid()}', f'{stem}_{digest}.urdf')
     if not os.path.isfile(out):
         os.makedirs(os.path.dirname(out), exist_ok=True)
         tmp = f'{out}.{os.getpid()}.tmp'

@@ -31,7 +31,7 @@ from ompl import base as ob, geometric as og
 from ompl import util as ou
 
 from manip_learning_ros.baxter_simulation import GRIPPER_JOINTS, GRIPPER_STROKE
-from manip_learning_ros.paths import baxter_simulation_urdf_path
+from manip_learning_ros.paths import arm_link_names, baxter_arm_collision_urdf_path
 from manip_learning_ros.scenes import Scene, load_scene_spec
 
 LIMIT_MARGIN = 0.01  # rad: planned configurations stay this far inside the URDF joint limits
@@ -99,13 +99,17 @@ def time_parametrize(path, velocity_limits, ratio=0.5, min_dt=0.02, ramp=0.3, co
 
 
 class SceneCollisionChecker:
-    """h(q) of eq. 4.5: collision of the left arm with the perceived scene in a pybullet DIRECT client."""
+    """h(q) of eq. 4.5: collision of the left arm with the perceived scene in a pybullet DIRECT client.
 
-    def __init__(self, scene, overrides=None, margin=0.005, limb='left'):
+    The robot is the arm-only model (paths.baxter_arm_collision_urdf_path) unless `robot_urdf` names
+    another model of the same robot; only the arm's links are checked, against the scene's bodies."""
+
+    def __init__(self, scene, overrides=None, margin=0.005, limb='left', robot_urdf=None):
         self.spec = load_scene_spec(scene, overrides)
         self.margin = float(margin)
         self.client = pb.connect(pb.DIRECT)
-        self.robot = pb.loadURDF(baxter_simulation_urdf_path(), useFixedBase=True, physicsClientId=self.client)
+        urdf = baxter_arm_collision_urdf_path(limb) if robot_urdf is None else robot_urdf
+        self.robot = pb.loadURDF(urdf, useFixedBase=True, physicsClientId=self.client)
         self.scene = Scene(self.spec, self.client)
         prefix = 'l_gripper' if limb == 'left' else 'r_gripper'
         self.joint_index, self.link_name = {}, {}
@@ -118,9 +122,8 @@ class SceneCollisionChecker:
         # wider model): they reach 2 cm further out than at the URDF's zero (a finger-table contact was missed)
         for name, sign in zip(GRIPPER_JOINTS[limb], (1.0, -1.0)):
             pb.resetJointState(self.robot, self.joint_index[name], sign * GRIPPER_STROKE, physicsClientId=self.client)
-        self.arm_links = {j for j, n in self.link_name.items()
-                          if (n.startswith(f'{limb}_') or n.startswith(prefix))
-                          and n not in (f'{limb}_arm_mount', f'{limb}_torso_itb')}
+        arm = arm_link_names(self.link_name.values(), limb)
+        self.arm_links = {j for j, n in self.link_name.items() if n in arm}
         self.gripper_links = {j for j in self.arm_links
                               if self.link_name[j].startswith((prefix, f'{limb}_gripper', f'{limb}_hand'))}
         self.bodies = list(self.scene.static_ids) + [o.body_id for o in self.scene.objects.values()]

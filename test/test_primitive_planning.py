@@ -84,6 +84,28 @@ def test_checker_fingers_are_where_the_simulated_open_gripper_has_them(setup):
     sim.close()
 
 
+def test_arm_only_model_finds_the_same_contacts_as_the_full_robot(setup):
+    from manip_learning_ros.paths import baxter_simulation_urdf_path
+    arm, checker = setup
+    full = SceneCollisionChecker('microwave', {'objects': {'microwave': {'position': [0.8, 0.2, -0.1], 'yaw': 0.0}}},
+                                 robot_urdf=baxter_simulation_urdf_path())
+    assert pb.getNumJoints(checker.robot, physicsClientId=checker.client) < \
+        pb.getNumJoints(full.robot, physicsClientId=full.client)
+    assert {checker.link_name[j] for j in checker.arm_links} == {full.link_name[j] for j in full.arm_links}
+    rng = np.random.default_rng(3)
+    hits = 0
+    for door in (0.0, 0.8):
+        checker.set_object_joint('microwave', 'door_hinge', door)
+        full.set_object_joint('microwave', 'door_hinge', door)
+        for q in rng.uniform(arm.lower, arm.upper, (150, 7)):
+            pairs = sorted(checker.colliding_pairs(q, 0.02))
+            assert pairs == sorted(full.colliding_pairs(q, 0.02))
+            hits += bool(pairs)
+    checker.set_object_joint('microwave', 'door_hinge', 0.0)
+    full.close()
+    assert 10 < hits < 290  # both free and colliding configurations were compared
+
+
 def test_prm_plans_valid_paths_and_reuses_roadmap(setup):
     arm, checker = setup
     planner = PrimitivePlanner(checker, arm.lower, arm.upper, delta=0.05)

@@ -14,8 +14,10 @@ gamma_i in C (joint limits, eq. 4.4) and h(gamma_i) = 0 (collision free, eq. 4.5
   eq. 4.3, and returned paths are interpolated to steps <= delta. The roadmap is kept between queries
   (clearQuery only), so all episodes of one scene reuse and grow the same roadmap. The optimisation
   objective is path length with a cost threshold of `stretch` x the straight-line distance, so a query
-  returns as soon as a good enough path is in the roadmap instead of spending the whole time budget; OMPL's
-  path simplifier then shortens it. A free straight segment or a re-joined earlier solution is returned
+  returns as soon as a good enough path is in the roadmap instead of spending the whole time budget; one
+  pass of OMPL's rope shortcut (PathSimplifier.ropeShortcutPath) then shortens it. On the p3 transits of the
+  microwave task that pass took 0.03 s for paths of 5.8 rad (median); OMPL's time-bounded simplify took
+  0.09 s (at least one full round, whatever its budget) for 6.8 rad. A free straight segment or a re-joined earlier solution is returned
   without a search.
 - `time_parametrize` gives executed paths a velocity ramp at both ends and slows down at corners: the
   simulated arm lagged up to 4 cm behind a path that started or turned at full speed, more than the
@@ -197,7 +199,7 @@ class PrimitivePlanner:
 
     A query first tries the straight segment (the shortest path when it is free), then the interiors of the
     known solutions with the nearest ends re-joined to the new ends (warm start: the episodes of one scene
-    ask nearly the same queries), then PRM*; a PRM* solution is shortened by OMPL's path simplifier, and
+    ask nearly the same queries), then PRM*; a PRM* solution is shortened by a rope shortcut pass, and
     if it collides in the current scene (the roadmap was built in another one) the roadmap is dropped and
     searched once more.
     Free means `clearance` (2 cm) from the scene except near the query's ends: shortest paths graze
@@ -206,7 +208,7 @@ class PrimitivePlanner:
     KNOWN = 32  # known solutions kept for warm starts
     WARM = 3  # of which the nearest are tried before PRM* searches
 
-    def __init__(self, checker, lower, upper, delta=0.05, stretch=3.0, planner='PRMstar', simplify_time=0.1,
+    def __init__(self, checker, lower, upper, delta=0.05, stretch=3.0, planner='PRMstar', shortcut=True,
                  clearance=0.02, relax=0.3):
         lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
         if lower.shape != upper.shape or lower.ndim != 1 or np.any(lower >= upper):
@@ -228,7 +230,8 @@ class PrimitivePlanner:
         self.ss.setPlanner(self.planner)
         self.objective = ob.PathLengthOptimizationObjective(self.si)
         self.ss.setOptimizationObjective(self.objective)
-        self.simplify_time = float(simplify_time)
+        self.shortcut = bool(shortcut)
+        self.simplifier = og.PathSimplifier(self.si)
         self.clearance, self.relax = float(clearance), float(relax)
         self._ends = ()
         self.queries = self.direct = self.reused = 0
@@ -289,9 +292,9 @@ class PrimitivePlanner:
             status = self.ss.solve(float(time_limit))
             if not self.ss.haveExactSolutionPath():
                 return PlanResult(False, np.zeros((0, self.dim)), np.inf, f'PRM* found no path ({status})')
-            if self.simplify_time > 0:
-                self.ss.simplifySolution(self.simplify_time)
-            p = self.ss.getSolutionPath()
+            p = og.PathGeometric(self.ss.getSolutionPath())
+            if self.shortcut:
+                self.simplifier.ropeShortcutPath(p)
             waypoints = np.array([[p.getState(k)[i] for i in range(self.dim)] for k in range(p.getStateCount())])
             path = interpolate_path(waypoints, self.delta)
             if self.checker.path_valid(path):

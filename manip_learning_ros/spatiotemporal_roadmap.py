@@ -115,23 +115,39 @@ class SpatiotemporalRoadmap:
         e = context['objects'][self.runner.task.object]
         self.geo = MicrowaveGeometry(e['position'], e['yaw'])
         self.mu = self.policy.mean(features(context, self.runner.task))
-        sigma = self.policy.sigma
         if self.samples is None:
-            self.samples = sample_subgoals(self.mu, self.spread * sigma, self.runner.task.bounds, self.n, self.rng)
-        self.nlp = np.array([[neg_log_prob(g, m, s) for g, m, s in zip(row, self.mu, sigma)] for row in self.samples])
-        planner = self.runner.planner('reach')
+            self.samples = sample_subgoals(self.mu, self.spread * self.policy.sigma, self.runner.task.bounds,
+                                           self.n, self.rng)
         if grow_seconds > 0:
             self.runner.checker.allow(())
             self.runner.checker.set_object_joint(self.runner.task.object, 'door_hinge', 0.0)
-            planner.grow(grow_seconds)
-        self.V, rm_edges = planner.roadmap()
+            self.runner.planner('reach').grow(grow_seconds)
+        self._build(keep_roadmap_edges=False)
+
+    def resample(self, spread):
+        """New subgoal samples from N(mu_g, (spread sigma_g)^2) in the scene of the last update: the edges that
+        depend on the samples are rebuilt; the roadmap's edges keep what was evaluated of them."""
+        self.spread = float(spread)
+        self.samples = sample_subgoals(self.mu, self.spread * self.policy.sigma, self.runner.task.bounds, self.n,
+                                       self.rng)
+        self._build(keep_roadmap_edges=True)
+
+    def _build(self, keep_roadmap_edges):
+        sigma = self.policy.sigma
+        self.nlp = np.array([[neg_log_prob(g, m, s) for g, m, s in zip(row, self.mu, sigma)] for row in self.samples])
+        self.V, rm_edges = self.runner.planner('reach').roadmap()
         fresh = not self.edges  # first update: the roadmap edges were validated by PRM* in this scene
+        old = self.edges if keep_roadmap_edges else {}
         self.edges = {}
         self._above_prev = [(v['subgoals'], v['q_above']) for v in self._ins.values() if v is not None]
         self._ins, self._q_ret, self._arcs = {}, {}, {}
         for i, j, L in rm_edges:
             for a, b in ((i, j), (j, i)):
-                self._add(('r', a), ('r', b), length=L).evaluated = fresh
+                key = (('r', a), ('r', b))
+                if key in old:
+                    self.edges[key] = old[key]
+                else:
+                    self._add(*key, length=L).evaluated = fresh
         previous = getattr(self, 'grasps', {})
         self.grasps = {}
         for m in range(self.n):
@@ -391,8 +407,7 @@ def run_closed_loop(runner, policy, state, perturb=None, update_period=0.5, n_sa
             for k in range(int(resample)):
                 if plan_edges:
                     break
-                st.samples, st.spread = None, first + k  # no feasible sequence: draw new, wider samples
-                st.update(ctx, grow_seconds=0.05)
+                st.resample(first + k)  # no feasible sequence: draw new, wider samples
                 cost, plan_edges = st.plan(sim.joint_positions(LIMB))
             info['plan_times'].append(time.time() - t0)
             info['replans'] += last_pose is not None

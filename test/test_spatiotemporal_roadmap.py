@@ -70,3 +70,20 @@ def test_replanning_after_the_microwave_moves():
     assert moved and info['replans'] >= 1
     assert info['success'], info['reason']
     assert info['door_angle'] >= 1.45
+
+
+def test_resampling_keeps_the_roadmap_and_what_was_evaluated_of_it():
+    runner = EpisodeRunner('microwave')
+    runner.set_state(np.array([0.8, 0.2, 0.0, 0.0]))
+    st = SpatiotemporalRoadmap(runner, SubgoalPolicy.fixed('microwave'), seed=1)
+    st.update(runner.perceive(), grow_seconds=0.1)
+    roadmap = {k: e for k, e in st.edges.items() if k[0][0] == k[1][0] == 'r'}
+    assert roadmap and all(e.evaluated for e in roadmap.values())  # validated by PRM* in this scene
+    before, n_vertices = st.samples.copy(), len(st.V)
+    st.resample(2.0)
+    assert len(st.V) == n_vertices and not np.allclose(st.samples, before)
+    assert all(st.edges[k] is e for k, e in roadmap.items())
+    runner.sim.set_object_pose('microwave', [0.85, 0.2, 0.0], pb.getQuaternionFromEuler([0, 0, 0.1]))
+    st.update(runner.perceive(), grow_seconds=0.0)  # the scene changed: the roadmap's edges are re-validated
+    assert not any(st.edges[k].evaluated for k in roadmap)
+    runner.close()

@@ -137,11 +137,16 @@ def training_states(task, stride=1):
     return np.array(list(itertools.product(*axes, yaws)))
 
 
+def state_range(task):
+    """Lower and upper corners (4,) [x, y, z, yaw] of the training range of object poses."""
+    tr = load_task(task).training
+    return (np.array(list(tr['position_min']) + [tr['yaw_min']], float),
+            np.array(list(tr['position_max']) + [tr['yaw_max']], float))
+
+
 def random_states(task, n, rng):
     """n uniformly random object poses in the training range (held-out test states)."""
-    tr = load_task(task).training
-    lo = np.array(list(tr['position_min']) + [tr['yaw_min']], float)
-    hi = np.array(list(tr['position_max']) + [tr['yaw_max']], float)
+    lo, hi = state_range(task)
     return rng.uniform(lo, hi, size=(int(n), 4))
 
 

@@ -341,6 +341,19 @@ class SpatiotemporalRoadmap:
                     break
         return INF, []
 
+    def plan_or_resample(self, q_start, spreads):
+        """plan(q_start); while no sequence of the sampled subgoals is feasible, resample(spread) with the next
+        of `spreads` and plan again. Returns (cost, [Edge], number of resamples)."""
+        cost, path_edges = self.plan(q_start)
+        k = 0
+        for spread in spreads:
+            if path_edges:
+                break
+            self.resample(spread)
+            cost, path_edges = self.plan(q_start)
+            k += 1
+        return cost, path_edges, k
+
     def joint_path(self, path_edges):
         """The joint path of a plan: the start configuration and every 'move' step of its edges (N, 7)."""
         return np.vstack([self.q_start] + [step[1] for e in path_edges for step in e.steps if step[0] == 'move'])
@@ -402,13 +415,8 @@ def run_closed_loop(runner, policy, state, perturb=None, update_period=0.5, n_sa
             st.update(ctx, grow_seconds=0.3 if last_pose is None else 0.05)
             info['update_times'].append(time.time() - t0)
             t0 = time.time()
-            cost, plan_edges = st.plan(sim.joint_positions(LIMB))
             first = 2.0 if last_pose is None else 1.0  # after a move the samples came from the old pose
-            for k in range(int(resample)):
-                if plan_edges:
-                    break
-                st.resample(first + k)  # no feasible sequence: draw new, wider samples
-                cost, plan_edges = st.plan(sim.joint_positions(LIMB))
+            cost, plan_edges, _ = st.plan_or_resample(sim.joint_positions(LIMB), first + np.arange(int(resample)))
             info['plan_times'].append(time.time() - t0)
             info['replans'] += last_pose is not None
             last_pose = pose

@@ -7,6 +7,7 @@ seconds of the same states), planning / re-planning time of the spatiotemporal p
 .venv/bin/python scripts/bench_ch4.py [--episodes 20] [--workers 2] [--only-planner]
 """
 import argparse
+import json
 import os
 import sys
 import time
@@ -16,7 +17,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from manip_learning_ros.paths import share_path  # noqa: E402
-from manip_learning_ros.sequential_tasks import EpisodeRunner, load_task, training_states  # noqa: E402
+from manip_learning_ros.sequential_tasks import EpisodeRunner, load_task, state_range, training_states  # noqa: E402
 from manip_learning_ros.storage import atomic_write_json, read_json  # noqa: E402
 from manip_learning_ros.subgoal_learning import SubgoalPolicy, learn_policy, sample_subgoals  # noqa: E402
 
@@ -68,13 +69,69 @@ def episodes(runner, args):
     return out
 
 
+def replanning(runner, args):
+    """Algorithm 4 planning and re-planning times on --replans random scenarios: the microwave at a random pose
+    of the training range (build: first update with 0.3 s of roadmap growth; plan from the home posture), then
+    moved by up to 5 cm per axis and 0.2 rad of yaw (clipped to the range) while the arm is 40 % along the
+    planned reach; the re-plan is the perception update (0.05 s of growth, grasps, edges) plus the lazy
+    search from there, with the closed loop's resampling when no sequence of the samples is feasible."""
+    import pybullet as pb
+    from manip_learning_ros.spatiotemporal_roadmap import SpatiotemporalRoadmap, _reach_path
+    policy = SubgoalPolicy.load(share_path('data', 'subgoal_policies', 'microwave.json'))
+    lo, hi = state_range(runner.task)
+    rng = np.random.default_rng(args.seed)
+    rows = []
+    for k in range(args.replans):
+        start = rng.uniform(lo, hi)
+        moved = np.clip(start + rng.uniform(-1, 1, 4) * [0.05, 0.05, 0.05, 0.2], lo, hi)
+        runner.set_state(start)
+        runner.sim.reset()
+        st = SpatiotemporalRoadmap(runner, policy, seed=k)
+        row = {'start': start.round(4).tolist(), 'moved_to': moved.round(4).tolist()}
+        t = time.perf_counter()
+        st.update(runner.perceive(), grow_seconds=0.3)
+        row['build_s'] = time.perf_counter() - t
+        t = time.perf_counter()
+        _, edges, _ = st.plan_or_resample(runner.sim.joint_positions('left'), 2.0 + np.arange(3))
+        row['plan_s'] = time.perf_counter() - t
+        row['planned'] = bool(edges)
+        if edges:
+            reach, _ = _reach_path(edges)
+            q = reach[int(0.4 * (len(reach) - 1))]
+            runner.sim.set_object_pose('microwave', moved[:3], pb.getQuaternionFromEuler([0, 0, moved[3]]))
+            t = time.perf_counter()
+            st.update(runner.perceive(), grow_seconds=0.05)
+            row['update_s'] = time.perf_counter() - t
+            t = time.perf_counter()
+            _, edges, row['resamples'] = st.plan_or_resample(q, 1.0 + np.arange(3))
+            row['replan_s'] = time.perf_counter() - t
+            row['replan_incl_update_s'] = row['update_s'] + row['replan_s']
+            row['replanned'] = bool(edges)
+        rows.append(row)
+        print(f"scenario {k}: {json.dumps({key: round(v, 3) if isinstance(v, float) else v for key, v in row.items()})}")
+    ok = [r['replan_incl_update_s'] for r in rows if r.get('replanned')]
+    failed = [r['replan_incl_update_s'] for r in rows if r['planned'] and not r['replanned']]
+    summary = {'scenarios': len(rows), 'planned': sum(r['planned'] for r in rows), 'replanned': len(ok),
+               'first_plan_incl_build_median_s': float(np.median([r['build_s'] + r['plan_s'] for r in rows])),
+               'replan_to_first_plan_median_ratio': float(np.median([r['replan_incl_update_s'] / (r['build_s'] + r['plan_s'])
+                                                                     for r in rows if r.get('replanned')])) if ok else None,
+               'replan_incl_update_median_s': float(np.median(ok)) if ok else None,
+               'replan_incl_update_p90_s': float(np.percentile(ok, 90)) if ok else None,
+               'replan_incl_update_max_s': float(np.max(ok)) if ok else None,
+               'replans_under_0.5_s': int(np.sum(np.array(ok) < 0.5)),
+               'replans_with_resampling': sum(r.get('resamples', 0) > 0 for r in rows if r.get('replanned')),
+               'no_plan_after_move_s': failed}
+    return {'summary': summary, 'scenarios': rows}
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument('--episodes', type=int, default=20)
     ap.add_argument('--workers', type=int, default=2)
     ap.add_argument('--iterations', type=int, default=2)
     ap.add_argument('--grid-sample', type=int, default=8, help='random grid states learned for the run time')
-    ap.add_argument('--replans', type=int, default=3)
+    ap.add_argument('--replans', type=int, default=30, help='random re-planning scenarios')
+    ap.add_argument('--seed', type=int, default=1)
     ap.add_argument('--out', default='report/ch4/bench.json')
     ap.add_argument('--only-planner', action='store_true',
                     help='skip the episode part; only the spatiotemporal entry of --out is replaced')
@@ -85,37 +142,10 @@ def main():
         out = read_json(args.out) if os.path.isfile(args.out) else {}
     else:
         out = episodes(runner, args)
-    # spatiotemporal planner: build, plan, re-plan after the microwave moved
-    import pybullet as pb
-    from manip_learning_ros.spatiotemporal_roadmap import SpatiotemporalRoadmap
-    policy = SubgoalPolicy.load(share_path('data', 'subgoal_policies', 'microwave.json'))
-    build, plan, update, replan, found, stats = [], [], [], [], [], []
-    for k in range(args.replans):
-        s = np.array([0.7, 0.1, -0.1, -0.5])
-        runner.set_state(s)
-        runner.sim.reset()
-        st = SpatiotemporalRoadmap(runner, policy, seed=k)
-        t = time.time()
-        st.update(runner.perceive(), grow_seconds=0.3)
-        build.append(time.time() - t)
-        t = time.time()
-        cost, edges = st.plan(runner.sim.joint_positions('left'))
-        plan.append(time.time() - t)
-        runner.sim.set_object_pose('microwave', [0.75, 0.12, -0.1], pb.getQuaternionFromEuler([0, 0, -0.3]))
-        t = time.time()
-        st.update(runner.perceive(), grow_seconds=0.05)
-        update.append(time.time() - t)
-        t = time.time()
-        cost2, edges2 = st.plan(runner.sim.joint_positions('left'))
-        replan.append(time.time() - t)
-        found.append([bool(edges), bool(edges2)])
-        stats.append(dict(st.stats))
-    out['spatiotemporal'] = {'build_s': build, 'plan_s': plan, 'update_s': update, 'replan_s': replan,
-                             'path_found_before_after_move': found, 'planner_stats': stats,
-                             'mean_replan_incl_update_s': float(np.mean(np.add(update, replan)))}
+    out['spatiotemporal'] = replanning(runner, args)
     atomic_write_json(args.out, out)
     for k, v in out.items():
-        print(f'{k}: {v}')
+        print(f"{k}: {v['summary'] if k == 'spatiotemporal' else v}")
 
 
 if __name__ == '__main__':

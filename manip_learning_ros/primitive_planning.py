@@ -17,8 +17,8 @@ gamma_i in C (joint limits, eq. 4.4) and h(gamma_i) = 0 (collision free, eq. 4.5
   returns as soon as a good enough path is in the roadmap instead of spending the whole time budget; one
   pass of OMPL's rope shortcut (PathSimplifier.ropeShortcutPath) then shortens it. On the p3 transits of the
   microwave task that pass took 0.03 s for paths of 5.8 rad (median); OMPL's time-bounded simplify took
-  0.09 s (at least one full round, whatever its budget) for 6.8 rad. A free straight segment or a re-joined earlier solution is returned
-  without a search.
+  0.09 s (at least one full round, whatever its budget) for 6.8 rad. A free straight segment or a re-joined
+  earlier solution is returned without a search.
 - `time_parametrize` gives executed paths a velocity ramp at both ends and slows down at corners: the
   simulated arm lagged up to 4 cm behind a path that started or turned at full speed, more than the
   planning margin.
@@ -208,7 +208,7 @@ class PrimitivePlanner:
     KNOWN = 32  # known solutions kept for warm starts
     WARM = 3  # of which the nearest are tried before PRM* searches
 
-    def __init__(self, checker, lower, upper, delta=0.05, stretch=3.0, planner='PRMstar', shortcut=True,
+    def __init__(self, checker, lower, upper, delta=0.05, stretch=3.0, planner='PRMstar',
                  clearance=0.02, relax=0.3):
         lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
         if lower.shape != upper.shape or lower.ndim != 1 or np.any(lower >= upper):
@@ -230,7 +230,6 @@ class PrimitivePlanner:
         self.ss.setPlanner(self.planner)
         self.objective = ob.PathLengthOptimizationObjective(self.si)
         self.ss.setOptimizationObjective(self.objective)
-        self.shortcut = bool(shortcut)
         self.simplifier = og.PathSimplifier(self.si)
         self.clearance, self.relax = float(clearance), float(relax)
         self._ends = ()
@@ -293,8 +292,7 @@ class PrimitivePlanner:
             if not self.ss.haveExactSolutionPath():
                 return PlanResult(False, np.zeros((0, self.dim)), np.inf, f'PRM* found no path ({status})')
             p = og.PathGeometric(self.ss.getSolutionPath())
-            if self.shortcut:
-                self.simplifier.ropeShortcutPath(p)
+            self.simplifier.ropeShortcutPath(p)
             waypoints = np.array([[p.getState(k)[i] for i in range(self.dim)] for k in range(p.getStateCount())])
             path = interpolate_path(waypoints, self.delta)
             if self.checker.path_valid(path):

@@ -133,6 +133,8 @@ class SpatiotemporalRoadmap:
         self._build(keep_roadmap_edges=True)
 
     def _build(self, keep_roadmap_edges):
+        """Transition costs of the samples (eqs. 4.13-4.14) and the graph's edges on the current roadmap; the
+        geometry-dependent ones are evaluated lazily by plan()."""
         sigma = self.policy.sigma
         self.nlp = np.array([[neg_log_prob(g, m, s) for g, m, s in zip(row, self.mu, sigma)] for row in self.samples])
         self.V, rm_edges = self.runner.planner('reach').roadmap()

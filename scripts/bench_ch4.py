@@ -4,7 +4,7 @@ policy's full 625-state run: its recorded wall and per-state worker seconds; Alg
 --grid-sample random states of the full grid, 2 workers, extrapolated to 625 and compared with the recorded
 seconds of the same states), planning / re-planning time of the spatiotemporal planner.
 
-.venv/bin/python scripts/bench_ch4.py [--episodes 20] [--workers 2] [--only-planner]
+.venv/bin/python scripts/bench_ch4.py [--episodes 20] [--workers 2] [--only-planner] [--replans 30] [--seed 1]
 """
 import argparse
 import json
@@ -108,18 +108,19 @@ def replanning(runner, args):
             row['replan_incl_update_s'] = row['update_s'] + row['replan_s']
             row['replanned'] = bool(edges)
         rows.append(row)
-        print(f"scenario {k}: {json.dumps({key: round(v, 3) if isinstance(v, float) else v for key, v in row.items()})}")
-    ok = [r['replan_incl_update_s'] for r in rows if r.get('replanned')]
+        print(f'scenario {k}:', json.dumps({key: round(v, 3) if isinstance(v, float) else v for key, v in row.items()}))
+    done = [r for r in rows if r.get('replanned')]
+    ok = [r['replan_incl_update_s'] for r in done]
     failed = [r['replan_incl_update_s'] for r in rows if r['planned'] and not r['replanned']]
+    ratio = [r['replan_incl_update_s'] / (r['build_s'] + r['plan_s']) for r in done]
     summary = {'scenarios': len(rows), 'planned': sum(r['planned'] for r in rows), 'replanned': len(ok),
                'first_plan_incl_build_median_s': float(np.median([r['build_s'] + r['plan_s'] for r in rows])),
-               'replan_to_first_plan_median_ratio': float(np.median([r['replan_incl_update_s'] / (r['build_s'] + r['plan_s'])
-                                                                     for r in rows if r.get('replanned')])) if ok else None,
+               'replan_to_first_plan_median_ratio': float(np.median(ratio)) if ok else None,
                'replan_incl_update_median_s': float(np.median(ok)) if ok else None,
                'replan_incl_update_p90_s': float(np.percentile(ok, 90)) if ok else None,
                'replan_incl_update_max_s': float(np.max(ok)) if ok else None,
                'replans_under_0.5_s': int(np.sum(np.array(ok) < 0.5)),
-               'replans_with_resampling': sum(r.get('resamples', 0) > 0 for r in rows if r.get('replanned')),
+               'replans_with_resampling': sum(r['resamples'] > 0 for r in done),
                'no_plan_after_move_s': failed}
     return {'summary': summary, 'scenarios': rows}
 

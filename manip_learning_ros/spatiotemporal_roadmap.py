@@ -116,8 +116,7 @@ class SpatiotemporalRoadmap:
         self.geo = MicrowaveGeometry(e['position'], e['yaw'])
         self.mu = self.policy.mean(features(context, self.runner.task))
         if self.samples is None:
-            self.samples = sample_subgoals(self.mu, self.spread * self.policy.sigma, self.runner.task.bounds,
-                                           self.n, self.rng)
+            self._draw_samples()
         if grow_seconds > 0:
             self.runner.checker.allow(())
             self.runner.checker.set_object_joint(self.runner.task.object, 'door_hinge', 0.0)
@@ -128,9 +127,12 @@ class SpatiotemporalRoadmap:
         """New subgoal samples from N(mu_g, (spread sigma_g)^2) in the scene of the last update: the edges that
         depend on the samples are rebuilt; the roadmap's edges keep what was evaluated of them."""
         self.spread = float(spread)
+        self._draw_samples()
+        self._build(keep_roadmap_edges=True)
+
+    def _draw_samples(self):
         self.samples = sample_subgoals(self.mu, self.spread * self.policy.sigma, self.runner.task.bounds, self.n,
                                        self.rng)
-        self._build(keep_roadmap_edges=True)
 
     def _build(self, keep_roadmap_edges):
         """Transition costs of the samples (eqs. 4.13-4.14) and the graph's edges on the current roadmap; the
@@ -343,15 +345,16 @@ class SpatiotemporalRoadmap:
                     break
         return INF, []
 
-    def plan_or_resample(self, q_start, spreads):
-        """plan(q_start); while no sequence of the sampled subgoals is feasible, resample(spread) with the next
-        of `spreads` and plan again. Returns (cost, [Edge], number of resamples)."""
+    def plan_or_resample(self, q_start, after_move, resample=3):
+        """plan(q_start); while no sequence of the sampled subgoals is feasible, up to `resample` times: draw a
+        new set, the k-th (k = 0, 1, ...) with spread k + 2, or k + 1 after the object moved (the kept samples
+        came from the old pose; the first new set is drawn at the moved pose's own spread), and plan again.
+        Returns (cost, [Edge], number of resamples)."""
         cost, path_edges = self.plan(q_start)
+        first = 1.0 if after_move else 2.0
         k = 0
-        for spread in spreads:
-            if path_edges:
-                break
-            self.resample(spread)
+        while not path_edges and k < int(resample):
+            self.resample(first + k)
             cost, path_edges = self.plan(q_start)
             k += 1
         return cost, path_edges, k
@@ -417,8 +420,7 @@ def run_closed_loop(runner, policy, state, perturb=None, update_period=0.5, n_sa
             st.update(ctx, grow_seconds=0.3 if last_pose is None else 0.05)
             info['update_times'].append(time.time() - t0)
             t0 = time.time()
-            first = 2.0 if last_pose is None else 1.0  # after a move the samples came from the old pose
-            cost, plan_edges, _ = st.plan_or_resample(sim.joint_positions(LIMB), first + np.arange(int(resample)))
+            cost, plan_edges, _ = st.plan_or_resample(sim.joint_positions(LIMB), last_pose is not None, resample)
             info['plan_times'].append(time.time() - t0)
             info['replans'] += last_pose is not None
             last_pose = pose

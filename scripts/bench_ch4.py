@@ -92,7 +92,7 @@ def replanning(runner, args):
         st.update(runner.perceive(), grow_seconds=0.3)
         row['build_s'] = time.perf_counter() - t
         t = time.perf_counter()
-        _, edges, _ = st.plan_or_resample(runner.sim.joint_positions('left'), 2.0 + np.arange(3))
+        _, edges, _ = st.plan_or_resample(runner.sim.joint_positions('left'), after_move=False)
         row['plan_s'] = time.perf_counter() - t
         row['planned'] = bool(edges)
         if edges:
@@ -103,7 +103,7 @@ def replanning(runner, args):
             st.update(runner.perceive(), grow_seconds=0.05)
             row['update_s'] = time.perf_counter() - t
             t = time.perf_counter()
-            _, edges, row['resamples'] = st.plan_or_resample(q, 1.0 + np.arange(3))
+            _, edges, row['resamples'] = st.plan_or_resample(q, after_move=True)
             row['replan_s'] = time.perf_counter() - t
             row['replan_incl_update_s'] = row['update_s'] + row['replan_s']
             row['replanned'] = bool(edges)

@@ -8,15 +8,15 @@ PACKAGE = 'manip_learning_ros'
 
 # Executables (ros2 run manip_learning_ros <name>): one per node, and the operator tool.
 NODES = {
-    'baxter_sim': 'manip_learning_ros.baxter_sim_node:main',
-    'hand_tracker_ingest': 'manip_learning_ros.hand_tracker_ingest_node:main',
-    'segmenter_dmp_learner': 'manip_learning_ros.segmenter_dmp_learner_node:main',
-    'promp_imitator': 'manip_learning_ros.promp_imitator_node:main',
-    'mpc_adapter': 'manip_learning_ros.mpc_adapter_node:main',
-    'coactive_feedback': 'manip_learning_ros.coactive_feedback_node:main',
-    'subgoal_learner': 'manip_learning_ros.subgoal_learner_node:main',
-    'sequential_planner': 'manip_learning_ros.sequential_planner_node:main',
-    'feedback_tool': 'manip_learning_ros.feedback_tool:main',
+    'baxter_sim': 'manip_learning_ros.nodes.baxter_sim_node:main',
+    'hand_tracker_ingest': 'manip_learning_ros.nodes.hand_tracker_ingest_node:main',
+    'segmenter_dmp_learner': 'manip_learning_ros.nodes.segmenter_dmp_learner_node:main',
+    'promp_imitator': 'manip_learning_ros.nodes.promp_imitator_node:main',
+    'mpc_adapter': 'manip_learning_ros.nodes.mpc_adapter_node:main',
+    'coactive_feedback': 'manip_learning_ros.nodes.coactive_feedback_node:main',
+    'subgoal_learner': 'manip_learning_ros.nodes.subgoal_learner_node:main',
+    'sequential_planner': 'manip_learning_ros.nodes.sequential_planner_node:main',
+    'feedback_tool': 'manip_learning_ros.nodes.feedback_tool:main',
 }
 
 

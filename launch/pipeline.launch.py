@@ -9,7 +9,7 @@ from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from manip_learning_ros.graph import load_graph
+from manip_learning_ros.ros.graph import load_graph
 
 
 def generate_launch_description():

@@ -3,7 +3,7 @@
 
 1. Automatic segmentation (Sec. 2.3.3, memoised Algorithm 1) of a 60 s chop demonstration at 30 fps
    (target < 1 s).
-2. DMP fit + rollout per segment of that demonstration: ours (manip_learning_ros.dmp, exact
+2. DMP fit + rollout per segment of that demonstration: ours (manip_learning_ros.demonstration.dmp, exact
    first-order-hold integration) against the `movement-primitives` library's DMP (imitate + open_loop,
    its default RK4 integration with int_dt = 1 ms, and with int_dt = the frame period), same segments,
    30 weights per dimension; time ratio ours / theirs and the reproduction error of both.
@@ -27,10 +27,10 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import numpy as np  # noqa: E402
 
-from manip_learning_ros.dmp import DMP  # noqa: E402
-from manip_learning_ros.hand_skill import generate, learn_skill  # noqa: E402
-from manip_learning_ros.segmentation import moving_average, segment_demonstration  # noqa: E402
-from manip_learning_ros.synthetic_demonstrations import minimum_jerk  # noqa: E402
+from manip_learning_ros.demonstration.dmp import DMP  # noqa: E402
+from manip_learning_ros.demonstration.hand_skill import generate, learn_skill  # noqa: E402
+from manip_learning_ros.demonstration.segmentation import moving_average, segment_demonstration  # noqa: E402
+from manip_learning_ros.demonstration.synthetic_demonstrations import minimum_jerk  # noqa: E402
 
 FPS = 30.0
 

@@ -18,12 +18,12 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from manip_learning_ros import storage  # noqa: E402
-from manip_learning_ros.kinematics import BaxterArm  # noqa: E402
-from manip_learning_ros.mpc_adapter import MPCAdapter  # noqa: E402
+from manip_learning_ros.robot.kinematics import BaxterArm  # noqa: E402
+from manip_learning_ros.adaptation.mpc_adapter import MPCAdapter  # noqa: E402
 from manip_learning_ros.paths import share_path  # noqa: E402
-from manip_learning_ros.promp import ProMP  # noqa: E402
-from manip_learning_ros.reward_features import WeightLayout, casadi_step_reward, path_tangents  # noqa: E402
-from manip_learning_ros.transfer_demonstrations import load_demos  # noqa: E402
+from manip_learning_ros.adaptation.promp import ProMP  # noqa: E402
+from manip_learning_ros.adaptation.reward_features import WeightLayout, casadi_step_reward, path_tangents  # noqa: E402
+from manip_learning_ros.adaptation.transfer_demonstrations import load_demos  # noqa: E402
 
 
 def opti_rebuild_adapt(arm, y_D, sigma_D, obstacles, w, horizon=11, margin=1e-3, n_steps=None):

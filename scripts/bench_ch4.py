@@ -17,9 +17,9 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from manip_learning_ros.paths import share_path  # noqa: E402
-from manip_learning_ros.sequential_tasks import EpisodeRunner, load_task, state_range, training_states  # noqa: E402
+from manip_learning_ros.sequential.sequential_tasks import EpisodeRunner, load_task, state_range, training_states  # noqa: E402
 from manip_learning_ros.storage import atomic_write_json, read_json  # noqa: E402
-from manip_learning_ros.subgoal_learning import SubgoalPolicy, learn_policy, sample_subgoals  # noqa: E402
+from manip_learning_ros.sequential.subgoal_learning import SubgoalPolicy, learn_policy, sample_subgoals  # noqa: E402
 
 
 def episodes(runner, args):
@@ -76,7 +76,7 @@ def replanning(runner, args):
     planned reach; the re-plan is the perception update (0.05 s of growth, grasps, edges) plus the lazy
     search from there, with the closed loop's resampling when no sequence of the samples is feasible."""
     import pybullet as pb
-    from manip_learning_ros.spatiotemporal_roadmap import SpatiotemporalRoadmap, _reach_path
+    from manip_learning_ros.sequential.spatiotemporal_roadmap import SpatiotemporalRoadmap, _reach_path
     policy = SubgoalPolicy.load(share_path('data', 'subgoal_policies', 'microwave.json'))
     lo, hi = state_range(runner.task)
     rng = np.random.default_rng(args.seed)

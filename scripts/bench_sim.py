@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 
-from manip_learning_ros.baxter_simulation import BaxterSimulation
+from manip_learning_ros.robot.baxter_simulation import BaxterSimulation
 
 
 def main():

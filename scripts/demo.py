@@ -33,17 +33,17 @@ from manip_learning_msgs.action import ExecuteJointTrajectory
 from manip_learning_msgs.msg import ContactEvents, RewardWeights, SkillModel, TaskContext
 from manip_learning_msgs.srv import (AdaptMovement, GenerateMovement, ImitateMovement, PlanSequence, ReplaySession,
                                      ResetScene, SetObjectPose)
-from manip_learning_ros import conversions as cv
+from manip_learning_ros.ros import conversions as cv
 from manip_learning_ros import storage
-from manip_learning_ros.arm_motion import execution_timing, lead_in_time
-from manip_learning_ros.graph import load_graph
-from manip_learning_ros.graph_runner import GraphProcesses
-from manip_learning_ros.kinematics import BaxterArm
-from manip_learning_ros.mcap_recorder import McapRecorder
-from manip_learning_ros.node_tools import LATCHED, WEIGHTS_QOS, wait_for
+from manip_learning_ros.robot.arm_motion import execution_timing, lead_in_time
+from manip_learning_ros.ros.graph import load_graph
+from manip_learning_ros.ros.graph_runner import GraphProcesses
+from manip_learning_ros.robot.kinematics import BaxterArm
+from manip_learning_ros.ros.mcap_recorder import McapRecorder
+from manip_learning_ros.ros.node_tools import LATCHED, WEIGHTS_QOS, wait_for
 from manip_learning_ros.paths import share_path
-from manip_learning_ros.promp import ProMP
-from manip_learning_ros.transfer_demonstrations import load_demos, obstacle_situation
+from manip_learning_ros.adaptation.promp import ProMP
+from manip_learning_ros.adaptation.transfer_demonstrations import load_demos, obstacle_situation
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 REPORT = os.path.join(ROOT, 'report', 'demo')

@@ -21,14 +21,14 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from manip_learning_ros.dmp import segment_fit_error  # noqa: E402
-from manip_learning_ros.grammar_induction import induce_grammar, label_primitives  # noqa: E402
-from manip_learning_ros.hand_skill import generate, learn_skill  # noqa: E402
+from manip_learning_ros.demonstration.dmp import segment_fit_error  # noqa: E402
+from manip_learning_ros.demonstration.grammar_induction import induce_grammar, label_primitives  # noqa: E402
+from manip_learning_ros.demonstration.hand_skill import generate, learn_skill  # noqa: E402
 from manip_learning_ros.paths import share_dir, share_path  # noqa: E402
-from manip_learning_ros.segmentation import local_maxima, segment_demonstration  # noqa: E402
+from manip_learning_ros.demonstration.segmentation import local_maxima, segment_demonstration  # noqa: E402
 from manip_learning_ros.storage import atomic_write_bytes, read_json  # noqa: E402
-from manip_learning_ros.tracker_processing import accepted, process_session  # noqa: E402
-from manip_learning_ros.tracker_sessions import read_session_csv, read_setup_yaml  # noqa: E402
+from manip_learning_ros.demonstration.tracker_processing import accepted, process_session  # noqa: E402
+from manip_learning_ros.demonstration.tracker_sessions import read_session_csv, read_setup_yaml  # noqa: E402
 
 TASKS = ('place', 'chop', 'saw')
 LAMBDAS = np.round(np.arange(0.0, 1.01, 0.1), 1)

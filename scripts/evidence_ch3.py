@@ -57,15 +57,15 @@ import matplotlib.pyplot as plt  # noqa: E402
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from manip_learning_ros import storage  # noqa: E402
-from manip_learning_ros.baxter_simulation import BaxterSimulation  # noqa: E402
-from manip_learning_ros.coactive_learning import CoactiveLearner, learning_error  # noqa: E402
-from manip_learning_ros.feedback_trajectories import nudge  # noqa: E402
-from manip_learning_ros.kinematics import BaxterArm  # noqa: E402
-from manip_learning_ros.arm_motion import execution_timing  # noqa: E402
-from manip_learning_ros.mpc_adapter import MPCAdapter  # noqa: E402
+from manip_learning_ros.robot.baxter_simulation import BaxterSimulation  # noqa: E402
+from manip_learning_ros.adaptation.coactive_learning import CoactiveLearner, learning_error  # noqa: E402
+from manip_learning_ros.adaptation.feedback_trajectories import nudge  # noqa: E402
+from manip_learning_ros.robot.kinematics import BaxterArm  # noqa: E402
+from manip_learning_ros.robot.arm_motion import execution_timing  # noqa: E402
+from manip_learning_ros.adaptation.mpc_adapter import MPCAdapter  # noqa: E402
 from manip_learning_ros.paths import share_path  # noqa: E402
-from manip_learning_ros.promp import ProMP, resample_demo  # noqa: E402
-from manip_learning_ros.transfer_demonstrations import load_demos, obstacle_situation  # noqa: E402
+from manip_learning_ros.adaptation.promp import ProMP, resample_demo  # noqa: E402
+from manip_learning_ros.adaptation.transfer_demonstrations import load_demos, obstacle_situation  # noqa: E402
 
 # name, scene, obstacle body, preference, sphere centre depth below the imitation (fraction of the radius)
 SCENARIOS = (('leaking_bottle', 'table_bowl', 'bowl', 'around', (0.7, 0.85)),

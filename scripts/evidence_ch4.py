@@ -22,9 +22,9 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 
 from manip_learning_ros.paths import share_path  # noqa: E402
-from manip_learning_ros.sequential_tasks import features, load_task, random_states  # noqa: E402
+from manip_learning_ros.sequential.sequential_tasks import features, load_task, random_states  # noqa: E402
 from manip_learning_ros.storage import atomic_write_bytes, atomic_write_json  # noqa: E402
-from manip_learning_ros.subgoal_learning import SubgoalPolicy, _runner, learn_state  # noqa: E402
+from manip_learning_ros.sequential.subgoal_learning import SubgoalPolicy, _runner, learn_state  # noqa: E402
 
 LEARN_STATE = [0.7, 0.3, -0.1, -0.5]
 REPLAN_RUNS = [([0.7, 0.1, -0.1, -0.5], [0.75, 0.12, -0.1, -0.3]),
@@ -50,7 +50,7 @@ def evaluate_state(state, policy):
 def planner_state(state, policy):
     """Algorithm 4 (the sequential planner: 10 subgoal samples per primitive on the spatiotemporal roadmap,
     then executed) once with the learned subgoal distribution and once with the fixed initial one."""
-    from manip_learning_ros.spatiotemporal_roadmap import run_closed_loop
+    from manip_learning_ros.sequential.spatiotemporal_roadmap import run_closed_loop
     task = load_task('microwave')
     runner = _runner(task)
     out = {'state': list(state)}
@@ -63,7 +63,7 @@ def planner_state(state, policy):
 def replanning_run(policy, start, moved_to):
     """Algorithm 4 closed loop; the microwave is moved to `moved_to` 0.8 s into the reach."""
     import pybullet as pb
-    from manip_learning_ros.spatiotemporal_roadmap import run_closed_loop
+    from manip_learning_ros.sequential.spatiotemporal_roadmap import run_closed_loop
     task = load_task('microwave')
     runner = _runner(task)
     moved = []

@@ -11,8 +11,8 @@ import sys
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from manip_learning_ros.sequential_tasks import load_task, training_states  # noqa: E402
-from manip_learning_ros.subgoal_learning import learn_policy  # noqa: E402
+from manip_learning_ros.sequential.sequential_tasks import load_task, training_states  # noqa: E402
+from manip_learning_ros.sequential.subgoal_learning import learn_policy  # noqa: E402
 
 
 def main():

@@ -13,9 +13,9 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from manip_learning_ros import storage  # noqa: E402
 from manip_learning_ros.paths import share_path  # noqa: E402
-from manip_learning_ros.synthetic_demonstrations import ROLES, TASKS, default_setup, generate_session  # noqa: E402
-from manip_learning_ros.tracker_processing import process_session  # noqa: E402
-from manip_learning_ros.tracker_sessions import (write_session_csv, write_session_mcap,  # noqa: E402
+from manip_learning_ros.demonstration.synthetic_demonstrations import ROLES, TASKS, default_setup, generate_session  # noqa: E402
+from manip_learning_ros.demonstration.tracker_processing import process_session  # noqa: E402
+from manip_learning_ros.demonstration.tracker_sessions import (write_session_csv, write_session_mcap,  # noqa: E402
                                                  write_setup_yaml)
 
 
@@ -29,7 +29,7 @@ def main(argv=None):
     write_setup_yaml(os.path.join(args.out, 'kinect_extrinsics.yaml'), extrinsics, body,
                      'Set-up of the synthetic demonstrations: T_base_camera of the Kinect (translation, quaternion\n'
                      'x y z w) and the body frame of Sec. 2.3.1 (robot base frame, m). Read with\n'
-                     'manip_learning_ros.tracker_sessions.read_setup_yaml.')
+                     'manip_learning_ros.demonstration.tracker_sessions.read_setup_yaml.')
     for i, task in enumerate(TASKS):
         for j, role in enumerate(ROLES):
             session, truth = generate_session(task, role, seed=args.seed + 10 * i + j,

@@ -7,9 +7,9 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from manip_learning_ros.kinematics import BaxterArm  # noqa: E402
+from manip_learning_ros.robot.kinematics import BaxterArm  # noqa: E402
 from manip_learning_ros.paths import share_path  # noqa: E402
-from manip_learning_ros.transfer_demonstrations import make_demos, save_demos  # noqa: E402
+from manip_learning_ros.adaptation.transfer_demonstrations import make_demos, save_demos  # noqa: E402
 
 
 def main():

@@ -10,7 +10,7 @@ import rclpy
 import yaml
 from rclpy.executors import SingleThreadedExecutor
 
-from manip_learning_ros.node_tools import wait_for
+from manip_learning_ros.ros.node_tools import wait_for
 
 
 class NodeProcess:

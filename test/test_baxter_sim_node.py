@@ -11,9 +11,9 @@ from visualization_msgs.msg import Marker, MarkerArray
 from manip_learning_msgs.action import ExecuteJointTrajectory
 from manip_learning_msgs.msg import ContactEvents, GripperState, JointCommand, TaskContext
 from manip_learning_msgs.srv import ResetScene, SetObjectPose
-from manip_learning_ros import conversions as cv
-from manip_learning_ros.kinematics import LEFT_ARM_JOINTS, BaxterArm
-from manip_learning_ros.node_tools import LATCHED
+from manip_learning_ros.ros import conversions as cv
+from manip_learning_ros.robot.kinematics import LEFT_ARM_JOINTS, BaxterArm
+from manip_learning_ros.ros.node_tools import LATCHED
 from ros_harness import Client, NodeProcess, stop_all, wait_until
 
 pytestmark = pytest.mark.integration

@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from manip_learning_ros import baxter_simulation as bs
-from manip_learning_ros.baxter_simulation import BaxterSimulation, TrajectoryRejected
-from manip_learning_ros.kinematics import BaxterArm
+from manip_learning_ros.robot import baxter_simulation as bs
+from manip_learning_ros.robot.baxter_simulation import BaxterSimulation, TrajectoryRejected
+from manip_learning_ros.robot.kinematics import BaxterArm
 
 R_DOWN = np.diag([-1.0, 1.0, -1.0])  # left_gripper z axis pointing down, fingers closing along y
 R_FORWARD = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # z along +x, fingers close along y

@@ -11,7 +11,7 @@ from geometry_msgs.msg import Point
 
 from manip_learning_msgs.msg import ContactEvents, Demonstration, SkillModel
 from manip_learning_msgs.srv import GenerateMovement, ReplaySession
-from manip_learning_ros.node_tools import DEMONSTRATIONS_QOS, LATCHED
+from manip_learning_ros.ros.node_tools import DEMONSTRATIONS_QOS, LATCHED
 from manip_learning_ros.paths import share_path
 from ros_harness import Client, NodeProcess, stop_all, wait_until
 

@@ -8,11 +8,11 @@ from geometry_msgs.msg import Point
 
 from manip_learning_msgs.msg import AdaptedTrajectory, ObstacleSphere, RewardWeights, TaskContext
 from manip_learning_msgs.srv import AdaptMovement, ImitateMovement, SubmitFeedback
-from manip_learning_ros import conversions as cv
-from manip_learning_ros.kinematics import BaxterArm
-from manip_learning_ros.node_tools import LATCHED, WEIGHTS_QOS
+from manip_learning_ros.ros import conversions as cv
+from manip_learning_ros.robot.kinematics import BaxterArm
+from manip_learning_ros.ros.node_tools import LATCHED, WEIGHTS_QOS
 from manip_learning_ros.paths import share_path
-from manip_learning_ros.transfer_demonstrations import load_demos
+from manip_learning_ros.adaptation.transfer_demonstrations import load_demos
 from ros_harness import Client, NodeProcess, stop_all, wait_until
 
 pytestmark = pytest.mark.integration

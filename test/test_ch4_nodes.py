@@ -8,9 +8,9 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from manip_learning_msgs.msg import SubgoalPolicy, TaskContext
 from manip_learning_msgs.srv import LearnSubgoals, PlanSequence
-from manip_learning_ros import conversions as cv
-from manip_learning_ros.node_tools import LATCHED
-from manip_learning_ros.subgoal_learning import SubgoalPolicy as Policy
+from manip_learning_ros.ros import conversions as cv
+from manip_learning_ros.ros.node_tools import LATCHED
+from manip_learning_ros.sequential.subgoal_learning import SubgoalPolicy as Policy
 from ros_harness import Client, NodeProcess, stop_all, wait_until
 
 pytestmark = pytest.mark.integration

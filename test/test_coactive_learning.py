@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 from manip_learning_ros import storage
-from manip_learning_ros.coactive_learning import CoactiveLearner, learning_error
-from manip_learning_ros.kinematics import BaxterArm
-from manip_learning_ros.reward_features import WeightLayout, trajectory_features
+from manip_learning_ros.adaptation.coactive_learning import CoactiveLearner, learning_error
+from manip_learning_ros.robot.kinematics import BaxterArm
+from manip_learning_ros.adaptation.reward_features import WeightLayout, trajectory_features
 
 
 @pytest.fixture(scope='module')

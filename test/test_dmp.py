@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from manip_learning_ros.dmp import DMP, forcing_basis, segment_fit_error
+from manip_learning_ros.demonstration.dmp import DMP, forcing_basis, segment_fit_error
 
 DT = 1.0 / 30.0
 
@@ -106,7 +106,7 @@ def test_bad_input():
 
 
 def test_closed_form_discretisation_matches_matrix_exponential():
-    from manip_learning_ros.dmp import _discrete_system
+    from manip_learning_ros.demonstration.dmp import _discrete_system
     for step in (1e-4, 1.0 / 1799, 0.05, 0.5):
         closed = _discrete_system(step, 25.0, 6.25)
         general = _discrete_system(step, 25.0, 6.25 * (1 + 1e-10))   # expm path

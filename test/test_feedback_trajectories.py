@@ -2,11 +2,11 @@
 import numpy as np
 import pytest
 
-from manip_learning_ros.feedback_trajectories import nudge, resample
-from manip_learning_ros.kinematics import BaxterArm
+from manip_learning_ros.adaptation.feedback_trajectories import nudge, resample
+from manip_learning_ros.robot.kinematics import BaxterArm
 from manip_learning_ros.paths import share_path
-from manip_learning_ros.promp import ProMP
-from manip_learning_ros.transfer_demonstrations import load_demos, obstacle_situation
+from manip_learning_ros.adaptation.promp import ProMP
+from manip_learning_ros.adaptation.transfer_demonstrations import load_demos, obstacle_situation
 
 MARGIN = 0.04
 

@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from manip_learning_ros.grammar_induction import (PCA, dmp_features, induce_grammar, kmeans,
+from manip_learning_ros.demonstration.grammar_induction import (PCA, dmp_features, induce_grammar, kmeans,
                                                   label_primitives)
-from manip_learning_ros.hand_skill import learn_skill
+from manip_learning_ros.demonstration.hand_skill import learn_skill
 from test_segmentation import synthetic   # test/ is on sys.path under pytest's default import mode
 
 C = ['Chop1', 'Chop2']

@@ -5,8 +5,8 @@ import os
 import pytest
 import yaml
 
-from manip_learning_ros.graph import load_graph
-from manip_learning_ros.graph_runner import node_command, select
+from manip_learning_ros.ros.graph import load_graph
+from manip_learning_ros.ros.graph_runner import node_command, select
 from manip_learning_ros.paths import share_path
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

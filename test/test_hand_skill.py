@@ -5,9 +5,9 @@ import os
 import numpy as np
 import pytest
 
-from manip_learning_ros import hand_skill
-from manip_learning_ros.hand_skill import HandSkill, SkillLibrary, generate, learn_skill
-from manip_learning_ros.segmentation import local_maxima
+from manip_learning_ros.demonstration import hand_skill
+from manip_learning_ros.demonstration.hand_skill import HandSkill, SkillLibrary, generate, learn_skill
+from manip_learning_ros.demonstration.segmentation import local_maxima
 from test_segmentation import synthetic   # test/ is on sys.path under pytest's default import mode
 
 

@@ -4,7 +4,7 @@ import numpy as np
 import pybullet as pb
 import pytest
 
-from manip_learning_ros.kinematics import LEFT_ARM_JOINTS, BaxterArm
+from manip_learning_ros.robot.kinematics import LEFT_ARM_JOINTS, BaxterArm
 from manip_learning_ros.paths import baxter_urdf_path
 
 

@@ -2,12 +2,12 @@
 import numpy as np
 import pytest
 
-from manip_learning_ros.kinematics import BaxterArm
-from manip_learning_ros.arm_motion import execution_duration
-from manip_learning_ros.mpc_adapter import MPCAdapter
+from manip_learning_ros.robot.kinematics import BaxterArm
+from manip_learning_ros.robot.arm_motion import execution_duration
+from manip_learning_ros.adaptation.mpc_adapter import MPCAdapter
 from manip_learning_ros.paths import share_path
-from manip_learning_ros.promp import ProMP
-from manip_learning_ros.transfer_demonstrations import load_demos
+from manip_learning_ros.adaptation.promp import ProMP
+from manip_learning_ros.adaptation.transfer_demonstrations import load_demos
 
 T = 40
 

@@ -2,9 +2,9 @@ import numpy as np
 import pybullet as pb
 import pytest
 
-from manip_learning_ros.baxter_simulation import BaxterSimulation
-from manip_learning_ros.kinematics import BaxterArm
-from manip_learning_ros.primitive_planning import (PrimitivePlanner, SceneCollisionChecker, cartesian_path,
+from manip_learning_ros.robot.baxter_simulation import BaxterSimulation
+from manip_learning_ros.robot.kinematics import BaxterArm
+from manip_learning_ros.sequential.primitive_planning import (PrimitivePlanner, SceneCollisionChecker, cartesian_path,
                                                    interpolate_path, path_length, time_parametrize)
 
 HOME = np.array([0.0, -0.55, 0.0, 0.75, 0.0, 1.26, 0.0])

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from manip_learning_ros.paths import share_path
-from manip_learning_ros.promp import ProMP, basis_matrix, resample_demo
-from manip_learning_ros.transfer_demonstrations import load_demos
+from manip_learning_ros.adaptation.promp import ProMP, basis_matrix, resample_demo
+from manip_learning_ros.adaptation.transfer_demonstrations import load_demos
 
 
 @pytest.fixture(scope='module')

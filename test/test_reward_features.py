@@ -3,8 +3,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from manip_learning_ros.kinematics import BaxterArm
-from manip_learning_ros.reward_features import (BORDERS, D_MIN, SURFACE, WeightLayout, casadi_step_features,
+from manip_learning_ros.robot.kinematics import BaxterArm
+from manip_learning_ros.adaptation.reward_features import (BORDERS, D_MIN, SURFACE, WeightLayout, casadi_step_features,
                                                 casadi_step_reward, check_obstacles, path_tangents, reward,
                                                 trajectory_features)
 
@@ -84,7 +84,7 @@ def test_deviation_feature_points_from_imitation_to_adapted(arm, scene):
     """Going above the imitation near an obstacle gives a positive z deviation feature (Eq. 3.18), in
     units of DEVIATION_SCALE, with the decay exp(-||E(y_D) - O||^2 / d^2) evaluated on the imitation, and
     perpendicular to the imitation path."""
-    from manip_learning_ros.reward_features import DEVIATION_SCALE
+    from manip_learning_ros.adaptation.reward_features import DEVIATION_SCALE
     _, y_D, sigma, _ = scene
     lay = WeightLayout()
     T = y_D.shape[0] - 1
@@ -103,7 +103,7 @@ def test_deviation_feature_points_from_imitation_to_adapted(arm, scene):
 def test_deviation_decay_is_local_and_does_not_depend_on_the_adapted_point():
     """Decay 37 % where the imitation is one radius from the obstacle, 1.8 % at two radii; moving the
     adapted point toward the obstacle does not increase it (no pull onto the obstacle)."""
-    from manip_learning_ros.reward_features import DEVIATION_SCALE, NUMPY_OPS, obstacle_step
+    from manip_learning_ros.adaptation.reward_features import DEVIATION_SCALE, NUMPY_OPS, obstacle_step
     centre, r = np.zeros(3), 0.1
     p_D = np.array([[r, 0.0, 0.0], [2 * r, 0.0, 0.0]])
     p = p_D + [0.0, 0.05, 0.0]

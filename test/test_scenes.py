@@ -3,7 +3,7 @@ import numpy as np
 import pybullet as pb
 import pytest
 
-from manip_learning_ros import scenes
+from manip_learning_ros.robot import scenes
 
 
 @pytest.fixture()

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from manip_learning_ros.paths import share_path
-from manip_learning_ros.segmentation import (ManipulationSegmenter, count_strokes, gap_events, local_maxima,
+from manip_learning_ros.demonstration.segmentation import (ManipulationSegmenter, count_strokes, gap_events, local_maxima,
                                              local_minima, motion_reference, moving_average, palm_extrema,
                                              segment_demonstration)
 
@@ -155,8 +155,8 @@ SHIPPED = share_path('data', 'demonstrations', 'chop_train.csv')
 @pytest.mark.skipif(not os.path.exists(SHIPPED), reason='shipped demonstrations not generated')
 def test_shipped_chop_demonstration():
     from manip_learning_ros.storage import read_json
-    from manip_learning_ros.tracker_processing import accepted, process_session
-    from manip_learning_ros.tracker_sessions import read_session_csv, read_setup_yaml
+    from manip_learning_ros.demonstration.tracker_processing import accepted, process_session
+    from manip_learning_ros.demonstration.tracker_sessions import read_session_csv, read_setup_yaml
     ext, body = read_setup_yaml(share_path('data', 'demonstrations', 'kinect_extrinsics.yaml'))
     demo = accepted(process_session(read_session_csv(SHIPPED), ext, body))[0]
     truth = read_json(SHIPPED[:-4] + '.json')

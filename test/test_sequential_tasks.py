@@ -2,7 +2,7 @@ import numpy as np
 import pybullet as pb
 import pytest
 
-from manip_learning_ros.sequential_tasks import (EpisodeRunner, MicrowaveGeometry, PullArc, features, load_task,
+from manip_learning_ros.sequential.sequential_tasks import (EpisodeRunner, MicrowaveGeometry, PullArc, features, load_task,
                                                  plan_grasp, plan_pull, random_states, training_states)
 
 GOOD_STATE = np.array([0.7, 0.1, -0.1, -0.5])

@@ -4,9 +4,9 @@ import numpy as np
 import pybullet as pb
 import pytest
 
-from manip_learning_ros.sequential_tasks import EpisodeRunner
-from manip_learning_ros.spatiotemporal_roadmap import SpatiotemporalRoadmap, dijkstra, neg_log_prob, run_closed_loop
-from manip_learning_ros.subgoal_learning import SubgoalPolicy
+from manip_learning_ros.sequential.sequential_tasks import EpisodeRunner
+from manip_learning_ros.sequential.spatiotemporal_roadmap import SpatiotemporalRoadmap, dijkstra, neg_log_prob, run_closed_loop
+from manip_learning_ros.sequential.subgoal_learning import SubgoalPolicy
 
 
 def test_dijkstra_and_transition_cost():

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from manip_learning_ros.paths import share_path
-from manip_learning_ros.sequential_tasks import load_task
+from manip_learning_ros.sequential.sequential_tasks import load_task
 from manip_learning_ros.storage import atomic_write_json
-from manip_learning_ros.subgoal_learning import (SubgoalPolicy, fit_policy, learn_policy, probability_weights,
+from manip_learning_ros.sequential.subgoal_learning import (SubgoalPolicy, fit_policy, learn_policy, probability_weights,
                                                  sample_subgoals, update_mean)
 
 

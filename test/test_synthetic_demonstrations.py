@@ -8,10 +8,10 @@ from scipy.signal import find_peaks
 
 from manip_learning_ros import storage
 from manip_learning_ros.paths import share_path
-from manip_learning_ros.synthetic_demonstrations import (ROLES, STYLES, TASKS, default_setup, generate_session,
+from manip_learning_ros.demonstration.synthetic_demonstrations import (ROLES, STYLES, TASKS, default_setup, generate_session,
                                                          minimum_jerk)
-from manip_learning_ros.tracker_processing import process_session
-from manip_learning_ros.tracker_sessions import read_session, read_setup_yaml
+from manip_learning_ros.demonstration.tracker_processing import process_session
+from manip_learning_ros.demonstration.tracker_sessions import read_session, read_setup_yaml
 
 EXT, BODY = default_setup()
 DATA = share_path('data', 'demonstrations')
@@ -113,7 +113,7 @@ def test_in_baxter_left_arm_workspace(task, role):
         x, y, z = truth[key]
         assert 0.6 <= x <= 0.8 and 0.1 <= y <= 0.4 and -0.05 <= z <= 0.1, (key, truth[key])
     assert np.all(demo.palm.min(axis=0) > [0.25, 0.05, -0.1]) and np.all(demo.palm.max(axis=0) < [0.95, 0.55, 0.35])
-    from manip_learning_ros.kinematics import BaxterArm
+    from manip_learning_ros.robot.kinematics import BaxterArm
     arm = BaxterArm()
     q = None
     for p in demo.palm[::15]:

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from manip_learning_ros.tracker_processing import (BodyFrame, Demonstration, Extrinsics, ProcessingParams,
+from manip_learning_ros.demonstration.tracker_processing import (BodyFrame, Demonstration, Extrinsics, ProcessingParams,
                                                    Rejection, TrackerSession, accepted, finger_gap,
                                                    moving_average, process_session, relative_to_body_centre,
                                                    repair_dropouts, split_session, transform_points)
@@ -285,7 +285,7 @@ def test_resting_hand_rejected():
 
 
 def test_split_at_rest_between_demonstrations():
-    from manip_learning_ros.synthetic_demonstrations import default_setup, generate_session
+    from manip_learning_ros.demonstration.synthetic_demonstrations import default_setup, generate_session
     ext, body = default_setup()
     (a, ta), (b, tb) = generate_session('chop', 'train', seed=1), generate_session('saw', 'train', seed=2)
     off = a.stamps[-1] + 1 / RATE

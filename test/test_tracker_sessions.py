@@ -6,8 +6,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from manip_learning_ros.tracker_processing import BodyFrame, Extrinsics, ProcessingParams, TrackerSession
-from manip_learning_ros.tracker_sessions import (CSV_COLUMNS, HAND_TRACKER_FRAME_SCHEMA, MSG_TYPE, NO_DEMO_INDEX,
+from manip_learning_ros.demonstration.tracker_processing import BodyFrame, Extrinsics, ProcessingParams, TrackerSession
+from manip_learning_ros.demonstration.tracker_sessions import (CSV_COLUMNS, HAND_TRACKER_FRAME_SCHEMA, MSG_TYPE, NO_DEMO_INDEX,
                                                  TOPIC, frame_message, load_demonstrations, read_session,
                                                  read_session_csv, read_session_mcap, read_setup_yaml,
                                                  session_from_messages, write_session, write_setup_yaml)

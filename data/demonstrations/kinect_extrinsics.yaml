@@ -1,6 +1,6 @@
 # Set-up of the synthetic demonstrations: T_base_camera of the Kinect (translation, quaternion
 # x y z w) and the body frame of Sec. 2.3.1 (robot base frame, m). Read with
-# manip_learning_ros.tracker_sessions.read_setup_yaml.
+# manip_learning_ros.demonstration.tracker_sessions.read_setup_yaml.
 extrinsics:
   parent_frame: base
   child_frame: kinect_rgb_optical_frame

@@ -17,11 +17,11 @@ from rclpy.node import Node
 
 from manip_learning_msgs.msg import SubgoalPolicy as SubgoalPolicyMsg
 from manip_learning_msgs.srv import LearnSubgoals
-from manip_learning_ros import conversions as cv
-from manip_learning_ros.node_tools import LATCHED, Status, declare, spin
+from manip_learning_ros.ros import conversions as cv
+from manip_learning_ros.ros.node_tools import LATCHED, Status, declare, spin
 from manip_learning_ros.paths import data_home, share_path
-from manip_learning_ros.sequential_tasks import training_states
-from manip_learning_ros.subgoal_learning import SubgoalPolicy, learn_policy
+from manip_learning_ros.sequential.sequential_tasks import training_states
+from manip_learning_ros.sequential.subgoal_learning import SubgoalPolicy, learn_policy
 from manip_learning_ros.storage import read_json
 
 

@@ -1,6 +1,6 @@
 """mpc_adapter: adapts the ProMP imitation trajectory around obstacles by MPC with a learned reward.
 
-Thesis section 3.4.2 (manip_learning_ros.mpc_adapter): prediction horizon T_p, joint limits, obstacle
+Thesis section 3.4.2 (manip_learning_ros.adaptation.mpc_adapter): prediction horizon T_p, joint limits, obstacle
 spheres through the symbolic FK, terminal constraint y(T) = y_D(T). The latest obstacles
 (/perception/task_context) and reward weights (/reward_weights, one set per manipulated-object type) are
 read from topics and take effect at the next MPC step, also while an adaptation is running. Each adapted
@@ -15,10 +15,10 @@ from visualization_msgs.msg import MarkerArray
 
 from manip_learning_msgs.msg import AdaptedTrajectory, RewardWeights, TaskContext, TrajectoryWithVariance
 from manip_learning_msgs.srv import AdaptMovement
-from manip_learning_ros import conversions as cv
-from manip_learning_ros.kinematics import BaxterArm
-from manip_learning_ros.mpc_adapter import MPCAdapter
-from manip_learning_ros.node_tools import LATCHED, WEIGHTS_QOS, Status, declare, spin
+from manip_learning_ros.ros import conversions as cv
+from manip_learning_ros.robot.kinematics import BaxterArm
+from manip_learning_ros.adaptation.mpc_adapter import MPCAdapter
+from manip_learning_ros.ros.node_tools import LATCHED, WEIGHTS_QOS, Status, declare, spin
 from manip_learning_ros.paths import data_home
 
 

@@ -37,11 +37,11 @@ import time
 
 import numpy as np
 
-from manip_learning_ros.primitive_planning import interpolate_path, path_length
-from manip_learning_ros.sequential_tasks import (LIMB, PrimitiveOutcome, close_on_handle, check_pulled, features,
+from manip_learning_ros.sequential.primitive_planning import interpolate_path, path_length
+from manip_learning_ros.sequential.sequential_tasks import (LIMB, PrimitiveOutcome, close_on_handle, check_pulled, features,
                                                  insert_push, MicrowaveGeometry, plan_grasp, plan_insert, plan_pull,
                                                  plan_retract, PullArc)
-from manip_learning_ros.subgoal_learning import sample_subgoals
+from manip_learning_ros.sequential.subgoal_learning import sample_subgoals
 
 INF = float('inf')
 DOOR_TOLERANCE = 0.05   # rad: a door this far from the planned pull angle g2 gets p3 re-planned

@@ -1,8 +1,8 @@
 """sequential_planner: plans and executes a sequential task on the spatiotemporal roadmap (Algorithm 4).
 
 The subgoal distribution comes from /subgoal_policy (subgoal_learner), the state from perception. ~/plan
-runs the closed loop of manip_learning_ros.spatiotemporal_roadmap.run_closed_loop against the robot on
-the graph (manip_learning_ros.ros_robot: joint states, trajectory action, gripper, contacts, perception):
+runs the closed loop of manip_learning_ros.sequential.spatiotemporal_roadmap.run_closed_loop against the robot on
+the graph (manip_learning_ros.ros.ros_robot: joint states, trajectory action, gripper, contacts, perception):
 at every perception update it expands the roadmap, re-evaluates the edge costs with the latest state,
 re-plans from the current configuration and executes until the next update, so a microwave that moves
 during the reach is re-planned for.
@@ -17,13 +17,13 @@ from visualization_msgs.msg import MarkerArray
 
 from manip_learning_msgs.msg import SubgoalPolicy as SubgoalPolicyMsg
 from manip_learning_msgs.srv import PlanSequence
-from manip_learning_ros import conversions as cv
-from manip_learning_ros.kinematics import BaxterArm
-from manip_learning_ros.node_tools import LATCHED, Status, declare, in_thread, spin
-from manip_learning_ros.ros_robot import RosRobot
-from manip_learning_ros.sequential_tasks import EpisodeRunner, load_task
-from manip_learning_ros.spatiotemporal_roadmap import SpatiotemporalRoadmap, run_closed_loop
-from manip_learning_ros.subgoal_learning import SubgoalPolicy
+from manip_learning_ros.ros import conversions as cv
+from manip_learning_ros.robot.kinematics import BaxterArm
+from manip_learning_ros.ros.node_tools import LATCHED, Status, declare, in_thread, spin
+from manip_learning_ros.ros.ros_robot import RosRobot
+from manip_learning_ros.sequential.sequential_tasks import EpisodeRunner, load_task
+from manip_learning_ros.sequential.spatiotemporal_roadmap import SpatiotemporalRoadmap, run_closed_loop
+from manip_learning_ros.sequential.subgoal_learning import SubgoalPolicy
 
 
 class SequentialPlannerNode(Node):

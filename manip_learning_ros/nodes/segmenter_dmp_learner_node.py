@@ -1,7 +1,7 @@
 """segmenter_dmp_learner: demonstrations in, learned hand skills out; generates and executes movements.
 
 Thesis sections 2.3.2-2.3.4. Each /demonstrations message is segmented into reach / manipulation
-sub-movements / withdraw and modelled with n+3 DMPs (manip_learning_ros.hand_skill); the skill is stored
+sub-movements / withdraw and modelled with n+3 DMPs (manip_learning_ros.demonstration.hand_skill); the skill is stored
 as a new version in the skill library and published on /skills. The ~/generate service produces the hand
 path and gripper opening for new start, grasp and release locations, converts it to a left-arm joint
 trajectory by IK (gripper pointing down) and, when asked, executes it on the arm's trajectory action with
@@ -20,12 +20,12 @@ from visualization_msgs.msg import MarkerArray
 from manip_learning_msgs.action import ExecuteJointTrajectory
 from manip_learning_msgs.msg import Demonstration, GripperCommand, SkillModel
 from manip_learning_msgs.srv import GenerateMovement
-from manip_learning_ros import conversions as cv
-from manip_learning_ros.arm_motion import PathNotExecutable, cartesian_to_joint_path, check_joint_velocities, \
+from manip_learning_ros.ros import conversions as cv
+from manip_learning_ros.robot.arm_motion import PathNotExecutable, cartesian_to_joint_path, check_joint_velocities, \
     gap_to_gripper_percent, lead_in_time
-from manip_learning_ros.hand_skill import SkillLibrary, generate, learn_skill
-from manip_learning_ros.kinematics import BaxterArm
-from manip_learning_ros.node_tools import DEMONSTRATIONS_QOS, LATCHED, SeenDemonstrations, Status, declare, \
+from manip_learning_ros.demonstration.hand_skill import SkillLibrary, generate, learn_skill
+from manip_learning_ros.robot.kinematics import BaxterArm
+from manip_learning_ros.ros.node_tools import DEMONSTRATIONS_QOS, LATCHED, SeenDemonstrations, Status, declare, \
     in_thread, spin
 from manip_learning_ros.paths import data_home
 

@@ -21,7 +21,7 @@ import os
 import numpy as np
 
 from manip_learning_ros import storage
-from manip_learning_ros.reward_features import WeightLayout, check_obstacles, trajectory_features
+from manip_learning_ros.adaptation.reward_features import WeightLayout, check_obstacles, trajectory_features
 
 FORMAT = 'coactive_learner/1'
 
@@ -50,7 +50,7 @@ class CoactiveLearner:
     @property
     def arm(self):
         if self._arm is None:
-            from manip_learning_ros.kinematics import BaxterArm
+            from manip_learning_ros.robot.kinematics import BaxterArm
             self._arm = BaxterArm()
         return self._arm
 

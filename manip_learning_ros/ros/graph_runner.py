@@ -1,6 +1,6 @@
 """Run the node graph of config/graph.yaml as separate processes (this machine's stand-in for ros2 launch).
 
-    python -m manip_learning_ros.graph_runner [--no-sim] [--only NAME ...]
+    python -m manip_learning_ros.ros.graph_runner [--no-sim] [--only NAME ...]
 
 Each node runs as `<executable> --ros-args -r __node:=<name> --params-file <file>...`, its output prefixed
 with its name; Ctrl-C (SIGINT) or SIGTERM stops all of them.
@@ -13,7 +13,7 @@ import sys
 import threading
 import time
 
-from manip_learning_ros.graph import load_graph
+from manip_learning_ros.ros.graph import load_graph
 
 
 def node_command(spec):

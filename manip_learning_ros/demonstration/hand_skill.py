@@ -29,11 +29,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from manip_learning_ros.dmp import DEFAULT_N_BASIS, DMP
-from manip_learning_ros.segmentation import check_demonstration, segment_demonstration
+from manip_learning_ros.demonstration.dmp import DEFAULT_N_BASIS, DMP
+from manip_learning_ros.demonstration.segmentation import check_demonstration, segment_demonstration
 from manip_learning_ros.storage import atomic_write_json, read_json
 
-FORMAT = 'manip_learning_ros.hand_skill'
+FORMAT = 'manip_learning_ros.demonstration.hand_skill'
 FORMAT_VERSION = 1
 PHASES = ('reach', 'manipulation', 'withdraw')
 _NAME_RE = re.compile(r'^[A-Za-z0-9_\-]+$')

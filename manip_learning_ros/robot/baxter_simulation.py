@@ -6,7 +6,7 @@ The class is step-based: a ROS node calls `step()` from a timer and maps its top
 
 Model and choices (documented here because the real robot and the URDF leave them open):
 - Robot: example-robot-data's baxter.urdf, fixed base, URDF root `base` = pybullet world origin, so poses
-  agree with manip_learning_ros.kinematics (frame `left_gripper`). pybullet loads the .DAE meshes itself
+  agree with manip_learning_ros.robot.kinematics (frame `left_gripper`). pybullet loads the .DAE meshes itself
   (its Collada importer): the torso and pedestal collision meshes become convex hulls, the arm links collide
   through the URDF's primitive cylinders/boxes, so no collision shape had to be rebuilt. Self-collision is
   off (pybullet default for one multibody): arm-arm and arm-torso contacts are not simulated.
@@ -48,7 +48,7 @@ import pybullet as pb
 from scipy.interpolate import CubicHermiteSpline, CubicSpline
 
 from manip_learning_ros.paths import baxter_simulation_urdf_path
-from manip_learning_ros.scenes import Scene, load_scene_spec
+from manip_learning_ros.robot.scenes import Scene, load_scene_spec
 
 LIMBS = ('left', 'right')
 ARM_JOINTS = {limb: [f'{limb}_{j}' for j in ('s0', 's1', 'e0', 'e1', 'w0', 'w1', 'w2')] for limb in LIMBS}
@@ -649,7 +649,7 @@ class BaxterSimulation:
         """Blocking helper: start_trajectory, step until the goal is done, return (TrajectoryStatus, Tracking).
 
         Tracking has sim time, desired/actual joints and desired/actual `<limb>_gripper` positions
-        (desired ones by forward kinematics of the desired joints with manip_learning_ros.kinematics).
+        (desired ones by forward kinematics of the desired joints with manip_learning_ros.robot.kinematics).
         """
         if int(record_every) < 1:
             raise ValueError(f'record_every must be >= 1, got {record_every}')
@@ -670,7 +670,7 @@ class BaxterSimulation:
 
     def _fk_arm(self, limb):
         if limb not in self._fk_arms:
-            from manip_learning_ros.kinematics import BaxterArm
+            from manip_learning_ros.robot.kinematics import BaxterArm
             self._fk_arms[limb] = BaxterArm(limb)
         return self._fk_arms[limb]
 

@@ -30,7 +30,7 @@ import time
 
 import numpy as np
 
-from manip_learning_ros.sequential_tasks import EpisodeRunner, features, load_task
+from manip_learning_ros.sequential.sequential_tasks import EpisodeRunner, features, load_task
 from manip_learning_ros.storage import atomic_write_json, read_json
 
 POSE_SCALE = np.array([0.05, 0.05, 0.05, 0.25, 0.25])  # training-grid spacing in the pose features (m, m, m, -, -)

@@ -380,7 +380,7 @@ def subgoal_policy_to_msg(policy, info=None):
 
 def msg_to_subgoal_policy(msg):
     """subgoal_learning.SubgoalPolicy of a SubgoalPolicy message; ValueError if it does not fit its task."""
-    from manip_learning_ros.subgoal_learning import SubgoalPolicy
+    from manip_learning_ros.sequential.subgoal_learning import SubgoalPolicy
     n, m = len(msg.subgoal_names), len(msg.feature_names)
     weights = finite_array(msg.weights, 'policy weights')
     if weights.size != n * m:

@@ -1,6 +1,6 @@
 """hand_tracker_ingest: markerless hand-tracker frames in, one Demonstration message per demonstration out.
 
-Thesis section 2.3.1 (manip_learning_ros.tracker_processing): camera-to-base transform, positions relative
+Thesis section 2.3.1 (manip_learning_ros.demonstration.tracker_processing): camera-to-base transform, positions relative
 to the demonstrator's body centre, moving-average smoothing, finger gap; dropouts repaired, unrepairable
 demonstrations rejected with the reason on /diagnostics. Live frames (/hand_tracker/frames) are grouped by
 demonstration index and closed when the index changes or no frame arrives for `end_of_demo_timeout`;
@@ -14,11 +14,11 @@ from visualization_msgs.msg import MarkerArray
 
 from manip_learning_msgs.msg import Demonstration, HandTrackerFrame
 from manip_learning_msgs.srv import ReplaySession
-from manip_learning_ros import conversions as cv
-from manip_learning_ros.node_tools import DEMONSTRATIONS_QOS, LATCHED, Status, declare, spin
+from manip_learning_ros.ros import conversions as cv
+from manip_learning_ros.ros.node_tools import DEMONSTRATIONS_QOS, LATCHED, Status, declare, spin
 from manip_learning_ros.paths import share_path
-from manip_learning_ros.tracker_processing import ProcessingParams, process_session
-from manip_learning_ros.tracker_sessions import NO_DEMO_INDEX, load_demonstrations, read_setup_yaml, \
+from manip_learning_ros.demonstration.tracker_processing import ProcessingParams, process_session
+from manip_learning_ros.demonstration.tracker_sessions import NO_DEMO_INDEX, load_demonstrations, read_setup_yaml, \
     session_from_messages
 
 

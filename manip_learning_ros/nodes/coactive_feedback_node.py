@@ -1,6 +1,6 @@
 """coactive_feedback: the service an operator tool calls with a feedback trajectory (thesis Algorithm 2).
 
-Keeps one coactive learner per manipulated-object type (manip_learning_ros.coactive_learning), each with
+Keeps one coactive learner per manipulated-object type (manip_learning_ros.adaptation.coactive_learning), each with
 its weights and full update history persisted atomically in `weights_dir`, so a restart loses nothing.
 The robot's last adapted trajectory comes from /adapted_trajectory; ~/submit compares the operator's
 feedback y_bar with it, updates w with alpha = 1/sqrt(i), projects onto C and publishes the new weights on
@@ -15,12 +15,12 @@ from rclpy.node import Node
 
 from manip_learning_msgs.msg import AdaptedTrajectory, RewardWeights
 from manip_learning_msgs.srv import SubmitFeedback
-from manip_learning_ros import conversions as cv
-from manip_learning_ros.coactive_learning import CoactiveLearner
-from manip_learning_ros.kinematics import BaxterArm
-from manip_learning_ros.node_tools import LATCHED, WEIGHTS_QOS, Status, declare, spin
+from manip_learning_ros.ros import conversions as cv
+from manip_learning_ros.adaptation.coactive_learning import CoactiveLearner
+from manip_learning_ros.robot.kinematics import BaxterArm
+from manip_learning_ros.ros.node_tools import LATCHED, WEIGHTS_QOS, Status, declare, spin
 from manip_learning_ros.paths import data_home
-from manip_learning_ros.reward_features import WeightLayout
+from manip_learning_ros.adaptation.reward_features import WeightLayout
 
 _TYPE_RE = re.compile(r'^[A-Za-z0-9_\-]*$')
 

@@ -46,7 +46,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from manip_learning_ros.reward_features import WeightLayout, casadi_step_reward, check_obstacles, path_tangents
+from manip_learning_ros.adaptation.reward_features import WeightLayout, casadi_step_reward, check_obstacles, path_tangents
 
 A_SYS = 0.9
 FAR_CENTRE = np.array([10.0, 10.0, 10.0])

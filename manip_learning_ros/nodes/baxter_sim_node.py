@@ -21,10 +21,10 @@ from manip_learning_msgs.action import ExecuteJointTrajectory
 from manip_learning_msgs.msg import (ContactEvent, ContactEvents, GripperCommand, GripperState, JointCommand,
                                      ObstacleSphere, TaskContext)
 from manip_learning_msgs.srv import ResetScene, SetObjectPose
-from manip_learning_ros import conversions as cv
-from manip_learning_ros.baxter_simulation import LIMBS, BaxterSimulation, TrajectoryRejected
-from manip_learning_ros.kinematics import BaxterArm
-from manip_learning_ros.node_tools import LATCHED, Status, declare, spin
+from manip_learning_ros.ros import conversions as cv
+from manip_learning_ros.robot.baxter_simulation import LIMBS, BaxterSimulation, TrajectoryRejected
+from manip_learning_ros.robot.kinematics import BaxterArm
+from manip_learning_ros.ros.node_tools import LATCHED, Status, declare, spin
 
 TOPIC_PREFIX = '/robot'
 

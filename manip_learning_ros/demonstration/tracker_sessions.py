@@ -42,7 +42,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from mcap_ros2.writer import Writer
 
-from . import storage
+from manip_learning_ros import storage
 from .tracker_processing import UNKNOWN_DEMO, BodyFrame, Extrinsics, TrackerSession, process_session
 
 CSV_COLUMNS = ('stamp', 'demo', 'palm_x', 'palm_y', 'palm_z', 'thumb_x', 'thumb_y', 'thumb_z',

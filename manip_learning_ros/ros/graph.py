@@ -1,7 +1,7 @@
 """The node graph as data: which nodes run, with which parameter files (config/graph.yaml).
 
 One source of truth read by both launch/pipeline.launch.py (stock ROS 2) and
-manip_learning_ros.graph_runner (this machine, where `launch` is not installable).
+manip_learning_ros.ros.graph_runner (this machine, where `launch` is not installable).
 """
 import os
 from dataclasses import dataclass, field

@@ -19,11 +19,11 @@ from sensor_msgs.msg import JointState
 
 from manip_learning_msgs.msg import AdaptedTrajectory, RewardWeights
 from manip_learning_msgs.srv import SubmitFeedback
-from manip_learning_ros import conversions as cv
-from manip_learning_ros.feedback_trajectories import bump_trajectory, moving_part, nudge, resample
-from manip_learning_ros.kinematics import BaxterArm
-from manip_learning_ros.node_tools import LATCHED, WEIGHTS_QOS
-from manip_learning_ros.reward_features import WeightLayout
+from manip_learning_ros.ros import conversions as cv
+from manip_learning_ros.adaptation.feedback_trajectories import bump_trajectory, moving_part, nudge, resample
+from manip_learning_ros.robot.kinematics import BaxterArm
+from manip_learning_ros.ros.node_tools import LATCHED, WEIGHTS_QOS
+from manip_learning_ros.adaptation.reward_features import WeightLayout
 from manip_learning_ros.storage import read_json
 
 

@@ -45,10 +45,10 @@ import numpy as np
 import yaml
 from scipy.interpolate import PchipInterpolator
 
-from manip_learning_ros.baxter_simulation import BaxterSimulation, TrajectoryRejected
-from manip_learning_ros.kinematics import BaxterArm
+from manip_learning_ros.robot.baxter_simulation import BaxterSimulation, TrajectoryRejected
+from manip_learning_ros.robot.kinematics import BaxterArm
 from manip_learning_ros.paths import share_path
-from manip_learning_ros.primitive_planning import (LIMIT_MARGIN, PrimitivePlanner, SceneCollisionChecker,
+from manip_learning_ros.sequential.primitive_planning import (LIMIT_MARGIN, PrimitivePlanner, SceneCollisionChecker,
                                                    cartesian_path, interpolate_path, path_length, time_parametrize)
 
 HOME = np.array([0.0, -0.55, 0.0, 0.75, 0.0, 1.26, 0.0])

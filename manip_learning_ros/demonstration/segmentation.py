@@ -53,7 +53,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.signal
 
-from manip_learning_ros.dmp import DEFAULT_N_BASIS, DMP, segment_fit_error
+from manip_learning_ros.demonstration.dmp import DEFAULT_N_BASIS, DMP, segment_fit_error
 
 DEFAULT_SMOOTHING = 5
 DEFAULT_PROMINENCE = 0.02

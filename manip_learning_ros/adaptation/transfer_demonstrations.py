@@ -13,7 +13,7 @@ sample seeded with the previous solution (the first one from a fixed home postur
 import numpy as np
 
 from manip_learning_ros import storage
-from manip_learning_ros.kinematics import GRIPPER_DOWN
+from manip_learning_ros.robot.kinematics import GRIPPER_DOWN
 
 HOME = np.array([-0.3, -0.6, -0.2, 1.4, 0.2, 0.8, 0.0])
 START_BOX = np.array([[0.55, 0.30, 0.00], [0.75, 0.50, 0.08]])

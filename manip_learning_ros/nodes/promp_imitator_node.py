@@ -1,6 +1,6 @@
 """promp_imitator: a ProMP per skill in the left arm's joint space, conditioned on new start and target.
 
-Thesis section 3.4.1 (manip_learning_ros.promp). The skill's demonstrations are the shipped kinesthetic
+Thesis section 3.4.1 (manip_learning_ros.adaptation.promp). The skill's demonstrations are the shipped kinesthetic
 transfer demonstrations (parameter `demonstrations`) plus every /demonstrations message whose task is the
 skill's name: joint-space ones directly, hand (Cartesian) ones from the chapter 2 pipeline through IK.
 The model and its demonstrations are persisted atomically and reloaded on restart. ~/imitate returns the
@@ -15,14 +15,14 @@ from visualization_msgs.msg import MarkerArray
 
 from manip_learning_msgs.msg import Demonstration, TrajectoryWithVariance
 from manip_learning_msgs.srv import ImitateMovement
-from manip_learning_ros import conversions as cv
-from manip_learning_ros.arm_motion import PathNotExecutable, cartesian_to_joint_path
-from manip_learning_ros.kinematics import BaxterArm
-from manip_learning_ros.node_tools import DEMONSTRATIONS_QOS, LATCHED, SeenDemonstrations, Status, declare, spin
+from manip_learning_ros.ros import conversions as cv
+from manip_learning_ros.robot.arm_motion import PathNotExecutable, cartesian_to_joint_path
+from manip_learning_ros.robot.kinematics import BaxterArm
+from manip_learning_ros.ros.node_tools import DEMONSTRATIONS_QOS, LATCHED, SeenDemonstrations, Status, declare, spin
 from manip_learning_ros.paths import data_home, share_path
-from manip_learning_ros.promp import ProMP
+from manip_learning_ros.adaptation.promp import ProMP
 from manip_learning_ros.storage import atomic_write_json, read_json
-from manip_learning_ros.transfer_demonstrations import load_demos
+from manip_learning_ros.adaptation.transfer_demonstrations import load_demos
 
 
 class PrompImitatorNode(Node):

@@ -88,7 +88,7 @@ def best_of(repeats, fn):
 def ours(segments, dt):
     err = 0.0
     for y in segments:
-        _, gen, _ = DMP(3).imitate(y, dt).rollout()
+        _, gen, _ = DMP(3).imitate(np.arange(len(y)) * dt, y).rollout()
         err += float(np.sum((gen - y) ** 2))
     return err
 

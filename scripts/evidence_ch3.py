@@ -133,7 +133,7 @@ def make_situation(rng, promp, arm, world, depth):
 
 
 def fig_3_4(promp, arm, held, out):
-    truth = resample_demo(held['stamps'], held['positions'], promp.T)
+    truth = resample_demo(held['stamps'], held['positions'], promp.n_steps)
     start = time.perf_counter()
     y_D, sigma_D = promp.condition(truth[0], truth[-1])
     cond_ms = 1e3 * (time.perf_counter() - start)
@@ -149,7 +149,7 @@ def fig_3_4(promp, arm, held, out):
     a.set_ylabel('z [m]')
     a.set_title('(a) gripper path (side view)')
     a.legend(fontsize=8)
-    t = np.arange(promp.T + 1)
+    t = np.arange(promp.n_steps + 1)
     sd = np.sqrt(sigma_D[:, 0])
     b.fill_between(t, y_D[:, 0] - 2 * sd, y_D[:, 0] + 2 * sd, color='b', alpha=0.2, label='+-2 sigma')
     b.plot(t, prior[:, 0], 'k:', label='prior mean')
@@ -168,7 +168,7 @@ def fig_3_4(promp, arm, held, out):
             'start_error_rad': float(np.max(np.abs(y_D[0] - truth[0]))),
             'target_error_rad': float(np.max(np.abs(y_D[-1] - truth[-1]))),
             'fraction_inside_2sigma': float(np.mean(inside)), 'condition_ms': cond_ms,
-            'sigma_s0_start_mid_end': [float(sigma_D[0, 0]), float(sigma_D[promp.T // 2, 0]),
+            'sigma_s0_start_mid_end': [float(sigma_D[0, 0]), float(sigma_D[promp.n_steps // 2, 0]),
                                        float(sigma_D[-1, 0])]}
 
 

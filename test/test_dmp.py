@@ -15,9 +15,13 @@ def demo(duration=2.0, dt=DT):
     return np.stack([0.3 * mj, 0.1 * np.sin(2 * np.pi * s), 0.05 * mj + 0.02 * np.sin(6 * np.pi * s)], 1)
 
 
+def stamps(y, dt=DT):
+    return np.arange(len(y)) * dt
+
+
 def test_reproduces_demonstration():
     y = demo()
-    dmp = DMP(3).imitate(y, DT)
+    dmp = DMP(3).imitate(stamps(y), y)
     t, gen, vel = dmp.rollout()
     assert gen.shape == y.shape and t[-1] == pytest.approx(2.0)
     assert np.abs(gen - y).max() < 2e-3
@@ -26,7 +30,7 @@ def test_reproduces_demonstration():
 
 
 def test_exact_integration_matches_ode_solver():
-    dmp = DMP(3).imitate(demo(), DT)
+    dmp = DMP(3).imitate(stamps(demo()), demo())
     t, gen, _ = dmp.rollout()
 
     def rhs(tc, z):
@@ -38,7 +42,7 @@ def test_exact_integration_matches_ode_solver():
 
 def test_converges_to_new_goal_and_start():
     y = demo()
-    dmp = DMP(3).imitate(y, DT)
+    dmp = DMP(3).imitate(stamps(y), y)
     start, goal = y[0] + [0.05, -0.02, 0.0], y[-1] + [0.1, 0.1, -0.05]
     _, gen, _ = dmp.rollout(y0=start, goal=goal)
     assert np.allclose(gen[0], start)
@@ -49,7 +53,7 @@ def test_converges_to_new_goal_and_start():
 
 def test_time_scaling():
     y = demo()
-    dmp = DMP(3).imitate(y, DT)
+    dmp = DMP(3).imitate(stamps(y), y)
     _, base, _ = dmp.rollout()
     t2, slow, vel2 = dmp.rollout(tau=2 * dmp.tau, dt=2 * DT)
     assert np.allclose(slow, base, atol=1e-12)        # dimensionless: identical samples
@@ -62,11 +66,11 @@ def test_time_scaling():
 
 def test_segment_fit_error_is_rollout_error_and_dt_free():
     y = demo()
-    dmp = DMP(3).imitate(y, DT)
+    dmp = DMP(3).imitate(stamps(y), y)
     _, gen, _ = dmp.rollout()
     err = np.sum((gen - y) ** 2)
     assert segment_fit_error(y) == pytest.approx(err, rel=1e-9)
-    assert DMP(3).imitate(y, 0.01).rollout()[1] == pytest.approx(gen)
+    assert DMP(3).imitate(stamps(y, 0.01), y).rollout()[1] == pytest.approx(gen)
 
 
 def test_forcing_basis_normalised():
@@ -77,7 +81,7 @@ def test_forcing_basis_normalised():
 
 
 def test_dict_round_trip():
-    dmp = DMP(3).imitate(demo(), DT)
+    dmp = DMP(3).imitate(stamps(demo()), demo())
     back = DMP.from_dict(dmp.to_dict())
     assert np.allclose(back.rollout()[1], dmp.rollout()[1])
     bad = dmp.to_dict()
@@ -89,16 +93,18 @@ def test_dict_round_trip():
 def test_bad_input():
     y = demo()
     with pytest.raises(ValueError):
-        DMP(3).imitate(np.where(np.arange(len(y))[:, None] == 5, np.nan, y), DT)
+        DMP(3).imitate(stamps(np.where(np.arange(len(y))[:, None] == 5, np.nan, y), DT), np.where(np.arange(len(y))[:, None] == 5, np.nan, y))
     with pytest.raises(ValueError):
-        DMP(3).imitate(y[:2], DT)
+        DMP(3).imitate(stamps(y[:2], DT), y[:2])
     with pytest.raises(ValueError):
-        DMP(2).imitate(y, DT)
+        DMP(2).imitate(stamps(y), y)
     with pytest.raises(ValueError):
-        DMP(3).imitate(y, -1.0)
+        DMP(3).imitate(stamps(y, -1.0), y)
+    with pytest.raises(ValueError, match='strictly increasing'):
+        DMP(3).imitate(np.r_[stamps(y)[:10], stamps(y)[9:-1]], y)
     with pytest.raises(ValueError):
         DMP(3).rollout()
-    dmp = DMP(3).imitate(y, DT)
+    dmp = DMP(3).imitate(stamps(y), y)
     with pytest.raises(ValueError):
         dmp.rollout(goal=[1.0, 2.0])
     with pytest.raises(ValueError):
@@ -112,3 +118,52 @@ def test_closed_form_discretisation_matches_matrix_exponential():
         general = _discrete_system(step, 25.0, 6.25 * (1 + 1e-10))   # expm path
         for a, b in zip(closed, general):
             assert np.allclose(a, b, rtol=1e-7, atol=1e-12)
+
+
+def test_non_uniform_stamps_are_resampled_not_taken_as_uniform():
+    """A demonstration sampled unevenly (a tracker that drops and bunches frames) is learned on its real time
+    axis: the same motion sampled uniformly and non-uniformly gives the same rollout."""
+    duration = 2.0
+    rng = np.random.default_rng(3)
+    uniform = np.linspace(0.0, duration, 61)
+    jitter = np.sort(np.r_[0.0, rng.uniform(0.0, duration, 59), duration])
+
+    def motion(t):
+        s = t / duration
+        return np.stack([0.3 * (10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5), 0.1 * np.sin(2 * np.pi * s)], 1)
+    reference = DMP().imitate(uniform, motion(uniform)).rollout()[1]
+    uneven = DMP().imitate(jitter, motion(jitter))
+    assert uneven.tau == pytest.approx(duration)
+    assert np.abs(uneven.rollout()[1] - reference).max() < 5e-3
+    # taking the uneven samples as uniform (the old behaviour) distorts the path by centimetres
+    wrong = DMP().imitate(uniform, motion(jitter)).rollout()[1]
+    assert np.abs(wrong - reference).max() > 1e-2
+
+
+def test_n_dims_is_taken_from_the_data():
+    y = demo()[:, :2]
+    dmp = DMP().imitate(stamps(y), y)
+    assert dmp.n_dims == 2 and dmp.rollout()[1].shape == y.shape
+    with pytest.raises(ValueError, match='dimensions'):
+        dmp.imitate(stamps(demo()), demo())
+
+
+@pytest.mark.parametrize('tau, dt', [(1.0, 0.3), (2.0, 1.0 / 30.0), (0.7, 0.25), (3.0, 0.5)])
+def test_rollout_ends_at_tau_on_the_goal(tau, dt):
+    """The last sample is at t = tau whatever dt: rollout(tau=1.0, dt=0.3) used to stop at t = 0.9."""
+    y = demo()
+    dmp = DMP().imitate(stamps(y), y)
+    goal = y[-1] + [0.05, 0.0, -0.02]
+    t, gen, _ = dmp.rollout(goal=goal, tau=tau, dt=dt)
+    assert t[0] == 0.0 and t[-1] == pytest.approx(tau, abs=1e-12)
+    assert np.all(np.diff(t) <= dt + 1e-12)
+    assert np.linalg.norm(gen[-1] - goal) < 1e-3
+
+
+def test_a_new_start_starts_at_rest_unless_told():
+    y = demo()
+    dmp = DMP().imitate(stamps(y), y)
+    demo_v0 = dmp.rollout()[2][0]
+    assert np.linalg.norm(demo_v0) > 0.01               # the demonstration starts moving
+    assert np.allclose(dmp.rollout(y0=y[0] + 0.05)[2][0], 0.0)
+    assert np.allclose(dmp.rollout(y0=y[0] + 0.05, yd0=demo_v0)[2][0], demo_v0)

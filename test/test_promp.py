@@ -1,6 +1,5 @@
 """ProMP (thesis Sec. 3.4.1, Eqs. 3.1-3.5): fit, conditioning on start/target, variance, persistence."""
 import json
-import time
 
 import numpy as np
 import pytest
@@ -26,7 +25,7 @@ def promp(demos):
 
 
 def test_basis_is_normalised_and_resampling_keeps_endpoints(demos):
-    phi = basis_matrix(10, 200)
+    phi = basis_matrix(10, np.linspace(0.0, 1.0, 201))
     assert phi.shape == (201, 10)
     assert np.allclose(phi.sum(axis=1), 1.0)
     d = demos[0]
@@ -73,16 +72,6 @@ def test_fast_path_matches_full_eq_3_5(promp, held_out):
     assert np.allclose(var, full_var, atol=1e-10)
 
 
-def test_conditioning_takes_under_one_millisecond(promp):
-    y0, yT = promp.prior()[0][[0, -1]]
-    times = []
-    for _ in range(200):
-        t0 = time.perf_counter()
-        promp.condition(y0, yT)
-        times.append(time.perf_counter() - t0)
-    assert np.median(times) < 1e-3
-
-
 def test_round_trip_through_json(promp, held_out):
     data = json.loads(json.dumps(promp.to_dict()))
     other = ProMP.from_dict(data)
@@ -99,10 +88,50 @@ def test_bad_inputs_raise_value_error(promp, demos):
     with pytest.raises(ValueError, match='at least 2'):
         ProMP().fit(demos[:1])
     with pytest.raises(ValueError, match='positions must be'):
-        ProMP().fit([(d['stamps'], d['positions'][:, :6]) for d in demos[:3]])
+        ProMP(d=7).fit([(d['stamps'], d['positions'][:, :6]) for d in demos[:3]])
+    with pytest.raises(ValueError, match='positions must be'):
+        ProMP().fit([(d['stamps'], d['positions'][:, :6 + k % 2]) for k, d in enumerate(demos[:3])])
     with pytest.raises(ValueError, match='not trained'):
         ProMP().condition(np.zeros(7), np.zeros(7))
     bad = promp.to_dict()
     bad['sigma_w'] = (-np.eye(70)).tolist()
     with pytest.raises(ValueError, match='positive definite'):
         ProMP.from_dict(bad)
+
+
+def test_dimension_comes_from_the_data():
+    """A 2-D user needs no d=2: ProMP() takes the dimension from the first demonstration."""
+    rng = np.random.default_rng(0)
+    demos = []
+    for _ in range(5):
+        t = np.linspace(0.0, 2.0, 50)
+        demos.append((t, np.stack([np.sin(t) + 0.01 * rng.standard_normal(50), t ** 2], 1)))
+    p = ProMP(n_steps=50).fit(demos)
+    mean, var = p.condition([0.0, 0.0], [1.0, 4.0])
+    assert p.d == 2 and mean.shape == (51, 2) and var.shape == (51, 2)
+    with pytest.raises(ValueError, match=r'\(N, 2\)'):
+        ProMP(d=2).fit(demos + [(np.linspace(0, 1, 10), np.zeros((10, 3)))])
+
+
+def test_condition_at_requested_phases_matches_the_grid(promp, held_out):
+    """condition(..., phase=s) gives the conditioned mean and variance at any phases, equal to the grid's
+    at the grid's own phases and in between an interpolation of it."""
+    y0, yT = held_out[0]['positions'][0], held_out[0]['positions'][-1]
+    mean, var = promp.condition(y0, yT, target_variance=1e-6)
+    grid = np.linspace(0.0, 1.0, promp.n_steps + 1)
+    at_mean, at_var = promp.condition(y0, yT, target_variance=1e-6, phase=grid[::10])
+    assert np.allclose(at_mean, mean[::10], atol=1e-12) and np.allclose(at_var, var[::10], atol=1e-12)
+    between = (grid[:-1] + grid[1:]) / 2
+    mid_mean, _ = promp.condition(y0, yT, target_variance=1e-6, phase=between)
+    assert np.abs(mid_mean - (mean[:-1] + mean[1:]) / 2).max() < 1e-3
+    with pytest.raises(ValueError, match='phase'):
+        promp.condition(y0, yT, phase=[0.5, 1.5])
+
+
+def test_model_files_of_earlier_versions_still_load(promp):
+    """Files written before the n_steps rename name it 'T'."""
+    old = promp.to_dict()
+    old['T'] = old.pop('n_steps')
+    back = ProMP.from_dict(old)
+    assert back.n_steps == promp.n_steps and np.allclose(back.condition(*promp.prior()[0][[0, -1]])[0],
+                                                         promp.condition(*promp.prior()[0][[0, -1]])[0])

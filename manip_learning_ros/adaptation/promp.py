@@ -1,6 +1,7 @@
 """Probabilistic Movement Primitives for movement imitation (thesis Sec. 3.4.1, Eqs. 3.1-3.5).
 
-A trajectory {y(t)}, t = 0..T, of a d-DOF arm (joint space) is modelled per dimension as
+A trajectory {y(t)}, t = 0..T (T = n_steps phase steps, not a duration), of a d-DOF arm (joint space) is
+modelled per dimension as
 y_i(t) = psi(t)^T w_i + eps_y (Eq. 3.1) with n normalised Gaussian basis functions over the phase
 s = t / T in [0, 1].  The weight vector is stacked per joint, w = [w_1^T, ..., w_d^T]^T, so that
 Psi(t) = diag(psi(t), ..., psi(t)) (Eq. 3.2).
@@ -16,7 +17,9 @@ Choices where the thesis leaves room:
   demonstrations still give a positive definite covariance: the sample covariance is shrunk toward its
   diagonal and a small isotropic prior variance is added,
   Sigma_w = (1 - lam) S + lam diag(S) + prior_var I.
-* Conditioning (Eq. 3.5) on Y* = [y_0*, y_T*] with accuracy Sigma_y* (isotropic, default 1e-8 rad^2).
+* Conditioning (Eq. 3.5) on Y* = [y_0*, y_T*] with accuracy Sigma_y* = target_variance I (a variance,
+  default 1e-8 rad^2).  condition() gives the conditioned mean and variance on the model's own T + 1 phase
+  points or at any phases s in [0, 1] (for times t of a movement of duration D, s = t / D).
   Psi*, Sigma_w Psi* and the per-step products Psi(t)^T Sigma_w Psi* are precomputed at fit time, so a
   conditioning is a 14x14 solve plus a few small einsums (well under 1 ms).
   Sigma_D(t) = diag(Psi(t)^T Sigma_w' Psi(t)) + sigma_y^2 (Eqs. 3.2-3.4).
@@ -24,8 +27,11 @@ Choices where the thesis leaves room:
 import numpy as np
 
 
-def resample_demo(stamps, positions, T=200):
-    """Time-normalise one demonstration onto T + 1 equidistant phase points (Sec. 3.5.1)."""
+def resample_demo(stamps, positions, n_steps=200):
+    """Time-normalise one demonstration onto n_steps + 1 equidistant phase points (Sec. 3.5.1).
+
+    stamps: (N,) strictly increasing times in s; positions: (N, d).  Returns (n_steps + 1, d).
+    """
     stamps = np.asarray(stamps, dtype=float)
     positions = np.asarray(positions, dtype=float)
     if positions.ndim != 2 or stamps.ndim != 1 or stamps.shape[0] != positions.shape[0]:
@@ -38,13 +44,13 @@ def resample_demo(stamps, positions, T=200):
     if np.any(np.diff(stamps) <= 0):
         raise ValueError('demo stamps must be strictly increasing')
     phase = (stamps - stamps[0]) / (stamps[-1] - stamps[0])
-    grid = np.linspace(0.0, 1.0, T + 1)
+    grid = np.linspace(0.0, 1.0, n_steps + 1)
     return np.stack([np.interp(grid, phase, positions[:, j]) for j in range(positions.shape[1])], axis=1)
 
 
-def basis_matrix(n_basis, T, width=None):
-    """Normalised Gaussian basis functions psi(t) over phase t/T, shape (T + 1, n) (Eq. 3.1)."""
-    s = np.linspace(0.0, 1.0, T + 1)
+def basis_matrix(n_basis, phase, width=None):
+    """Normalised Gaussian basis functions psi(s) at phases s (m,) in [0, 1], shape (m, n_basis) (Eq. 3.1)."""
+    s = np.asarray(phase, dtype=float)
     centres = np.linspace(0.0, 1.0, n_basis)
     if width is None:
         width = (1.0 / max(n_basis - 1, 1)) ** 2
@@ -53,18 +59,28 @@ def basis_matrix(n_basis, T, width=None):
 
 
 class ProMP:
-    """ProMP over d joints with n basis functions each (Sec. 3.4.1)."""
+    """ProMP over d dimensions (joints) with n_basis basis functions each (Sec. 3.4.1).
 
-    def __init__(self, n_basis=10, T=200, d=7, ridge=1e-8, shrinkage=0.1, prior_var=1e-6,
+    Use::
+
+        promp = ProMP().fit([(stamps, positions), ...])     # stamps (N,) s, positions (N, d); d from the data
+        mean, var = promp.condition(y0, yT)                   # (n_steps + 1, d) each, var in units^2
+        mean, var = promp.condition(y0, yT, phase=t / duration)   # at the times t of a movement
+
+    n_steps: number of phase steps T of the normalised trajectory (T + 1 samples), not a duration.
+    """
+
+    def __init__(self, n_basis=10, n_steps=200, d=None, ridge=1e-8, shrinkage=0.1, prior_var=1e-6,
                  min_sigma_y=1e-4):
-        if n_basis < 2 or T < 2 or d < 1:
-            raise ValueError('need n_basis >= 2, T >= 2, d >= 1')
+        if n_basis < 2 or n_steps < 2 or (d is not None and d < 1):
+            raise ValueError('need n_basis >= 2, n_steps >= 2, d >= 1')
         if not 0.0 <= shrinkage <= 1.0:
             raise ValueError('shrinkage must be in [0, 1]')
-        self.n_basis, self.T, self.d = int(n_basis), int(T), int(d)
+        self.n_basis, self.n_steps = int(n_basis), int(n_steps)
+        self.d = None if d is None else int(d)
         self.ridge, self.shrinkage, self.prior_var = float(ridge), float(shrinkage), float(prior_var)
         self.min_sigma_y = float(min_sigma_y)
-        self.phi = basis_matrix(self.n_basis, self.T)
+        self.phi = basis_matrix(self.n_basis, np.linspace(0.0, 1.0, self.n_steps + 1))
         self.mu_w = None
         self.sigma_w = None
         self.sigma_y = None
@@ -72,19 +88,23 @@ class ProMP:
 
     # ---------------------------------------------------------------- learning (Sec. 3.4.1.1)
     def fit(self, demos):
-        """Learn N(mu_w, Sigma_w) from demos: list of (stamps, positions) pairs or dicts with those keys."""
-        trajs = []
+        """Learn N(mu_w, Sigma_w) from demos: list of (stamps (N,) in s, positions (N, d)) pairs or dicts
+        with those keys; returns self.  d is taken from the first demonstration when not given."""
+        trajs, d = [], self.d
         for k, demo in enumerate(demos):
             if isinstance(demo, dict):
                 stamps, positions = demo.get('stamps'), demo.get('positions')
             else:
                 stamps, positions = demo
             positions = np.asarray(positions, dtype=float)
-            if positions.ndim != 2 or positions.shape[1] != self.d:
-                raise ValueError(f'demo {k}: positions must be (N, {self.d}), got {positions.shape}')
-            trajs.append(resample_demo(stamps, positions, self.T))
+            if d is None and positions.ndim == 2:
+                d = positions.shape[1]
+            if positions.ndim != 2 or positions.shape[1] != d:
+                raise ValueError(f'demo {k}: positions must be (N, {d}), got {positions.shape}')
+            trajs.append(resample_demo(stamps, positions, self.n_steps))
         if len(trajs) < 2:
             raise ValueError('ProMP needs at least 2 demonstrations')
+        self.d = d
         Y = np.stack(trajs)                                   # (N, T+1, d)
         A = self.phi.T @ self.phi + self.ridge * np.eye(self.n_basis)
         W = np.linalg.solve(A, np.einsum('tn,ktd->knd', self.phi, Y))   # (N, n, d)
@@ -110,28 +130,35 @@ class ProMP:
         self._sw_ps = self.sigma_w @ psi_star                           # (nd, 2d)
         self._ps_sw_ps = psi_star.T @ self._sw_ps                       # (2d, 2d)
         self._ps_mu = psi_star.T @ self.mu_w                            # (2d,)
-        # G[t, j, :] = (Psi(t)^T Sigma_w Psi*)[j, :]
-        blocks = self._sw_ps.reshape(d, n, 2 * d)
-        self._G2d = np.einsum('tn,jnk->tjk', self.phi, blocks).reshape(-1, 2 * d)   # ((T+1) d, 2d)
-        mu = self.mu_w.reshape(d, n)
-        self._prior_mean = self.phi @ mu.T                              # (T+1, d)
-        sw_blocks = np.stack([self.sigma_w[j * n:(j + 1) * n, j * n:(j + 1) * n] for j in range(d)])
-        self._prior_var = np.einsum('tn,jnm,tm->tj', self.phi, sw_blocks, self.phi)
+        self._sw_blocks = np.stack([self.sigma_w[j * n:(j + 1) * n, j * n:(j + 1) * n] for j in range(d)])
+        self._grid = self._at(self.phi)
+
+    def _at(self, psi):
+        """G (m d, 2d) with G[t d + j] = (Psi(t)^T Sigma_w Psi*)[j], prior mean and variance (m, d) at the
+        phases whose basis rows are psi (m, n)."""
+        n, d = self.n_basis, self.d
+        G = np.einsum('tn,jnk->tjk', psi, self._sw_ps.reshape(d, n, 2 * d)).reshape(-1, 2 * d)
+        mean = psi @ self.mu_w.reshape(d, n).T
+        var = np.einsum('tn,jnm,tm->tj', psi, self._sw_blocks, psi)
+        return G, mean, var
 
     def _require_fit(self):
         if self.mu_w is None:
             raise ValueError('ProMP is not trained')
 
     def prior(self):
-        """Mean (T+1, d) and variance (T+1, d) of the learned trajectory distribution (Eq. 3.4)."""
+        """Mean (n_steps + 1, d) and variance (n_steps + 1, d) of the learned trajectory distribution (Eq. 3.4)."""
         self._require_fit()
-        return self._prior_mean.copy(), self._prior_var + self.sigma_y ** 2
+        _, mean, var = self._grid
+        return mean.copy(), var + self.sigma_y ** 2
 
     # ---------------------------------------------------------------- generation (Sec. 3.4.1.2)
-    def condition(self, y0, yT, sigma_y_star=1e-8):
-        """Condition on initial state y0 and target yT with accuracy Sigma_y* (Eq. 3.5).
+    def condition(self, y0, yT, target_variance=1e-8, phase=None):
+        """Condition on initial state y0 (d,) and target yT (d,) reached with variance Sigma_y* (Eq. 3.5).
 
-        Returns y_D (T+1, d) and Sigma_D (T+1, d), the per-step diagonal variance.
+        target_variance: Sigma_y* in units^2 (scalar or (d,)).  phase: (m,) phases in [0, 1] at which to
+        return the result (default: the model's n_steps + 1 points; for times t in s of a movement of
+        duration D pass t / D).  Returns y_D (m, d) and Sigma_D (m, d), the per-step diagonal variance.
         """
         self._require_fit()
         y0 = np.asarray(y0, dtype=float).reshape(-1)
@@ -140,22 +167,28 @@ class ProMP:
             raise ValueError(f'y0 and yT must have {self.d} entries, got {y0.shape} and {yT.shape}')
         if not (np.all(np.isfinite(y0)) and np.all(np.isfinite(yT))):
             raise ValueError('y0 / yT contain NaN or inf')
-        s = np.broadcast_to(np.asarray(sigma_y_star, dtype=float), (self.d,))
+        s = np.broadcast_to(np.asarray(target_variance, dtype=float), (self.d,))
         if not np.all(np.isfinite(s)) or np.any(s <= 0):
-            raise ValueError('sigma_y_star must be positive')
+            raise ValueError('target_variance must be positive')
+        if phase is None:
+            G, prior_mean, prior_var = self._grid
+        else:
+            phase = np.asarray(phase, dtype=float).reshape(-1)
+            if not np.all(np.isfinite(phase)) or np.any(phase < 0.0) or np.any(phase > 1.0):
+                raise ValueError('phase must lie in [0, 1] (times divided by the movement duration)')
+            G, prior_mean, prior_var = self._at(basis_matrix(self.n_basis, phase))
         M = self._ps_sw_ps + np.diag(np.concatenate([s, s]))
         innov = np.concatenate([y0, yT]) - self._ps_mu
-        Minv = np.linalg.inv(M)
-        G = self._G2d                                                   # ((T+1) d, 2d)
-        GM = G @ Minv
-        mean = self._prior_mean + (GM @ innov).reshape(self.T + 1, self.d)
-        var = self._prior_var - np.sum(GM * G, axis=1).reshape(self.T + 1, self.d)
+        GM = G @ np.linalg.inv(M)                                       # (m d, 2d)
+        m = prior_mean.shape[0]
+        mean = prior_mean + (GM @ innov).reshape(m, self.d)
+        var = prior_var - np.sum(GM * G, axis=1).reshape(m, self.d)
         return mean, np.maximum(var, 0.0) + self.sigma_y ** 2
 
-    def conditioned_weights(self, y0, yT, sigma_y_star=1e-8):
-        """mu_w' and Sigma_w' of Eq. 3.5 (full matrices; condition() is the fast path)."""
+    def conditioned_weights(self, y0, yT, target_variance=1e-8):
+        """mu_w' (n_basis d,) and Sigma_w' (n_basis d, n_basis d) of Eq. 3.5 (condition() is the fast path)."""
         self._require_fit()
-        s = np.broadcast_to(np.asarray(sigma_y_star, dtype=float), (self.d,))
+        s = np.broadcast_to(np.asarray(target_variance, dtype=float), (self.d,))
         M = self._ps_sw_ps + np.diag(np.concatenate([s, s]))
         K = np.linalg.solve(M, self._sw_ps.T).T
         mu = self.mu_w + K @ (np.concatenate([np.ravel(y0), np.ravel(yT)]) - self._ps_mu)
@@ -165,16 +198,18 @@ class ProMP:
     def to_dict(self):
         """JSON-able description (use storage.atomic_write_json)."""
         self._require_fit()
-        return {'type': 'ProMP', 'n_basis': self.n_basis, 'T': self.T, 'd': self.d, 'ridge': self.ridge,
+        return {'type': 'ProMP', 'n_basis': self.n_basis, 'n_steps': self.n_steps, 'd': self.d, 'ridge': self.ridge,
                 'shrinkage': self.shrinkage, 'prior_var': self.prior_var, 'min_sigma_y': self.min_sigma_y,
                 'mu_w': self.mu_w.tolist(), 'sigma_w': self.sigma_w.tolist(), 'sigma_y': self.sigma_y,
                 'n_demos': self.n_demos}
 
     @classmethod
     def from_dict(cls, data):
-        """Inverse of to_dict; validates shapes and positive definiteness."""
+        """Inverse of to_dict; validates shapes and positive definiteness (files of earlier versions
+        name n_steps 'T')."""
         try:
-            obj = cls(n_basis=data['n_basis'], T=data['T'], d=data['d'], ridge=data['ridge'],
+            n_steps = data['n_steps'] if 'n_steps' in data else data['T']
+            obj = cls(n_basis=data['n_basis'], n_steps=n_steps, d=data['d'], ridge=data['ridge'],
                       shrinkage=data['shrinkage'], prior_var=data['prior_var'],
                       min_sigma_y=data['min_sigma_y'])
             mu = np.asarray(data['mu_w'], dtype=float)

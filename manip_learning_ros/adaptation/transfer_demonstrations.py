@@ -127,7 +127,7 @@ def obstacle_situation(rng, promp, arm, radius, depth=(0.55, 0.8), gripper_size=
         if not (np.all(y_D >= arm.lower) and np.all(y_D <= arm.upper)):
             continue
         path = arm.fk_positions(y_D)
-        above = path[int(rng.uniform(0.45, 0.55) * promp.T)]
+        above = path[int(rng.uniform(0.45, 0.55) * promp.n_steps)]
         centre = np.r_[above[:2] + rng.normal(0.0, 0.01, 2), above[2] - rng.uniform(*depth) * radius]
         clearance = np.linalg.norm(path - centre, axis=1) - radius
         ends = clearance[[0, -1]] - gripper_size

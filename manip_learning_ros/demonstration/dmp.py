@@ -24,15 +24,20 @@ Choices where the thesis leaves room:
   exactly (matrix exponential) with f linearly interpolated between samples (first-order hold).  The
   resulting second-order recurrence is evaluated with scipy.signal.lfilter, vectorised over dimensions
   and free of Python loops over time or basis functions.  The start velocity is the demonstration's
-  phase velocity v0 = tau * dy/dt(0) unless given (so segments of a chained trajectory start moving).
+  phase velocity v0 = tau * dy/dt(0) when the demonstrated start is kept, zero for a new start, or given
+  (chained segments pass the previous segment's end velocity, so they keep moving).
+* Time: imitate(t, y) takes time stamps (the argument order of movement_primitives' imitate(T, Y));
+  rollout ends exactly at tau, with the sample period shortened where tau is not a multiple of dt.
 * Everything of a segment fit that depends only on the sample count (phase grid, basis matrix, Cholesky
   factor of the regularised Gram matrix, discretised system in closed form) is cached, because
   segmentation fits thousands of segments; the small products use einsum rather than threaded BLAS,
   whose start-up cost dominates such tiny matrices on a loaded machine.
 """
+import math
 from functools import lru_cache
 
 import numpy as np
+import scipy.interpolate
 import scipy.linalg
 import scipy.signal
 
@@ -176,17 +181,25 @@ def segment_fit_error(y, n_basis=DEFAULT_N_BASIS, alpha_v=DEFAULT_ALPHA_V, beta_
 
 
 class DMP:
-    """Multi-dimensional discrete DMP (Eqs. 2.1-2.5): one shared phase, one weight column per dimension."""
+    """Multi-dimensional discrete DMP (Eqs. 2.1-2.5): one shared phase, one weight column per dimension.
 
-    def __init__(self, n_dims=3, n_basis=DEFAULT_N_BASIS, alpha_v=DEFAULT_ALPHA_V, beta_v=None,
+    Use::
+
+        dmp = DMP().imitate(t, y)                  # t (n,) time stamps in s, y (n, D) positions
+        t2, y2, yd2 = dmp.rollout(goal=new_goal)   # same duration and sample period, new goal
+
+    n_dims is taken from the first demonstration when not given.
+    """
+
+    def __init__(self, n_dims=None, n_basis=DEFAULT_N_BASIS, alpha_v=DEFAULT_ALPHA_V, beta_v=None,
                  alpha_x=DEFAULT_ALPHA_X, ridge=DEFAULT_RIDGE):
-        if n_dims < 1:
+        if n_dims is not None and n_dims < 1:
             raise ValueError(f'n_dims must be >= 1, got {n_dims}')
         if n_basis < 2:
             raise ValueError(f'n_basis must be >= 2, got {n_basis}')
         if alpha_v <= 0 or alpha_x <= 0 or (beta_v is not None and beta_v <= 0):
             raise ValueError('alpha_v, beta_v and alpha_x must be positive')
-        self.n_dims = int(n_dims)
+        self.n_dims = None if n_dims is None else int(n_dims)
         self.n_basis = int(n_basis)
         self.alpha_v = float(alpha_v)
         self.beta_v = float(alpha_v / 4.0 if beta_v is None else beta_v)
@@ -201,20 +214,41 @@ class DMP:
 
     @property
     def fitted(self):
+        """True once imitate() (or from_dict) has set the weights."""
         return self.weights is not None
 
-    def imitate(self, y, dt):
-        """Learn the weights from a demonstration y (n, D) sampled every dt seconds (Sec. 2.3.2)."""
+    def imitate(self, t, y):
+        """Learn the weights from a demonstration (Sec. 2.3.2); returns self.
+
+        t: (n,) time stamps in seconds, strictly increasing (n >= 3); y: (n, D) or (n,) positions.
+        tau becomes t[-1] - t[0].  Uniformly sampled stamps are used as they are; non-uniform ones are
+        resampled onto n equidistant times by a cubic spline through the samples (the fit's finite
+        differences need a uniform grid).  Raises ValueError on non-increasing or non-finite stamps, on
+        NaN/inf positions, on fewer than 3 samples and on a dimension other than n_dims.
+        """
+        t = np.asarray(t, dtype=float)
         y = _check_trajectory(y, 'demonstration')
+        if t.ndim != 1 or t.shape[0] != y.shape[0]:
+            raise ValueError(f'time stamps must have shape ({y.shape[0]},) like the demonstration, got {t.shape}')
+        if not np.all(np.isfinite(t)):
+            raise ValueError('time stamps contain NaN or inf')
+        steps = np.diff(t)
+        if np.any(steps <= 0):
+            k = int(np.argmax(steps <= 0))
+            raise ValueError(f'time stamps must be strictly increasing: t[{k + 1}] = {t[k + 1]} follows '
+                             f't[{k}] = {t[k]}')
+        if self.n_dims is None:
+            self.n_dims = y.shape[1]
         if y.shape[1] != self.n_dims:
             raise ValueError(f'demonstration has {y.shape[1]} dimensions, DMP has {self.n_dims}')
-        if not (np.isfinite(dt) and dt > 0):
-            raise ValueError(f'dt must be a positive number, got {dt}')
+        dt = float(t[-1] - t[0]) / (len(t) - 1)
+        if not np.allclose(steps, dt, rtol=1e-6, atol=1e-12):
+            y = scipy.interpolate.CubicSpline(t, y, axis=0)(t[0] + dt * np.arange(len(t)))
         self.weights, self.v0 = _fit_normalised(y, self.n_basis, self.alpha_v, self.beta_v,
                                                 self.alpha_x, self.ridge)
         self.y0, self.goal = y[0].copy(), y[-1].copy()
-        self.dt = float(dt)
-        self.tau = float((y.shape[0] - 1) * dt)
+        self.dt = dt
+        self.tau = float(t[-1] - t[0])
         return self
 
     def forcing(self, x):
@@ -225,24 +259,33 @@ class DMP:
     def rollout(self, y0=None, goal=None, tau=None, dt=None, yd0=None):
         """Generate a trajectory (Sec. 2.3.2, trajectory generation) from y0' to g' in duration tau'.
 
-        Defaults are the demonstration's start, goal, duration and sample period.  yd0 is the start
-        velocity dy/dt in units/s (default: the demonstration's phase velocity v0 scaled to tau').
-        Returns (t (n,), y (n, D), yd (n, D)); n = round(tau / dt) + 1 and the phase runs over tau.
+        y0, goal: (D,) positions (default: the demonstration's start and goal); tau: duration in s (default
+        the demonstration's); dt: the largest sample period in s (default the demonstration's).  The samples
+        are equidistant, the first at t = 0 and the last at t = tau exactly, so the spacing is
+        tau / ceil(tau / dt) <= dt.  yd0: start velocity dy/dt (D,) in units/s; by default the
+        demonstration's start velocity (scaled to tau) when y0 is not given, and 0 (start at rest) when a
+        new start y0 is given.  Returns (t (n,), y (n, D), yd (n, D)) with yd in units/s.
         """
         self._require_fit()
+        new_start = y0 is not None
         y0 = self._vector(self.y0 if y0 is None else y0, 'y0')
         goal = self._vector(self.goal if goal is None else goal, 'goal')
         tau = self.tau if tau is None else float(tau)
         dt = self.dt if dt is None else float(dt)
         if not (np.isfinite(tau) and np.isfinite(dt) and tau > 0 and dt > 0):
             raise ValueError(f'tau and dt must be positive numbers, got tau={tau}, dt={dt}')
-        n = max(int(round(tau / dt)), 2) + 1
-        step = dt / tau
-        v0 = self.v0 if yd0 is None else self._vector(yd0, 'yd0') * tau
-        t = np.arange(n) * dt
-        x = np.exp(-self.alpha_x * t / tau)
-        y, v = integrate_transformation(y0, v0, goal, self.forcing(x), step, self.alpha_v, self.beta_v)
-        return t, y, v / tau
+        n = max(int(math.ceil(tau / dt - 1e-6)), 2) + 1
+        # The forcing term is held linear between integration samples; output periods coarser than the
+        # demonstration's (in phase) are integrated on a k times finer grid and subsampled.
+        k = max(int(math.ceil(self.tau / (self.dt * (n - 1)) - 1e-6)), 1)
+        if yd0 is not None:
+            v0 = self._vector(yd0, 'yd0') * tau
+        else:
+            v0 = np.zeros(self.n_dims) if new_start else self.v0
+        x = np.exp(-self.alpha_x * np.linspace(0.0, 1.0, k * (n - 1) + 1))
+        y, v = integrate_transformation(y0, v0, goal, self.forcing(x), 1.0 / (k * (n - 1)), self.alpha_v,
+                                        self.beta_v)
+        return np.linspace(0.0, tau, n), y[::k], v[::k] / tau
 
     def to_dict(self):
         """JSON-serialisable parameters (see from_dict)."""

@@ -336,7 +336,8 @@ def segment_demonstration(stamps, palm, finger_gap, lam=0.5, lam_gap=None, n_bas
     _, t_g, t_r, keys, j_reach, j_mani, j_withdraw = best
     points = (0, t_g) + tuple(keys) + (t_r, n - 1)
     bounds = list(zip(points[:-1], points[1:]))
-    dmps = [DMP(3, n_basis=n_basis, **dmp_kwargs).imitate(palm[a:b + 1], dt) for a, b in bounds]
+    dmps = [DMP(3, n_basis=n_basis, **dmp_kwargs).imitate(np.arange(b - a + 1) * dt, palm[a:b + 1])
+            for a, b in bounds]
     return SegmentationResult(t_grasp=t_g, t_release=t_r, keys=tuple(keys), j_reach=j_reach,
                               j_mani=j_mani, j_withdraw=j_withdraw, dmps=dmps, bounds=bounds,
                               stamps=stamps, key_positions=palm[list(points[1:-1])].copy(),

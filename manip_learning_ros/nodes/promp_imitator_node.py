@@ -36,7 +36,7 @@ class PrompImitatorNode(Node):
                                   '$MANIP_LEARNING_HOME/promp/<skill>.json)') or \
             data_home('promp', f'{self.skill}.json')
         self.n_basis = declare(self, 'n_basis', 10, 'Gaussian basis functions per joint', 2, 100)
-        self.T = declare(self, 'steps', 200, 'trajectories are normalised to T steps', 10, 2000)
+        self.n_steps = declare(self, 'steps', 200, 'trajectories are normalised to this many phase steps', 10, 2000)
         self.duration = declare(self, 'duration', 6.0, 'duration of the imitation trajectory (s)', 0.5, 120.0)
         self.sigma_star = declare(self, 'condition_variance', 1e-6, 'Sigma_y* of the start/target (rad^2)',
                                   1e-12, 1.0)
@@ -64,7 +64,7 @@ class PrompImitatorNode(Node):
         return demos, self.learn(demos)
 
     def learn(self, demos):
-        promp = ProMP(n_basis=self.n_basis, T=self.T, d=self.arm.dof).fit(demos)
+        promp = ProMP(n_basis=self.n_basis, n_steps=self.n_steps, d=self.arm.dof).fit(demos)
         atomic_write_json(self.model_file, {'skill': self.skill, 'promp': promp.to_dict(), 'demonstrations': [
             {'stamps': np.asarray(s), 'positions': np.asarray(p)} for s, p in demos]})
         return promp

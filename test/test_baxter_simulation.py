@@ -2,8 +2,9 @@
 import numpy as np
 import pytest
 
-from manip_learning_ros.robot import baxter_simulation as bs
-from manip_learning_ros.robot.baxter_simulation import BaxterSimulation, TrajectoryRejected
+from manip_learning_ros.robot import joint_interface as ji
+from manip_learning_ros.robot.baxter_simulation import BaxterSimulation
+from manip_learning_ros.robot.joint_interface import TrajectoryRejected
 from manip_learning_ros.robot.kinematics import BaxterArm
 
 R_DOWN = np.diag([-1.0, 1.0, -1.0])  # left_gripper z axis pointing down, fingers closing along y
@@ -67,13 +68,13 @@ def test_simulation_urdf_drops_only_placeholder_frames():
 def test_joint_state_lists_both_limbs(sim):
     sim.reset()
     js = sim.joint_state()
-    for limb in bs.LIMBS:
-        for name in bs.ARM_JOINTS[limb] + list(bs.GRIPPER_JOINTS[limb]):
+    for limb in ji.LIMBS:
+        for name in ji.ARM_JOINTS[limb] + list(ji.GRIPPER_JOINTS[limb]):
             assert name in js['name']
     assert js['position'].shape == js['velocity'].shape == js['effort'].shape == (len(js['name']),)
 
 
-@pytest.mark.parametrize('mode', [bs.POSITION_MODE, bs.RAW_POSITION_MODE])
+@pytest.mark.parametrize('mode', [ji.POSITION_MODE, ji.RAW_POSITION_MODE])
 def test_position_command_reaches_target(sim, mode):
     sim.reset()
     target = sim.joint_positions('left') + np.array([0.3, 0.2, -0.3, 0.3, 0.4, -0.3, 0.5])
@@ -87,7 +88,7 @@ def test_position_command_reaches_target(sim, mode):
 
 def test_position_mode_speed_ratio_is_slower_than_raw(sim):
     moved = {}
-    for mode in (bs.POSITION_MODE, bs.RAW_POSITION_MODE):
+    for mode in (ji.POSITION_MODE, ji.RAW_POSITION_MODE):
         sim.reset()
         q0 = sim.joint_positions('left')
         target = q0 + np.array([0.6, 0, 0, 0, 0, 0, 0])
@@ -95,14 +96,14 @@ def test_position_mode_speed_ratio_is_slower_than_raw(sim):
             sim.set_joint_command('left', mode, sim.joint_names['left'], target)
             sim.run(0.1)
         moved[mode] = sim.joint_positions('left')[0] - q0[0]
-    assert 0 < moved[bs.POSITION_MODE] < 0.5 * moved[bs.RAW_POSITION_MODE]
-    assert moved[bs.RAW_POSITION_MODE] <= 1.5 * 0.2 + 0.01  # never faster than the URDF velocity limit
+    assert 0 < moved[ji.POSITION_MODE] < 0.5 * moved[ji.RAW_POSITION_MODE]
+    assert moved[ji.RAW_POSITION_MODE] <= 1.5 * 0.2 + 0.01  # never faster than the URDF velocity limit
 
 
 def test_command_timeout_holds_position(sim):
     sim.reset()
     q0 = sim.joint_positions('left')
-    sim.set_joint_command('left', bs.VELOCITY_MODE, ['left_s0'], [0.5])
+    sim.set_joint_command('left', ji.VELOCITY_MODE, ['left_s0'], [0.5])
     sim.run(1.0)
     q1 = sim.joint_positions('left')
     moved = q1[0] - q0[0]
@@ -115,7 +116,7 @@ def test_command_timeout_holds_position(sim):
 def test_velocity_mode_stops_at_joint_limit(sim):
     sim.reset()
     for _ in range(40):
-        sim.set_joint_command('left', bs.VELOCITY_MODE, ['left_w2'], [4.0])
+        sim.set_joint_command('left', ji.VELOCITY_MODE, ['left_w2'], [4.0])
         sim.run(0.1)
     assert sim.joint_positions('left')[6] <= sim.upper['left'][6] + 1e-3
     assert sim.joint_positions('left')[6] > sim.upper['left'][6] - 0.02
@@ -125,25 +126,25 @@ def test_torque_mode_with_gravity_compensation(sim):
     sim.reset()
     q0 = sim.joint_positions('left')
     for _ in range(5):
-        sim.set_joint_command('left', bs.TORQUE_MODE, sim.joint_names['left'], np.zeros(7))
+        sim.set_joint_command('left', ji.TORQUE_MODE, sim.joint_names['left'], np.zeros(7))
         sim.run(0.1)
     # zero torque + gravity compensation about the true joint axes: the arm stays put (it drifted 0.09 rad in
     # 0.5 s when the torques were applied about pybullet's centre-of-mass-frame axes taken as link-frame ones)
     assert np.max(np.abs(sim.joint_positions("left") - q0)) < 1e-4
     for _ in range(3):
-        sim.set_joint_command('left', bs.TORQUE_MODE, ['left_w2'], [1.0])
+        sim.set_joint_command('left', ji.TORQUE_MODE, ['left_w2'], [1.0])
         sim.run(0.1)
     assert sim.joint_positions('left')[6] - q0[6] > 0.1
 
 
 @pytest.mark.parametrize('mode,names,command,match', [
-    (bs.POSITION_MODE, ['left_s0'], [2.0], 'outside its limits'),
-    (bs.POSITION_MODE, ['left_s0'], [float('nan')], 'NaN'),
-    (bs.POSITION_MODE, ['left_s0', 'left_s1'], [0.1], 'shape'),
-    (bs.POSITION_MODE, ['right_s0'], [0.1], 'unknown joint'),
-    (bs.POSITION_MODE, ['left_s0', 'left_s0'], [0.1, 0.1], 'unique'),
-    (bs.VELOCITY_MODE, ['left_w0'], [4.5], 'exceeds the limit'),
-    (bs.TORQUE_MODE, ['left_s0'], [60.0], 'exceeds the limit'),
+    (ji.POSITION_MODE, ['left_s0'], [2.0], 'outside its limits'),
+    (ji.POSITION_MODE, ['left_s0'], [float('nan')], 'NaN'),
+    (ji.POSITION_MODE, ['left_s0', 'left_s1'], [0.1], 'shape'),
+    (ji.POSITION_MODE, ['right_s0'], [0.1], 'unknown joint'),
+    (ji.POSITION_MODE, ['left_s0', 'left_s0'], [0.1, 0.1], 'unique'),
+    (ji.VELOCITY_MODE, ['left_w0'], [4.5], 'exceeds the limit'),
+    (ji.TORQUE_MODE, ['left_s0'], [60.0], 'exceeds the limit'),
     (7, ['left_s0'], [0.1], 'mode'),
 ])
 def test_malformed_commands_rejected(sim, mode, names, command, match):
@@ -153,7 +154,7 @@ def test_malformed_commands_rejected(sim, mode, names, command, match):
 
 def test_gripper_and_limb_arguments_rejected(sim):
     with pytest.raises(ValueError, match='limb'):
-        sim.set_joint_command('middle', bs.POSITION_MODE, ['left_s0'], [0.0])
+        sim.set_joint_command('middle', ji.POSITION_MODE, ['left_s0'], [0.0])
     with pytest.raises(ValueError, match=r'\[0, 100\]'):
         sim.command_gripper('left', 120.0)
     with pytest.raises(ValueError, match='NaN'):
@@ -172,7 +173,7 @@ def test_trajectory_tracking_accuracy(sim):
     q0 = sim.joint_positions('left')
     times, pos = _smooth(q0, q0 + np.array([0.5, 0.3, -0.4, 0.5, 0.6, -0.4, 0.8]), 3.0)
     status, tracking = sim.execute_trajectory('left', sim.joint_names['left'], times, pos)
-    assert status.state == 'succeeded' and status.error_code == bs.SUCCESSFUL
+    assert status.state == 'succeeded' and status.error_code == ji.SUCCESSFUL
     rms = tracking.gripper_rms_error
     print(f'\ngripper-path RMS tracking error: {1000 * rms:.2f} mm (max {1000 * tracking.gripper_max_error:.2f} mm,'
           f' path length {1000 * np.sum(np.linalg.norm(np.diff(tracking.gripper_desired, axis=0), axis=1)):.0f} mm)')
@@ -197,15 +198,15 @@ def test_trajectory_with_velocities_partial_joints(sim):
 
 
 @pytest.mark.parametrize('names,times,positions,velocities,code,match', [
-    (['left_s0', 'right_s0'], [1.0], [[0.0, 0.0]], None, bs.INVALID_JOINTS, 'unknown joint'),
-    (['left_s0'], [1.0], [[1.9]], None, bs.INVALID_GOAL, 'outside its limits'),
-    (['left_s0'], [1.0, 1.1], [[0.5], [-0.5]], None, bs.INVALID_GOAL, 'velocity'),
-    (['left_s0'], [0.5], [[1.2]], None, bs.INVALID_GOAL, 'velocity'),
-    (['left_s0'], [1.0], [[float('nan')]], None, bs.INVALID_GOAL, 'NaN'),
-    (['left_s0'], [1.0, 2.0], [[0.1]], None, bs.INVALID_GOAL, 'shape'),
-    (['left_s0'], [2.0, 1.0], [[0.1], [0.2]], None, bs.INVALID_GOAL, 'increasing'),
-    (['left_s0'], [1.0], [[0.1]], [[5.0]], bs.INVALID_GOAL, 'exceeds the limit'),
-    (['left_w1'], [1.5, 2.0], [[-1.5], [-1.5]], [[-3.0], [0.0]], bs.INVALID_GOAL, 'interpolated position'),
+    (['left_s0', 'right_s0'], [1.0], [[0.0, 0.0]], None, ji.INVALID_JOINTS, 'unknown joint'),
+    (['left_s0'], [1.0], [[1.9]], None, ji.INVALID_GOAL, 'outside its limits'),
+    (['left_s0'], [1.0, 1.1], [[0.5], [-0.5]], None, ji.INVALID_GOAL, 'velocity'),
+    (['left_s0'], [0.5], [[1.2]], None, ji.INVALID_GOAL, 'velocity'),
+    (['left_s0'], [1.0], [[float('nan')]], None, ji.INVALID_GOAL, 'NaN'),
+    (['left_s0'], [1.0, 2.0], [[0.1]], None, ji.INVALID_GOAL, 'shape'),
+    (['left_s0'], [2.0, 1.0], [[0.1], [0.2]], None, ji.INVALID_GOAL, 'increasing'),
+    (['left_s0'], [1.0], [[0.1]], [[5.0]], ji.INVALID_GOAL, 'exceeds the limit'),
+    (['left_w1'], [1.5, 2.0], [[-1.5], [-1.5]], [[-3.0], [0.0]], ji.INVALID_GOAL, 'interpolated position'),
 ])
 def test_invalid_trajectories_rejected(sim, names, times, positions, velocities, code, match):
     sim.reset()
@@ -222,7 +223,7 @@ def test_old_header_timestamp(sim):
     sim.run(2.0)
     with pytest.raises(TrajectoryRejected) as info:
         sim.start_trajectory('left', ['left_s0'], [0.5], [[0.1]], start_time=1.0)
-    assert info.value.error_code == bs.OLD_HEADER_TIMESTAMP
+    assert info.value.error_code == ji.OLD_HEADER_TIMESTAMP
 
 
 def test_cancel_trajectory_holds(sim):
@@ -269,7 +270,7 @@ def test_contacts_only_when_driven_into_obstacle(sim, arm):
     assert events, 'driving the gripper into the bowl wall must report contacts'
     assert all(e.limb == 'left' for e in events)
     assert max(e.normal_force for e in events) > 1.0
-    assert status.error_code in (bs.PATH_TOLERANCE_VIOLATED, bs.GOAL_TOLERANCE_VIOLATED)
+    assert status.error_code in (ji.PATH_TOLERANCE_VIOLATED, ji.GOAL_TOLERANCE_VIOLATED)
     print(f'\n{len(events)} contact events with the bowl, links {sorted({e.robot_link for e in events})}, '
           f'result {status.error_code}: {status.error_string}')
 

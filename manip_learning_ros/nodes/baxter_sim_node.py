@@ -22,7 +22,8 @@ from manip_learning_msgs.msg import (ContactEvent, ContactEvents, GripperCommand
                                      ObstacleSphere, TaskContext)
 from manip_learning_msgs.srv import ResetScene, SetObjectPose
 from manip_learning_ros.ros import conversions as cv
-from manip_learning_ros.robot.baxter_simulation import LIMBS, BaxterSimulation, TrajectoryRejected
+from manip_learning_ros.robot.baxter_simulation import BaxterSimulation
+from manip_learning_ros.robot.joint_interface import LIMBS, TrajectoryRejected
 from manip_learning_ros.robot.kinematics import BaxterArm
 from manip_learning_ros.ros.node_tools import LATCHED, Status, declare, spin
 

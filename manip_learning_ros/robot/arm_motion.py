@@ -8,7 +8,7 @@ reachable, or a joint step that would exceed the URDF velocity limits, is report
 """
 import numpy as np
 
-from manip_learning_ros.robot.baxter_simulation import GRIPPER_STROKE
+from manip_learning_ros.robot.joint_interface import GRIPPER_STROKE
 from manip_learning_ros.robot.kinematics import GRIPPER_DOWN
 GRIPPER_MAX_OPENING = 2 * GRIPPER_STROKE  # m between the fingers when fully open
 

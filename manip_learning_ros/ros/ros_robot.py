@@ -17,7 +17,7 @@ from sensor_msgs.msg import JointState
 from manip_learning_msgs.action import ExecuteJointTrajectory
 from manip_learning_msgs.msg import ContactEvents, GripperCommand, GripperState, TaskContext
 from manip_learning_ros.ros import conversions as cv
-from manip_learning_ros.robot.baxter_simulation import ContactEvent
+from manip_learning_ros.robot.contacts import ContactEvent
 from manip_learning_ros.robot.kinematics import BaxterArm
 from manip_learning_ros.ros.node_tools import wait_for
 

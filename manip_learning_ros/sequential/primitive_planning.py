@@ -32,7 +32,7 @@ import pybullet as pb
 from ompl import base as ob, geometric as og
 from ompl import util as ou
 
-from manip_learning_ros.robot.baxter_simulation import GRIPPER_JOINTS, GRIPPER_STROKE
+from manip_learning_ros.robot.joint_interface import GRIPPER_JOINTS, GRIPPER_STROKE
 from manip_learning_ros.paths import arm_link_names, baxter_arm_collision_urdf_path
 from manip_learning_ros.robot.scenes import Scene, load_scene_spec
 

@@ -45,7 +45,8 @@ import numpy as np
 import yaml
 from scipy.interpolate import PchipInterpolator
 
-from manip_learning_ros.robot.baxter_simulation import BaxterSimulation, TrajectoryRejected
+from manip_learning_ros.robot.baxter_simulation import BaxterSimulation
+from manip_learning_ros.robot.joint_interface import TrajectoryRejected
 from manip_learning_ros.robot.kinematics import BaxterArm
 from manip_learning_ros.paths import share_path
 from manip_learning_ros.sequential.primitive_planning import (LIMIT_MARGIN, PrimitivePlanner, SceneCollisionChecker,

@@ -17,7 +17,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from manip_learning_ros.paths import share_path  # noqa: E402
-from manip_learning_ros.sequential.sequential_tasks import EpisodeRunner, load_task, state_range, training_states  # noqa: E402
+from manip_learning_ros.sequential import EpisodeRunner, load_task, state_range, training_states  # noqa: E402
 from manip_learning_ros.storage import atomic_write_json, read_json  # noqa: E402
 from manip_learning_ros.sequential.subgoal_learning import SubgoalPolicy, learn_policy, sample_subgoals  # noqa: E402
 
@@ -96,7 +96,7 @@ def replanning(runner, args):
         row['plan_s'] = time.perf_counter() - t
         row['planned'] = bool(edges)
         if edges:
-            reach, _ = _reach_path(edges)
+            reach = _reach_path(edges)[0]
             q = reach[int(0.4 * (len(reach) - 1))]
             runner.sim.set_object_pose('microwave', moved[:3], pb.getQuaternionFromEuler([0, 0, moved[3]]))
             t = time.perf_counter()

@@ -22,7 +22,7 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 
 from manip_learning_ros.paths import share_path  # noqa: E402
-from manip_learning_ros.sequential.sequential_tasks import features, load_task, random_states  # noqa: E402
+from manip_learning_ros.sequential.task_model import features, load_task, random_states  # noqa: E402
 from manip_learning_ros.storage import atomic_write_bytes, atomic_write_json  # noqa: E402
 from manip_learning_ros.sequential.subgoal_learning import SubgoalPolicy, _runner, learn_state  # noqa: E402
 
@@ -177,7 +177,7 @@ def main():
     for replan in replans:
         print('re-planning run:', json.dumps({k: replan.get(k) for k in (
             'start', 'moved_to', 'success', 'reason', 'replans', 'plan_times', 'update_times', 'subgoals',
-            'door_angle', 'moved_at', 'wall')}, default=float))
+            'outcome', 'moved_at', 'wall')}, default=float))
     print(f'wall time {results["wall_seconds"]:.0f} s')
 
 

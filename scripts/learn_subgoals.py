@@ -11,7 +11,7 @@ import sys
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from manip_learning_ros.sequential.sequential_tasks import load_task, training_states  # noqa: E402
+from manip_learning_ros.sequential.task_model import load_task, training_states  # noqa: E402
 from manip_learning_ros.sequential.subgoal_learning import learn_policy  # noqa: E402
 
 
@@ -38,9 +38,13 @@ def main():
     if args.dask:
         from dask.distributed import Client
         executor = Client(args.dask)
-    policy, recs, fit = learn_policy(task, states, args.iterations, args.samples, args.lam, executor=executor,
-                                     workers=args.workers, results_path=out + '.states.json',
-                                     resume=args.resume, seed=args.seed, bandwidth=args.bandwidth or None)
+    try:
+        policy, recs, fit = learn_policy(task, states, args.iterations, args.samples, args.lam, executor=executor,
+                                         workers=args.workers, results_path=out + '.states.json',
+                                         resume=args.resume, seed=args.seed, bandwidth=args.bandwidth or None)
+    finally:
+        if executor is not None:
+            executor.close()
     policy.save(out, {'grid_stride': args.grid_stride, 'iterations': args.iterations, 'k': args.samples,
                       'lambda': args.lam, 'fit': fit})
     print(f'saved {out}: train RMSE {fit["train_rmse"]}, test RMSE {fit["test_rmse"]}, {fit["seconds"]:.0f} s')

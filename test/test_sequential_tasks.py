@@ -2,8 +2,9 @@ import numpy as np
 import pybullet as pb
 import pytest
 
-from manip_learning_ros.sequential.sequential_tasks import (EpisodeRunner, MicrowaveGeometry, PullArc, features, load_task,
-                                                 plan_grasp, plan_pull, random_states, training_states)
+from manip_learning_ros.sequential.episodes import EpisodeRunner
+from manip_learning_ros.sequential.microwave import MicrowaveGeometry, PullArc, plan_grasp, plan_pull
+from manip_learning_ros.sequential.task_model import PoseEstimator, features, load_task, random_states, training_states
 
 GOOD_STATE = np.array([0.7, 0.1, -0.1, -0.5])
 
@@ -14,10 +15,16 @@ def test_task_models_load():
     assert np.allclose(mw.mu0, [-0.1, 0.8, 0.0])
     pp = load_task('pick_place')
     assert [p.name for p in pp.primitives] == ['reach', 'grasp', 'transport', 'place', 'withdraw']
-    with pytest.raises(ValueError):
-        load_task({'name': 'x', 'scene': 'microwave', 'object': 'microwave', 'primitives': [
-            {'name': 'fly', 'subgoal': 'g', 'mu0': 0, 'sigma': 1, 'bounds': [-1, 1]}],
-            'training': {}, 'costs': {}, 'success': {}})
+    spec = {'name': 'x', 'scene': 'microwave', 'object': 'microwave', 'training': {}, 'costs': {}, 'success': {},
+            'implementation': 'manip_learning_ros.sequential.microwave:MicrowaveTask',
+            'primitives': [{'name': 'fly', 'subgoal': 'g', 'mu0': 0, 'sigma': 1, 'bounds': [-1, 1]}]}
+    with pytest.raises(ValueError, match='unknown primitive'):
+        load_task(spec)
+    spec['primitives'][0]['name'] = 'reach_grasp'
+    for impl in ('manip_learning_ros.sequential.episodes:EpisodeRunner', 'os:path'):
+        with pytest.raises(ValueError):
+            load_task({**spec, 'implementation': impl})
+    assert load_task(spec).impl.primitives['reach_grasp'] is mw.impl.primitives['reach_grasp']
     with pytest.raises(ValueError):
         load_task('no_such_task')
 
@@ -128,3 +135,32 @@ def test_a_path_planned_from_elsewhere_is_joined_to_the_measured_configuration(r
     out = runner.execute(path, what='test')
     assert out.success, out.reason
     assert np.allclose(runner.sim.joint_positions('left'), path[-1], atol=0.03)
+
+
+def test_the_pose_estimate_keeps_its_error_while_the_object_stays_and_draws_a_new_one_when_it_moves():
+    true = {'position': np.array([0.8, 0.2, 0.0]), 'yaw': 0.1, 'joints': {'door_hinge': 0.4},
+            'orientation': np.array(pb.getQuaternionFromEuler([0.0, 0.0, 0.1])),
+            'grasp_link': {'name': 'handle', 'position': np.array([0.7, 0.05, 0.14]), 'yaw': 0.1}}
+    ctx = {'objects': {'microwave': true, 'table': {'position': [0.0, 0.0, 0.0], 'yaw': 0.0}}}
+    est = PoseEstimator('microwave', position_std=0.01, yaw_std=0.035, joint_std=0.035, seed=3)
+    a, b = est(ctx)['objects']['microwave'], est(ctx)['objects']['microwave']
+    assert np.array_equal(a['position'], b['position']) and a['yaw'] == b['yaw']  # a static scene: one estimate
+    assert not np.allclose(a['position'], true['position']) and a['joints']['door_hinge'] != 0.4
+    assert np.linalg.norm(a['grasp_link']['position'] - a['position']) == pytest.approx(
+        np.linalg.norm(true['grasp_link']['position'] - true['position']))  # one rigid displacement
+    assert a['grasp_link']['yaw'] - 0.1 == pytest.approx(a['yaw'] - 0.1)
+    assert pb.getEulerFromQuaternion(a['orientation'].tolist())[2] == pytest.approx(a['yaw'])
+    assert est(ctx)['objects']['table'] is ctx['objects']['table'] and true['yaw'] == 0.1  # the truth is kept
+    moved = {'objects': {'microwave': dict(true, position=true['position'] + [0.02, 0.0, 0.0])}}
+    assert not np.allclose(est(moved)['objects']['microwave']['position'] - moved['objects']['microwave']['position'],
+                           a['position'] - true['position'])
+    errors = []
+    for _ in range(400):
+        est.redraw()
+        e = est(ctx)['objects']['microwave']
+        errors.append(np.r_[e['position'] - true['position'], e['yaw'] - 0.1, e['joints']['door_hinge'] - 0.4])
+    std = np.std(errors, axis=0)
+    assert np.allclose(std[:3], 0.01, rtol=0.2) and np.allclose(std[3:], 0.035, rtol=0.2)
+    assert PoseEstimator('microwave')(ctx) is ctx
+    with pytest.raises(ValueError):
+        PoseEstimator('microwave', position_std=-0.01)

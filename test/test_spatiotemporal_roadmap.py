@@ -4,7 +4,9 @@ import numpy as np
 import pybullet as pb
 import pytest
 
-from manip_learning_ros.sequential.sequential_tasks import EpisodeRunner
+from manip_learning_ros.sequential.episodes import EpisodeRunner
+from manip_learning_ros.sequential.microwave import MicrowavePlanScene
+from manip_learning_ros.sequential.task_model import load_task
 from manip_learning_ros.sequential.spatiotemporal_roadmap import SpatiotemporalRoadmap, dijkstra, neg_log_prob, run_closed_loop
 from manip_learning_ros.sequential.subgoal_learning import SubgoalPolicy
 
@@ -30,24 +32,23 @@ def _stub_roadmap():
 
 
 def test_above_wedge_ik_is_seeded_with_the_nearest_previous_solution():
-    st = _stub_roadmap()
+    runner = SimpleNamespace(task=load_task('microwave'))
+    scene = MicrowavePlanScene(runner, {'objects': {'microwave': {'position': [0.8, 0.2, 0.0], 'yaw': 0.0}}})
     q_grasp = np.full(7, 0.3)
-    st.grasps = {0: None, 1: {'approach': np.array([np.zeros(7), q_grasp])}}
-    assert np.array_equal(st._above_seed(0, 0), q_grasp)  # first cycle: a grasp configuration
+    scene.grasps = {-0.1: None, 0.0: {'approach': np.array([np.zeros(7), q_grasp])}}
+    assert np.array_equal(scene._above_seed(1.0, 0.0), q_grasp)  # first cycle: a grasp configuration
     qa, qb = np.full(7, 0.1), np.full(7, 0.2)
-    st._above_prev = [(np.array([0.8, -0.2]), qa), (np.array([1.1, 0.1]), qb)]
-    st.samples[2, 1], st.samples[5, 2] = 1.05, 0.05
-    assert np.array_equal(st._above_seed(2, 5), qb)
-    st.samples[2, 1], st.samples[5, 2] = 0.85, -0.15
-    assert np.array_equal(st._above_seed(2, 5), qa)
+    scene.prev_inserts = [((0.8, -0.2), qa), ((1.1, 0.1), qb)]
+    assert np.array_equal(scene._above_seed(1.05, 0.05), qb)
+    assert np.array_equal(scene._above_seed(0.85, -0.15), qa)
 
 
 def test_plan_through_roadmap_edges_moves_along_them_in_steps_of_delta():
     st = _stub_roadmap()
     st.knn = 1
-    st.runner.checker = SimpleNamespace(allow=lambda pairs: None, set_object_joint=lambda *a: None,
-                                        path_valid=lambda path: True)
-    st.V, st.grasps = np.array([np.zeros(7), np.full(7, 0.4)]), {}
+    st.runner.checker = SimpleNamespace(path_valid=lambda path: True)
+    st.scene = SimpleNamespace(setup_transit=lambda i, g: None)
+    st.V = np.array([np.zeros(7), np.full(7, 0.4)])
     st._add(('r', 0), ('r', 1), length=np.linalg.norm(st.V[1])).evaluated = True  # validated by PRM*
     st._add(('r', 1), ('G',)).evaluated = True
     cost, edges = st.plan(np.full(7, -0.1))
@@ -66,10 +67,10 @@ def test_replanning_after_the_microwave_moves():
             moved.append(sim.sim_time)
     info = run_closed_loop(runner, SubgoalPolicy.fixed('microwave'), np.array([0.7, 0.1, -0.1, -0.5]),
                            perturb=perturb)
-    runner.close()
     assert moved and info['replans'] >= 1
     assert info['success'], info['reason']
-    assert info['door_angle'] >= 1.45
+    assert runner.sim.door_angle('microwave') >= 1.45
+    runner.close()
 
 
 def test_resampling_keeps_the_roadmap_and_what_was_evaluated_of_it():

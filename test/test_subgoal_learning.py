@@ -1,11 +1,13 @@
 import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 
 from manip_learning_ros.paths import share_path
-from manip_learning_ros.sequential.sequential_tasks import load_task
-from manip_learning_ros.storage import atomic_write_json
+from manip_learning_ros.sequential.task_model import load_task
+from manip_learning_ros.storage import atomic_write_json, read_json
 from manip_learning_ros.sequential.subgoal_learning import (SubgoalPolicy, fit_policy, learn_policy, probability_weights,
                                                  sample_subgoals, update_mean)
 
@@ -113,3 +115,24 @@ def test_policy_roundtrip_and_shipped_policy(tmp_path):
     assert np.all(mu >= task.bounds[:, 0]) and np.all(mu <= task.bounds[:, 1])
     with pytest.raises(ValueError):
         SubgoalPolicy('microwave', np.zeros((2, 6)))
+
+
+def test_learn_subgoals_on_a_dask_cluster_of_worker_processes(tmp_path):
+    """scripts/learn_subgoals.py --dask against a real scheduler (dask.distributed.LocalCluster with 2 worker
+    processes): the 16 states of the stride-4 grid (one iteration of one episode each) are learned by both
+    workers, not in this process, and the policy is fitted and saved."""
+    from dask.distributed import Client, LocalCluster
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    out = os.path.join(tmp_path, 'microwave.json')
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+            Client(cluster) as client:
+        pids = set(client.run(os.getpid).values())
+        res = subprocess.run([sys.executable, 'scripts/learn_subgoals.py', '--grid-stride', '4', '--iterations', '1',
+                              '--samples', '1', '--dask', cluster.scheduler_address, '--out', out],
+                             cwd=root, capture_output=True, text=True, timeout=900)
+    assert res.returncode == 0, res.stdout[-1000:] + res.stderr[-2000:]
+    recs = read_json(out + '.states.json')['states']
+    assert len(recs) == 16 and all(r['episodes'] == 1 for r in recs)
+    used = {int(r['worker'].rsplit(':', 1)[1]) for r in recs}
+    assert len(pids) == 2 and used == pids and os.getpid() not in used
+    assert SubgoalPolicy.load(out).W.shape[0] == 3

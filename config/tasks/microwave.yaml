@@ -4,6 +4,7 @@
 name: microwave
 scene: microwave
 object: microwave
+implementation: manip_learning_ros.sequential.microwave:MicrowaveTask   # the TaskImplementation of its primitives
 primitives:
   - {name: reach_grasp, subgoal: grasp_z_offset, unit: m, mu0: -0.1, sigma: 0.04, bounds: [-0.16, 0.16]}
   - {name: pull_open, subgoal: pull_angle, unit: rad, mu0: 0.8, sigma: 0.15, bounds: [0.1, 1.6]}

@@ -4,6 +4,7 @@ name: pick_place
 scene: pick_place
 object: bottle
 target: [0.75, 0.45]            # x, y of the target area on the table (m, base frame)
+implementation: manip_learning_ros.sequential.pick_place:PickPlaceTask   # the TaskImplementation of its primitives
 primitives:
   - {name: reach, subgoal: reach_height, unit: m, mu0: 0.12, sigma: 0.03, bounds: [0.04, 0.25]}
   - {name: grasp, subgoal: grasp_angle, unit: rad, mu0: 0.0, sigma: 0.3, bounds: [-1.5, 1.5]}

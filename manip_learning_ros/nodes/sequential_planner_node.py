@@ -21,9 +21,7 @@ from manip_learning_ros.ros import conversions as cv
 from manip_learning_ros.robot.kinematics import BaxterArm
 from manip_learning_ros.ros.node_tools import LATCHED, Status, declare, in_thread, spin
 from manip_learning_ros.ros.ros_robot import RosRobot
-from manip_learning_ros.sequential.sequential_tasks import EpisodeRunner, load_task
-from manip_learning_ros.sequential.spatiotemporal_roadmap import SpatiotemporalRoadmap, run_closed_loop
-from manip_learning_ros.sequential.subgoal_learning import SubgoalPolicy
+from manip_learning_ros.sequential import EpisodeRunner, SpatiotemporalRoadmap, SubgoalPolicy, load_task, run_closed_loop
 
 
 class SequentialPlannerNode(Node):
@@ -91,11 +89,9 @@ class SequentialPlannerNode(Node):
         response.success = bool(info['success'])
         response.subgoals = [float(g) for g in info.get('subgoals', [])]
         response.planning_time = float(sum(info['plan_times']) + sum(info['update_times']))
-        door = info.get('door_angle')
         response.message = (f"{'succeeded' if response.success else 'failed'} with {self.policy_source}: "
-                            f"{info['reason'] or 'door open'}; perceived state {np.round(state, 3).tolist()}, "
+                            f"{info['reason'] or info['outcome']}; perceived state {np.round(state, 3).tolist()}, "
                             f"subgoals {np.round(response.subgoals, 3).tolist()}; "
-                            f"door {door if door is None else round(door, 2)} rad, "
                             f"{info['replans']} re-plan(s), planning {response.planning_time:.2f} s, "
                             f"total {time.monotonic() - started:.1f} s")
         self.status.report('ok' if response.success else 'warn', response.message)

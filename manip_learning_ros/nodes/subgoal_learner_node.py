@@ -20,8 +20,7 @@ from manip_learning_msgs.srv import LearnSubgoals
 from manip_learning_ros.ros import conversions as cv
 from manip_learning_ros.ros.node_tools import LATCHED, Status, declare, spin
 from manip_learning_ros.paths import data_home, share_path
-from manip_learning_ros.sequential.sequential_tasks import training_states
-from manip_learning_ros.sequential.subgoal_learning import SubgoalPolicy, learn_policy
+from manip_learning_ros.sequential import SubgoalPolicy, learn_policy, training_states
 from manip_learning_ros.storage import read_json
 
 

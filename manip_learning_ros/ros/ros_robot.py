@@ -1,5 +1,5 @@
 """The robot as the chapter 4 planner sees it, over ROS: the subset of BaxterSimulation's interface that
-sequential_tasks / spatiotemporal_roadmap use, backed by the Baxter SDK topics and the trajectory action
+episodes / spatiotemporal_roadmap use, backed by the Baxter SDK topics and the trajectory action
 of baxter_sim or the real robot (joint states, /clock, gripper command/state, contacts, perception).
 
 So the same planning and execution code runs in the learner's in-process simulator (fast episodes) and

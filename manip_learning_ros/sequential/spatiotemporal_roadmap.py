@@ -1,50 +1,51 @@
-"""Sequential motion planning on a spatiotemporal roadmap with re-planning (thesis 4.3.4, Algorithm 4).
+"""Sequential motion planning on a spatiotemporal roadmap with re-planning (thesis 4.3.4, Algorithm 4), for
+any task model with a planning model (task_model.PlanScene and PrimitivePlanning; this module knows no task).
 
-Graph (microwave task, primitives p1 reach_grasp, p2 pull_open, p3 insert_push); vertices are pairs of a
-configuration and a primitive (temporal index):
-- p1 spatial roadmap: the PRM* roadmap of the `reach` planner (OMPL planner data, grown in every cycle),
-  plus the current configuration S and the pre-grasp configurations of the 10 sampled subgoals g1^m,
-  each connected to its 10 nearest roadmap vertices; spatial edge cost w_c x joint-path length.
-- transition p1 -> p2 at the grasp configuration of g1^m: approach path + -log N(g1^m; mu_1(s), sigma_1)
-  (eqs. 4.13-4.14; the constant of the log density is dropped, so the cost is 0.5 z^2 >= 0).
-- p2 edges grasp(g1^m) -> retract(g1^m, g2^n): the Cartesian pull arc to g2^n, release and retract, plus
-  the transition cost -log N(g2^n) into p3. The pulls from one grasp share one PullArc: its waypoints are
-  computed once up to the largest g2^n, and the first failing waypoint rules out every g2^n beyond it.
-- p3: transit retract(., g2^n) -> above-wedge(g2^n, g3^o), then the descent and push sweep to the goal G
-  with the transition cost -log N(g3^o). The transit is a query of the `insert` planner, which is warm
-  started (primitive_planning.PrimitivePlanner): the transit found before (in this or an earlier cycle)
-  whose end configurations are nearest to the new ones is re-connected to them by straight segments and
-  re-validated in the current scene; only if it collides does PRM* search.
+Vertices are pairs of a configuration and a primitive (temporal index). For a task p_1..p_N whose primitive
+p_i depends on the subgoals of the primitives D_i (its own included) and may start with a free-space transit:
+- p1 spatial roadmap: the PRM* roadmap of p1's transit planner (OMPL planner data, grown in every cycle), plus
+  the current configuration S and p1's entry configurations for each choice of its sampled subgoals (10
+  samples per subgoal), each connected to its 10 nearest roadmap vertices; edge cost w_c x joint-path length.
+- motion edges E_i(key) -> X_i(key) (or X_{i-1} -> X_i for a primitive that starts where the previous one
+  ended): the primitive's constrained motion (PlanScene.motion), key the sample indices of D_i; they carry the
+  transition cost -log N(g_i; mu_i(s), sigma_i) of the primitive's subgoal (eqs. 4.13-4.14; the constant of the
+  log density is dropped, so the cost is 0.5 z^2 >= 0).
+- transit edges X_{i-1}(key) -> E_i(key') (i > 1, keys agreeing on shared subgoals): a query of p_i's
+  planner, which is warm started (primitive_planning.PrimitivePlanner): the transit found before (in this or
+  an earlier cycle) whose end configurations are nearest to the new ones is re-connected to them by straight
+  segments and re-validated in the current scene; only if it collides does PRM* search.
+- X_N(key) -> G at no cost.
+For the microwave (microwave.py): p1 reach_grasp (transit to the pre-grasp of g1, approach), p2 pull_open
+(from the grasp of g1: pull to g2, release, retract; D = {1, 2}), p3 insert_push (transit with the door at
+g2 to above the wedge of (g2, g3), descent, push; D = {2, 3}): 10 + 100 + 1000 + 100 edges besides the
+roadmap's.
 The geometry-dependent edges (everything but the roadmap itself) are evaluated lazily: Dijkstra (heapq)
 runs with estimated costs for edges not evaluated yet (their -log p plus the mean length of the evaluated
-edges of the same kind, or the straight-line distance), the edges of the
-best path are then evaluated (IK, collision checks, PRM* queries) and the search repeats until the best
-path is fully evaluated (lazy shortest path). Spatial roadmap edges are re-validated lazily after every
-scene change; the IK of a pre-grasp configuration is seeded with the previous cycle's solution of the same
-sample g1^m, the IK above the wedge with the previous cycle's solution of the nearest (g2, g3). This keeps a
-re-plan cheap after a perception update.
+edges of the same kind, or the straight-line distance), the edges of the best path are then evaluated (IK,
+collision checks, PRM* queries) and the search repeats until the best path is fully evaluated (lazy shortest
+path). Spatial roadmap edges are re-validated lazily after every scene change; the task's PlanScene of an
+update gets the previous one to warm-start its IK. This keeps a re-plan cheap after a perception update.
 
 Closed loop (`run_closed_loop`): at each perception update (every `update_period` s of sim time) while the
 robot is still reaching, the perceived state s gives mu_g = W phi(s); if the object moved, the roadmap is
 grown, the geometry-dependent edges are reset, the transition costs re-evaluated and the shortest path
-re-planned from the current configuration; the robot executes until the next update. Once the gripper
-holds the handle the rest of the plan is committed (the microwave is held by the task), except that p3 is
-re-planned from the perceived door when the pull left the door more than DOOR_TOLERANCE from g2.
+re-planned from the current configuration; the robot executes until the next update. Once the reach ends
+(its first 'call' step: the gripper holds the object) the rest of the plan is committed, except where the
+task re-plans a primitive from what it perceives (PlanScene.replan).
 """
 import dataclasses
 import heapq
+import itertools
 import time
 
 import numpy as np
 
+from manip_learning_ros.sequential.episodes import LIMB
 from manip_learning_ros.sequential.primitive_planning import interpolate_path, path_length
-from manip_learning_ros.sequential.sequential_tasks import (LIMB, PrimitiveOutcome, close_on_handle, check_pulled, features,
-                                                 insert_push, MicrowaveGeometry, plan_grasp, plan_insert, plan_pull,
-                                                 plan_retract, PullArc)
 from manip_learning_ros.sequential.subgoal_learning import sample_subgoals
+from manip_learning_ros.sequential.task_model import PrimitiveOutcome
 
 INF = float('inf')
-DOOR_TOLERANCE = 0.05   # rad: a door this far from the planned pull angle g2 gets p3 re-planned
 
 
 def neg_log_prob(g, mu, sigma):
@@ -85,6 +86,7 @@ def dijkstra(adjacency, source, target, cost=float):
 class Edge:
     src: tuple
     dst: tuple
+    primitive: int = 0  # the primitive whose transit or motion the edge is part of
     transition: float = 0.0  # -log p of the subgoal chosen by this edge
     length: float = 0.0  # joint-path length once evaluated (optimistic 0 / straight line before)
     evaluated: bool = False
@@ -92,19 +94,24 @@ class Edge:
     steps: list = dataclasses.field(default_factory=list)  # ('move', path, planned_links, tol) | ('call', fn)
 
 
+def kind(node):
+    """The kind of a node for the per-kind length estimates: 'r', 'S', 'G', or ('E' | 'X', primitive)."""
+    return node[0] if len(node) < 3 else node[:2]
+
+
 class SpatiotemporalRoadmap:
-    """Algorithm 4 planner for the microwave task on top of an EpisodeRunner (sim, checker, PRM* planners)."""
+    """Algorithm 4 planner for a task model with a planning model (task_model.PlanScene, PrimitivePlanning) on
+    top of an EpisodeRunner (sim, checker, PRM* planners)."""
 
     def __init__(self, runner, policy, n_samples=10, seed=0, knn=10, w_c=None, plan_time=0.3):
-        self.runner, self.policy = runner, policy
+        self.runner, self.policy, self.task = runner, policy, runner.task
         self.plan_time = float(plan_time)
         self.n, self.knn = int(n_samples), int(knn)
         self.rng = np.random.default_rng(seed)
         self.spread = 1.0  # subgoals are sampled from N(mu_g, (spread sigma_g)^2); the costs use sigma_g
-        self.w_c = runner.task.costs['w_c'] if w_c is None else float(w_c)
-        self.samples = None
-        self.edges = {}
-        self._ins, self._above_prev = {}, []
+        self.w_c = self.task.costs['w_c'] if w_c is None else float(w_c)
+        self.samples = self.scene = None
+        self.edges, self.entries, self.exits = {}, {}, {}
         self.stats = {'plans': 0, 'evaluations': 0}
 
     # ---------------------------------------------------------------- construction / update
@@ -112,15 +119,16 @@ class SpatiotemporalRoadmap:
         """Perception update: mu_g = W phi(s), (re)sample subgoals the first time, grow the p1 roadmap,
         reset the geometry-dependent edges and re-evaluate the transition costs."""
         self.context = context
-        e = context['objects'][self.runner.task.object]
-        self.geo = MicrowaveGeometry(e['position'], e['yaw'])
-        self.mu = self.policy.mean(features(context, self.runner.task))
+        self.plans = [self.task.planning(i) for i in range(len(self.task.primitives))]
+        if self.plans[0].transit is None:
+            raise ValueError('the first primitive of a task must start with a transit')
+        self.scene = self.task.impl.plan_scene(self.runner, context, self.scene)
+        self.mu = self.policy.mean(self.task.features(context))
         if self.samples is None:
             self._draw_samples()
         if grow_seconds > 0:
-            self.runner.checker.allow(())
-            self.runner.checker.set_object_joint(self.runner.task.object, 'door_hinge', 0.0)
-            self.runner.planner('reach').grow(grow_seconds)
+            self.scene.setup_transit(0, {})
+            self.runner.planner(self.plans[0].transit).grow(grow_seconds)
         self._build(keep_roadmap_edges=False)
 
     def resample(self, spread):
@@ -128,23 +136,32 @@ class SpatiotemporalRoadmap:
         depend on the samples are rebuilt; the roadmap's edges keep what was evaluated of them."""
         self.spread = float(spread)
         self._draw_samples()
+        self.scene = self.task.impl.plan_scene(self.runner, self.context, self.scene)
         self._build(keep_roadmap_edges=True)
 
     def _draw_samples(self):
-        self.samples = sample_subgoals(self.mu, self.spread * self.policy.sigma, self.runner.task.bounds, self.n,
-                                       self.rng)
+        self.samples = sample_subgoals(self.mu, self.spread * self.policy.sigma, self.task.bounds, self.n, self.rng)
+
+    def _keys(self, deps):
+        """Every choice of sample indices for the subgoals of the primitives deps: tuples aligned with deps."""
+        return itertools.product(range(self.n), repeat=len(deps))
+
+    def values(self, node):
+        """{primitive index: subgoal} of the sample indices an E or X node stands for."""
+        return {j: float(self.samples[k, j]) for j, k in zip(self.plans[node[1]].depends, node[2])}
 
     def _build(self, keep_roadmap_edges):
         """Transition costs of the samples (eqs. 4.13-4.14) and the graph's edges on the current roadmap; the
-        geometry-dependent ones are evaluated lazily by plan()."""
+        geometry-dependent ones are evaluated lazily by plan(). Vertices: roadmap configurations ('r', k), the
+        start ('S',), the entry ('E', i, key) of each primitive i with a transit and its exit ('X', i, key), key
+        the sample indices of the subgoals its motion depends on, and the goal ('G',). The transition cost of
+        primitive i's subgoal is carried by its motion edge."""
         sigma = self.policy.sigma
         self.nlp = np.array([[neg_log_prob(g, m, s) for g, m, s in zip(row, self.mu, sigma)] for row in self.samples])
-        self.V, rm_edges = self.runner.planner('reach').roadmap()
+        self.V, rm_edges = self.runner.planner(self.plans[0].transit).roadmap()
         fresh = not self.edges  # first update: the roadmap edges were validated by PRM* in this scene
         old = self.edges if keep_roadmap_edges else {}
-        self.edges = {}
-        self._above_prev = [(v['subgoals'], v['q_above']) for v in self._ins.values() if v is not None]
-        self._ins, self._q_ret, self._arcs = {}, {}, {}
+        self.edges, self.entries, self.exits = {}, {}, {}
         for i, j, L in rm_edges:
             for a, b in ((i, j), (j, i)):
                 key = (('r', a), ('r', b))
@@ -152,31 +169,41 @@ class SpatiotemporalRoadmap:
                     self.edges[key] = old[key]
                 else:
                     self._add(*key, length=L).evaluated = fresh
-        previous = getattr(self, 'grasps', {})
-        self.grasps = {}
-        for m in range(self.n):
-            seed = previous[m]['q_pre'] if previous.get(m) is not None else None  # warm start after a move
-            grasp, _ = plan_grasp(self.runner, self.geo, self.samples[m, 0], seed)
-            self.grasps[m] = grasp
-            if grasp is None:
-                continue
-            self._connect(('pre', m), grasp['q_pre'], incoming=True)
-            edge = self._add(('pre', m), ('grasp', m), transition=self.nlp[m, 0],
-                             length=path_length(grasp['approach']))
-            edge.evaluated = True
-            edge.steps = [('move', grasp['approach'], ('handle',), 0.03), ('call', close_on_handle)]
-            for n in range(self.n):
-                self._add(('grasp', m), ('ret', m, n), transition=self.nlp[n, 1])
-        for n in range(self.n):
-            for o in range(self.n):
-                for m in range(self.n):
-                    self._add(('ret', m, n), ('above', n, o), transition=self.nlp[o, 2])
-                self._add(('above', n, o), ('G',))
+        for key in self._keys(self.plans[0].depends):  # p1's entries connect to the roadmap: computed now
+            node = ('E', 0, key)
+            q, _ = self.scene.entry(0, self.values(node))
+            self.entries[node] = q
+            if q is not None:
+                self._connect(node, q, incoming=True)
+                self._motion_edge(node, ('X', 0, key))
+        for i in range(1, len(self.plans)):
+            prev, cur = self.plans[i - 1].depends, self.plans[i].depends
+            if self.plans[i].transit is None and not set(prev) <= set(cur):
+                raise ValueError(f'primitive {i} starts where {i - 1} ended: it must depend on what that depends on')
+            union = sorted(set(prev) | set(cur))
+            for key in self._keys(union):
+                pick = dict(zip(union, key))
+                src = ('X', i - 1, tuple(pick[j] for j in prev))
+                dst = ('X' if self.plans[i].transit is None else 'E', i, tuple(pick[j] for j in cur))
+                if dst[0] == 'X':
+                    self._motion_edge(src, dst)
+                else:
+                    self._add(src, dst, i)
+            if self.plans[i].transit is not None:
+                for key in self._keys(cur):
+                    self._motion_edge(('E', i, key), ('X', i, key))
+        last = len(self.plans) - 1
+        for key in self._keys(self.plans[last].depends):
+            self._add(('X', last, key), ('G',), last).evaluated = True
 
-    def _add(self, src, dst, transition=0.0, length=0.0):
-        edge = Edge(src, dst, float(transition), float(length))
+    def _add(self, src, dst, primitive=0, transition=0.0, length=0.0):
+        edge = Edge(src, dst, int(primitive), float(transition), float(length))
         self.edges[(src, dst)] = edge
         return edge
+
+    def _motion_edge(self, src, dst):
+        i = dst[1]
+        return self._add(src, dst, i, transition=self.nlp[dst[2][self.plans[i].depends.index(i)], i])
 
     def _connect(self, node, q, incoming):
         """Lazy straight-line edges between a configuration and its k nearest roadmap vertices."""
@@ -191,8 +218,10 @@ class SpatiotemporalRoadmap:
         kind = node[0]
         if kind == 'r':
             return self.V[node[1]]
-        if kind == 'pre':
-            return self.grasps[node[1]]['q_pre']
+        if kind == 'E':
+            return self.entries[node]
+        if kind == 'X':
+            return self.exits[node]
         if kind == 'S':
             return self.q_start
         raise ValueError(f'no stored configuration for {node}')
@@ -203,105 +232,44 @@ class SpatiotemporalRoadmap:
 
     # ---------------------------------------------------------------- lazy evaluation
     def _evaluate(self, edge):
+        """Evaluate an edge in the current scene: a straight segment of the p1 roadmap (collision check), the
+        transit into a later primitive's entry (IK of the entry, query of its PRM* planner), or a primitive's
+        motion (PlanScene.motion)."""
         self.stats['evaluations'] += 1
         edge.evaluated = True
-        r, task = self.runner, self.runner.task
         a, b = edge.src, edge.dst
         try:
-            if a[0] in ('r', 'S', 'pre') and b[0] in ('r', 'pre'):
+            if b[0] == 'r' or (b[0] == 'E' and b[1] == 0):
                 path = self._straight_path(edge)
-                r.checker.allow(())
-                r.checker.set_object_joint(task.object, 'door_hinge', 0.0)
-                edge.feasible = r.checker.path_valid(path)
+                self.scene.setup_transit(0, {})
+                edge.feasible = self.runner.checker.path_valid(path)
                 edge.steps = [('move', path, (), 0.03)]
-                edge.length = path_length(path)
-            elif a[0] == 'grasp':
-                m, n = b[1], b[2]
-                g1, g2 = self.samples[m, 0], self.samples[n, 1]
-                pull, why = plan_pull(r, self.geo, g1, self.grasps[m]['flip'], g2, None, self._arc(m))
-                ret = None
-                if pull is not None:
-                    ret, why = plan_retract(r, pull['end'], pull['R'], pull['path'][-1], g2)
-                edge.feasible = ret is not None
+            elif b[0] == 'E':
+                i = b[1]
+                if b not in self.entries:
+                    self.entries[b], _ = self.scene.entry(i, self.values(b))
+                edge.feasible = self.entries[b] is not None
                 if edge.feasible:
-                    edge.steps = [('move', pull['path'], ('handle',), 0.25),
-                                  ('call', lambda runner, g2=g2: check_pulled(runner, g2)),
-                                  ('move', ret, ('handle',), 0.03)]
-                    edge.length = path_length(pull['path']) + path_length(ret)
-                    self._q_ret[(m, n)] = ret[-1]
-            elif a[0] == 'ret':
-                m, n, o = a[1], a[2], b[2]
-                ins = self._insert(n, o)
-                if ins is None:
-                    edge.feasible = False
-                else:
-                    transit = self._transit_path(n, self._q_ret[(m, n)], ins['q_above'])
-                    edge.feasible = transit is not None
-                    if edge.feasible:
-                        edge.steps = [('move', np.vstack([transit, ins['descent'][1:]]), (), 0.03)]
-                        edge.length = path_length(transit) + path_length(ins['descent'])
-            elif a[0] == 'above':
-                ins = self._insert(a[1], a[2])
-                edge.feasible = ins is not None
-                if ins is not None:
-                    edge.steps = [('move', ins['push'], ('door', 'handle'), 0.25)]
-                    edge.length = path_length(ins['push'])
+                    touching = self.scene.setup_transit(i, self.values(b))
+                    res = self.runner.plan_between(self.plans[i].transit, self.exits[a], self.entries[b],
+                                                   allowed=self.runner.checker.allowed, time_limit=self.plan_time)
+                    edge.feasible = res.success
+                    edge.steps = [('move', res.path, touching, 0.03)] if res.success else []
+            else:
+                steps, q_end, _ = self.scene.motion(b[1], self.values(b), self._config(a))
+                edge.feasible = steps is not None
+                if edge.feasible:
+                    edge.steps, self.exits[b] = steps, q_end
+            edge.length = sum(path_length(s[1]) for s in edge.steps if s[0] == 'move')
         except ValueError:
             edge.feasible = False
         return edge.feasible
 
-    def _arc(self, m):
-        """The pull arc of grasp g1^m, computed up to the largest sampled g2 on first use; the pulls to the g2^n
-        at or beyond the first failing waypoint are infeasible together (their edges are marked at once)."""
-        if m not in self._arcs:
-            grasp = self.grasps[m]
-            arc = PullArc(self.runner, self.geo, self.samples[m, 0], grasp['flip'], grasp['approach'][-1])
-            arc.extend(float(np.max(self.samples[:, 1])))
-            if arc.failed_at is not None:
-                for n in np.flatnonzero(self.samples[:, 1] >= arc.failed_at - 1e-9):
-                    edge = self.edges[(('grasp', m), ('ret', m, int(n)))]
-                    edge.evaluated, edge.feasible = True, False
-            self._arcs[m] = arc
-        return self._arcs[m]
-
-    def _transit_path(self, n, q_ret, q_above):
-        """p3 transit with the door at g2^n, collision free with steps <= delta: a query of the `insert`
-        planner (straight segment, else the known transits with the nearest ends re-connected and re-validated
-        in the current scene, else PRM*)."""
-        r = self.runner
-        r.checker.allow(())
-        r.checker.set_object_joint(r.task.object, 'door_hinge', self.samples[n, 1])
-        res = r.plan_between('insert', q_ret, q_above, time_limit=self.plan_time)
-        return res.path if res.success else None
-
-    def _insert(self, n, o):
-        key = (n, o)
-        if key not in self._ins:
-            seed = self._above_seed(n, o)
-            self._ins[key], _ = plan_insert(self.runner, self.geo, self.samples[n, 1], self.samples[o, 2], seed)
-            if self._ins[key] is not None:
-                self._ins[key]['subgoals'] = self.samples[[n, o], [1, 2]]
-        return self._ins[key]
-
-    def _above_seed(self, n, o):
-        """IK seed above the wedge: the previous cycle's solution for the nearest subgoals (g2, g3) in units of
-        sigma (warm start after a move), else a grasp configuration."""
-        if not self._above_prev:
-            return self.grasps_any_q()
-        g = self.samples[[n, o], [1, 2]]
-        d = [np.sum(((g_prev - g) / self.policy.sigma[1:]) ** 2) for g_prev, _ in self._above_prev]
-        return self._above_prev[int(np.argmin(d))][1]
-
-    def grasps_any_q(self):
-        for g in self.grasps.values():
-            if g is not None:
-                return g['approach'][-1]
-        return self.runner.sim.joint_positions(LIMB)
-
     def _cost(self, edge, estimates):
         if edge.evaluated and not edge.feasible:
             return INF
-        length = edge.length if edge.evaluated else max(edge.length, estimates.get((edge.src[0], edge.dst[0]), 0.0))
+        length = edge.length if edge.evaluated else max(edge.length, estimates.get((kind(edge.src),
+                                                                                    kind(edge.dst)), 0.0))
         return self.w_c * length + edge.transition
 
     def _estimates(self):
@@ -309,7 +277,7 @@ class SpatiotemporalRoadmap:
         sums = {}
         for e in self.edges.values():
             if e.evaluated and e.feasible:
-                s = sums.setdefault((e.src[0], e.dst[0]), [0.0, 0])
+                s = sums.setdefault((kind(e.src), kind(e.dst)), [0.0, 0])
                 s[0] += e.length
                 s[1] += 1
         return {k: v[0] / v[1] for k, v in sums.items()}
@@ -322,9 +290,9 @@ class SpatiotemporalRoadmap:
         for key in [k for k in self.edges if k[0] == ('S',)]:
             del self.edges[key]
         self._connect(('S',), self.q_start, incoming=False)
-        for m, g in self.grasps.items():
-            if g is not None:
-                self._add(('S',), ('pre', m), length=float(np.linalg.norm(g['q_pre'] - self.q_start)))
+        for node, q in self.entries.items():
+            if node[1] == 0 and q is not None:
+                self._add(('S',), node, length=float(np.linalg.norm(q - self.q_start)))
         adj = {}
         for (a, b), e in self.edges.items():
             adj.setdefault(a, []).append((b, e))
@@ -363,26 +331,30 @@ class SpatiotemporalRoadmap:
         """The joint path of a plan: the start configuration and every 'move' step of its edges (N, 7)."""
         return np.vstack([self.q_start] + [step[1] for e in path_edges for step in e.steps if step[0] == 'move'])
 
-    def chosen_subgoals(self, path_edges):
-        m = n = o = None
+    def chosen(self, path_edges):
+        """{primitive index: subgoal} of a plan."""
+        g = {}
         for e in path_edges:
-            if e.dst[0] == 'grasp':
-                m = e.dst[1]
-            if e.dst[0] == 'ret':
-                n = e.dst[2]
-            if e.dst[0] == 'above':
-                o = e.dst[2]
-        return np.array([self.samples[m, 0], self.samples[n, 1], self.samples[o, 2]])
+            if e.dst[0] in ('E', 'X'):
+                g.update(self.values(e.dst))
+        return g
+
+    def chosen_subgoals(self, path_edges):
+        g = self.chosen(path_edges)
+        return np.array([g[i] for i in range(len(self.plans))])
 
 
 def _reach_path(path_edges):
-    """Joint path of the p1 part (start to the grasp, without the closing) and the index of the rest."""
-    parts = []
+    """Joint path of the part of a plan executed under perception updates (start to the first 'call' step,
+    e.g. the microwave's grasp), the object links it plans to touch, and where the rest starts: (path, links,
+    edge index, step index)."""
+    parts, links = [], set()
     for k, e in enumerate(path_edges):
-        for step in e.steps:
+        for j, step in enumerate(e.steps):
             if step[0] == 'call':
-                return np.vstack(parts), k
+                return np.vstack(parts), tuple(sorted(links)), k, j
             parts.append(step[1] if not parts else step[1][1:])
+            links.update(step[2])
     raise ValueError('plan has no grasp')
 
 
@@ -390,21 +362,28 @@ def run_closed_loop(runner, policy, state, perturb=None, update_period=0.5, n_sa
                     max_cycles=40, tolerance=(0.01, 0.02), resample=3):
     """Algorithm 4 in the simulator: perceive, update the roadmap, re-plan, execute until the next update.
 
-    perturb(sim) is called at every perception update before perceiving (to move the microwave in the
+    The reach (the plan up to its first 'call' step, e.g. closing the gripper on the handle) runs under
+    perception updates every `update_period` s of sim time: if the perceived object moved by more than
+    `tolerance` (m, rad), the roadmap is updated and the plan re-planned from the current configuration. Then
+    the rest of the plan is committed (the object is held), except that before each later primitive the task
+    may plan it afresh from what it perceives (PlanScene.replan, e.g. the microwave's p3 when the door
+    stopped away from the planned pull angle).
+    perturb(sim) is called at every perception update before perceiving (to move the object in the
     simulation). If no sequence of the sampled subgoals is feasible, up to `resample` new subgoal sets are
     drawn from the current distribution, the k-th with its standard deviations widened k + 1 times (the
-    learned mean can sit outside a narrow feasible band, e.g. of the pitch g3; the transition costs keep
-    using sigma_g, so the likeliest feasible subgoals still win). After the object moved, the samples kept
-    from before were drawn at the old pose: the first new set is then drawn at the moved pose's own spread.
-    Returns a dict: success, reason, subgoals, re-plans, planning times, door angle, the p1 roadmap's
-    configurations ('roadmap') and the joint path of the last plan ('path').
+    learned mean can sit outside a narrow feasible band, e.g. of the microwave's pitch g3; the transition
+    costs keep using sigma_g, so the likeliest feasible subgoals still win). After the object moved, the
+    samples kept from before were drawn at the old pose: the first new set is then drawn at the moved pose's
+    own spread. Returns a dict: success, reason, outcome (the task's success check), subgoals, re-plans,
+    planning times, the p1 roadmap's configurations ('roadmap') and the joint path of the last plan ('path').
     """
     runner.set_state(state)
     sim = runner.sim
     sim.reset()
     sim.clear_contacts()
+    runner.estimator.redraw()
     st = SpatiotemporalRoadmap(runner, policy, n_samples, seed)
-    info = {'replans': 0, 'plan_times': [], 'update_times': [], 'success': False, 'reason': ''}
+    info = {'replans': 0, 'plan_times': [], 'update_times': [], 'success': False, 'reason': '', 'poses': []}
     last_pose = None
     plan_edges = None
     for _ in range(int(max_cycles)):
@@ -423,12 +402,13 @@ def run_closed_loop(runner, policy, state, perturb=None, update_period=0.5, n_sa
             cost, plan_edges, _ = st.plan_or_resample(sim.joint_positions(LIMB), last_pose is not None, resample)
             info['plan_times'].append(time.time() - t0)
             info['replans'] += last_pose is not None
+            info['poses'].append(pose.tolist())
             last_pose = pose
             if not plan_edges:
                 info['reason'] = 'no plan'
                 return info
             info['subgoals'] = st.chosen_subgoals(plan_edges).tolist()  # also reported when execution fails
-            reach, rest_index = _reach_path(plan_edges)
+            reach, touching, rest_edge, rest_step = _reach_path(plan_edges)
             out = _start(runner, reach)
             if not out.success:
                 info['reason'] = out.reason
@@ -437,7 +417,7 @@ def run_closed_loop(runner, policy, state, perturb=None, update_period=0.5, n_sa
         t0 = sim.sim_time
         while sim.trajectory_status(LIMB).state in ('active', 'pending') and sim.sim_time < t_end:
             sim.step()
-        bad = runner.unplanned_contacts(t0, ('handle',))
+        bad = runner.unplanned_contacts(t0, touching)
         if bad:
             info['reason'] = f'collision {bad[0]}'
             return info
@@ -452,34 +432,33 @@ def run_closed_loop(runner, policy, state, perturb=None, update_period=0.5, n_sa
         return info
     info['roadmap'] = st.V
     info['path'] = st.joint_path(plan_edges)
-    replanned_insert = False
-    for e in plan_edges[rest_index:]:
-        if e.src[0] == 'ret' and abs(sim.door_angle(runner.task.object) - st.samples[e.src[2], 1]) > DOOR_TOLERANCE:
-            # p3 was planned for the door at the sampled pull angle g2; it stopped elsewhere: re-plan p3
-            # (transit, descent, push) from the current state and the perceived door
-            planned = st._ins.get((e.src[2], e.dst[2]))  # its IK solution above the wedge seeds the re-plan
-            out = insert_push(runner, st.samples[e.dst[2], 2], None if planned is None else planned['q_above'])
-            info['replans'] += 1
-            replanned_insert = True
-            if not out.success:
-                info['reason'] = out.reason
-                return info
+    chosen, asked, replanned = st.chosen(plan_edges), set(), set()
+    for k, e in enumerate(plan_edges[rest_edge:]):
+        i = e.primitive
+        if i not in asked and k > 0:
+            asked.add(i)
+            fresh = st.scene.replan(i, chosen)
+            if fresh is not None:
+                info['replans'] += 1
+                replanned.add(i)
+                out = fresh(runner)
+                if not out.success:
+                    info['reason'] = out.reason
+                    return info
+        if i in replanned:
             continue
-        if e.src[0] == 'above' and replanned_insert:
-            continue   # the push was part of the re-planned p3
-        for step in e.steps:
+        for step in e.steps[rest_step if k == 0 else 0:]:  # the reach trajectory ran the steps before
             if step[0] == 'call':
                 out = step[1](runner)
             else:
-                if e.dst[0] == 'grasp':
-                    continue  # the approach was part of the reach trajectory
-                out = runner.execute(step[1], step[2], str(e.dst[0]), goal_tolerance=step[3])
+                out = runner.execute(step[1], step[2], f'{runner.task.primitives[i].name}',
+                                     goal_tolerance=step[3])
             if not out.success:
                 info['reason'] = out.reason
                 return info
-    info['door_angle'] = sim.door_angle(runner.task.object)
-    info['success'] = info['door_angle'] >= float(runner.task.success['door_open'])
-    info['reason'] = '' if info['success'] else f'door only at {info["door_angle"]:.2f} rad'
+    ok, info['outcome'] = runner.task.impl.success(runner)
+    info['success'] = bool(ok)
+    info['reason'] = '' if ok else info['outcome']
     info['stats'] = dict(st.stats)
     return info
 

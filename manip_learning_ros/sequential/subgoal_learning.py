@@ -2,7 +2,7 @@
 
 Inner loop (per training state s^j): in each iteration K subgoal vectors are drawn from N(mu_g, Sigma_g)
 (diagonal Sigma_g from the task model, samples clipped to the subgoal bounds), each is planned and executed
-as an episode (sequential_tasks.EpisodeRunner), the per-primitive costs J(T_i) (eqs. 4.6-4.8) give the
+as an episode (episodes.EpisodeRunner), the per-primitive costs J(T_i) (eqs. 4.6-4.8) give the
 sequential costs J(Gamma_i) (eq. 4.9), the probability weights P(Gamma_i)_k = softmax_k(-J(Gamma_i)_k / lambda)
 (eq. 4.10) and the mean of every primitive's subgoal is updated with its own weights (eq. 4.11).
 Outer loop: regression mu_g = W phi(s) (eq. 4.12) on the tuned means, 4:1 train/test split, with one of two
@@ -19,18 +19,20 @@ Parallelism: the unit of work is one training state (all its iterations run in o
 PRM* roadmaps are reused by all K x L episodes). `learn_policy(executor=...)` takes anything with a
 concurrent.futures-like `submit(fn, *args) -> future` whose futures have `done()` and `result()`: the default
 is a local ProcessPoolExecutor; a dask.distributed.Client works as is (run `dask scheduler` and
-`dask worker --nthreads 1` on the nodes, pass Client('tcp://host:8786')); for Ray wrap ray.remote:
-`RayExecutor` below is the thin adapter (ray.init(address='auto') on the cluster).
+`dask worker --nthreads 1` on the nodes, pass Client('tcp://host:8786'); scripts/learn_subgoals.py --dask,
+tested against a LocalCluster of worker processes). Each state's record names the process that learned it.
 Every finished state is persisted at once (atomic JSON), so a stopped run resumes without losing states.
 """
 import concurrent.futures
 import os
+import socket
 import sys
 import time
 
 import numpy as np
 
-from manip_learning_ros.sequential.sequential_tasks import EpisodeRunner, features, load_task
+from manip_learning_ros.sequential.episodes import EpisodeRunner
+from manip_learning_ros.sequential.task_model import features, load_task
 from manip_learning_ros.storage import atomic_write_json, read_json
 
 POSE_SCALE = np.array([0.05, 0.05, 0.05, 0.25, 0.25])  # training-grid spacing in the pose features (m, m, m, -, -)
@@ -94,7 +96,8 @@ def learn_state(task, state, iterations=2, k=10, lam=1.0, seed=0, mu0=None):
                         'reasons': [r.reason[:120] for r in results]})
         mu = new_mu
     return {'state': np.asarray(state, float).tolist(), 'features': phi.tolist(), 'mu': mu.tolist(),
-            'history': history, 'seconds': time.time() - t0, 'episodes': int(iterations) * int(k)}
+            'history': history, 'seconds': time.time() - t0, 'episodes': int(iterations) * int(k),
+            'worker': f'{socket.gethostname()}:{os.getpid()}'}
 
 
 def kernel_features(phi, centres, bandwidth):
@@ -139,7 +142,7 @@ def fit_policy(phi, mu, test_fraction=0.2, seed=0, ridge=0.0, bandwidth=None):
 
 class SubgoalPolicy:
     """Learned subgoal distribution N(mu_g(s), Sigma_g) of a task, mu_g(s) = W phi(s) (eq. 4.12), diagonal
-    Sigma_g. phi(s) are the pose features (sequential_tasks.features; W (N, 6)) or, given centres (M, 5) and
+    Sigma_g. phi(s) are the pose features (TaskImplementation.features; W (N, 6)) or, given centres (M, 5) and
     a bandwidth, the normalised kernels around the training states (kernel_features; W (N, M))."""
 
     def __init__(self, task, W, sigma=None, centres=None, bandwidth=None):
@@ -198,26 +201,6 @@ class SubgoalPolicy:
     @classmethod
     def load(cls, path):
         return cls.from_dict(read_json(path))
-
-
-class RayExecutor:
-    """Adapter: submit(fn, *args) on a Ray cluster; futures with done()/result() (needs `ray`)."""
-
-    def __init__(self):
-        import ray
-        self._ray = ray
-
-    def submit(self, fn, *args):
-        ray = self._ray
-        ref = ray.remote(fn).remote(*args)
-
-        class _Future:
-            def done(self):
-                return bool(ray.wait([ref], timeout=0)[0])
-
-            def result(self):
-                return ray.get(ref)
-        return _Future()
 
 
 def learn_policy(task, states, iterations=2, k=10, lam=1.0, executor=None, workers=2, results_path=None,

@@ -1,11 +1,13 @@
 #!/usr/bin/env python3
-"""Evidence for thesis chapter 2 (Sec. 2.4) on the shipped demonstrations (data/demonstrations).
+"""Evidence for thesis chapter 2 (Sec. 2.4) on the shipped demonstrations (data/demonstrations) and on real
+human recordings (data/real_demonstrations).
 
 Writes report/ch2/: table_2_1.md/.csv (whole-trajectory error per task and lambda), segmentation.md
 (GRASP / RELEASE / strokes against the ground truth, both sequences of every task),
 keypoint_vs_single_dmp.md, fig_2_5_<task>.png (generated vs held-out test sequence), fig_2_6.png and
-fig_2_6.md (object shifted), grammar.md and fig_2_8.png (DMP clusters, induced grammar).  Prints every
-table and exits non-zero if a check fails.
+fig_2_6.md (object shifted), grammar.md and fig_2_8.png (DMP clusters, induced grammar), real_data.md
+(ingest and segmentation of the vMCI pick-and-place motion capture, scripts/import_vmci_pnp.py, against
+the box-marker ground truth; see real_data_report).  Prints every table and exits non-zero if a check fails.
 
 Usage: .venv/bin/python scripts/evidence_ch2.py [--out report/ch2]
 """
@@ -25,10 +27,12 @@ from manip_learning_ros.demonstration.dmp import segment_fit_error  # noqa: E402
 from manip_learning_ros.demonstration.grammar_induction import induce_grammar, label_primitives  # noqa: E402
 from manip_learning_ros.demonstration.hand_skill import generate, learn_skill  # noqa: E402
 from manip_learning_ros.paths import share_dir, share_path  # noqa: E402
-from manip_learning_ros.demonstration.segmentation import local_maxima, segment_demonstration  # noqa: E402
+from manip_learning_ros.demonstration.segmentation import local_maxima, segment_demonstration, \
+    segment_repetitions  # noqa: E402
 from manip_learning_ros.storage import atomic_write_bytes, read_json  # noqa: E402
 from manip_learning_ros.demonstration.tracker_processing import accepted, process_session  # noqa: E402
-from manip_learning_ros.demonstration.tracker_sessions import read_session_csv, read_setup_yaml  # noqa: E402
+from manip_learning_ros.demonstration.tracker_sessions import load_demonstrations, read_session, \
+    read_session_csv, read_setup_yaml, resolve_setup  # noqa: E402
 
 TASKS = ('place', 'chop', 'saw')
 LAMBDAS = np.round(np.arange(0.0, 1.01, 0.1), 1)
@@ -251,6 +255,143 @@ def grammar_report(demos, seg, out, check):
     write(out, 'grammar.md', 'Grammar induction (Sec. 2.4.4) from the DMPs of both sequences.\n\n' + '\n'.join(text))
 
 
+REAL = share_path('data', 'real_demonstrations', 'vmci_pnp')
+REAL_SUBJECTS = (1, 2, 3)
+HELD_OUT = 3            # subject3: never used while choosing a threshold; reported once
+NOISE_LEVELS = (0.003, 0.005)
+NOISE_SEEDS = 5
+
+
+def segment_real(demo):
+    """Repetitions of one accepted demonstration: [(grasp time, release time, manipulation segments,
+    J_whole)] in session time, or [(None, None, 0, reason)] when segmentation fails."""
+    try:
+        return [(demo.stamps[a + r.t_grasp], demo.stamps[a + r.t_release], r.n_manipulation_segments, r.j_whole)
+                for a, _, r in segment_repetitions(demo.stamps, demo.palm, demo.finger_gap)]
+    except ValueError as exc:
+        return [(None, None, 0, str(exc))]
+
+
+def structure(found):
+    """Segment structure of a demonstration: (repetitions, manipulation segments of each)."""
+    return (len(found), tuple(f[2] for f in found))
+
+
+def outside_window(t, window):
+    """Frames at 30 Hz from t to the manual window [a, b] (0 inside)."""
+    a, b = window
+    return 0.0 if a is None or b is None or a <= t <= b else 30.0 * min(abs(t - a), abs(t - b))
+
+
+def real_recording(subject):
+    """Clean and noisy evaluation of one subject's session. Returns (rows per run, summary dict)."""
+    path = os.path.join(REAL, f'vmci_pnp_subject{subject}.csv')
+    truth = read_json(path[:-4] + '.groundtruth.json')
+    results = load_demonstrations(path)
+    runs, summary = [], {'runs': len(results), 'accepted': 0, 'cycles': 0, 'found': 0, 'grasp': [], 'release': [],
+                         'manual': [], 'segments': [], 'j_whole': [], 'warned': 0,
+                         'bridged': 0, 'stable': {n: [0, 0] for n in NOISE_LEVELS}}
+    clean = {}
+    for res, gt in zip(results, truth['demos']):
+        summary['cycles'] += len(gt['cycles'])
+        if not res.ok:
+            runs.append([gt['run'], 'rejected: ' + res.reason] + [''] * 5)
+            continue
+        summary['accepted'] += 1
+        summary['warned'] += bool(res.warnings)
+        summary['bridged'] += len(res.source['bridged'])
+        found = segment_real(res)
+        clean[res.name] = structure(found)
+        errors = []
+        for k, cycle in enumerate(gt['cycles']):
+            if k >= len(found) or found[k][0] is None:
+                errors.append('missed')
+                continue
+            t_g, t_r, n_seg, j = found[k]
+            dg, dr = round(30 * (t_g - cycle['grasp'])), round(30 * (t_r - cycle['release']))
+            summary['found'] += 1
+            summary['grasp'].append(dg)
+            summary['release'].append(dr)
+            manual = gt['manual_segmentation'][k] if k < len(gt['manual_segmentation']) else None
+            if manual:
+                summary['manual'].append(max(outside_window(t_g, manual['grasp_window']),
+                                             outside_window(t_r, manual['release_window'])))
+            summary['segments'].append(n_seg)
+            summary['j_whole'].append(j)
+            errors.append(f'{dg:+d} / {dr:+d}')
+        runs.append([gt['run'], f'{len(found)} (truth {len(gt["cycles"])})', '; '.join(errors),
+                     ' '.join(str(f[2]) for f in found), ' '.join(f'{f[3]:.2e}' if f[0] is not None else '-'
+                                                                 for f in found),
+                     len(res.source['bridged']), 'yes' if res.warnings else 'no'])
+    session = read_session(path)
+    for level in NOISE_LEVELS:
+        same = {name: 0 for name in clean}
+        for seed in range(NOISE_SEEDS):
+            noisy = session.subset(np.arange(len(session)))
+            rng = np.random.default_rng(1000 * subject + seed)
+            for p in (noisy.palm, noisy.thumb, noisy.index):
+                p += rng.normal(0.0, level, p.shape)
+            for res in process_session(noisy, *resolve_setup(path)[:2]):
+                if res.ok and res.name in same and structure(segment_real(res)) == clean[res.name]:
+                    same[res.name] += 1
+        summary['stable'][level] = [sum(v >= NOISE_SEEDS - 1 for v in same.values()), len(same)]
+    return runs, summary
+
+
+def pct(values, ok):
+    values = np.asarray(values)
+    return f'{np.mean(ok(values)):.0%}' if values.size else '-'
+
+
+def real_data_report(out, check):
+    """Real human recordings (issue 17): ingest and segmentation of the vMCI pick-and-place motion capture
+    (3 people, Qualisys 60 Hz resampled to 30 Hz, placed in the camera frame of the shipped set-up) against
+    the box-marker ground truth, decided before any run (grasp = the box starts moving, release = it comes to
+    rest); the authors' manual phase labels as an unscored second truth. subject3 is held out: every
+    threshold was chosen on subject1 and subject2 only."""
+    if not os.path.isfile(os.path.join(REAL, 'vmci_pnp_subject1.csv')):
+        print(f'\n== real_data.md skipped: no imported recordings in {REAL} '
+              '(run scripts/import_vmci_pnp.py with the raw files in place)')
+        return
+    header = ['recording', 'demos accepted', 'cycles found', 'grasp <= 3 fr', 'release <= 3 fr', 'both',
+              'median grasp / release err (fr)', 'within manual window +-3 fr', 'segments (mean)', 'J_whole (mean, m^2)',
+              'bridged finger gaps', 'workspace warnings', 'same structure 3 mm', 'same structure 5 mm']
+    rows, details, total = [], [], {'runs': 0, 'accepted': 0, 'both': []}
+    for subject in REAL_SUBJECTS:
+        runs, s = real_recording(subject)
+        g, r = np.asarray(s['grasp']), np.asarray(s['release'])
+        both = (np.abs(g) <= FRAME_TOLERANCE) & (np.abs(r) <= FRAME_TOLERANCE)
+        total['runs'] += s['runs']
+        total['accepted'] += s['accepted']
+        total['both'] += both.tolist()
+        name = f'subject{subject}' + (' (held out)' if subject == HELD_OUT else '')
+        rows.append([name, f"{s['accepted']}/{s['runs']}", f"{s['found']}/{s['cycles']}",
+                     pct(g, lambda v: np.abs(v) <= FRAME_TOLERANCE), pct(r, lambda v: np.abs(v) <= FRAME_TOLERANCE),
+                     f'{both.mean():.0%}' if both.size else '-',
+                     f'{np.median(g):+.1f} / {np.median(r):+.1f}' if g.size else '-',
+                     pct(s['manual'], lambda v: v <= FRAME_TOLERANCE),
+                     f"{np.mean(s['segments']):.1f}", f"{np.mean(s['j_whole']):.2e}", s['bridged'],
+                     f"{s['warned']}/{s['accepted']}"] +
+                    [f"{s['stable'][n][0]}/{s['stable'][n][1]}" for n in NOISE_LEVELS])
+        details.append(f'### {name}\n\n' + md_table(
+            ['run', 'repetitions', 'grasp / release error (frames at 30 Hz)', 'segments', 'J_whole (m^2)',
+             'bridged', 'workspace warning'], runs))
+    accepted = total['accepted'] / total['runs']
+    both = np.mean(total['both']) if total['both'] else 0.0
+    check(accepted >= 0.9, 'real data: >= 90 % of the demonstrations accepted')
+    goals = (f'Goals (issue 17): >= 90 % accepted: {accepted:.0%} ({"met" if accepted >= 0.9 else "MISSED"}); '
+             f'grasp and release within {FRAME_TOLERANCE} frames in >= 90 % of the cycles: {both:.0%} '
+             f'({"met" if both >= 0.9 else "MISSED"}); same structure in >= 4 of 5 noise seeds: see the last two '
+             'columns (demonstrations with the same number of repetitions and manipulation segments per '
+             'repetition as without noise).\n\n')
+    text = (real_data_report.__doc__.split('\n\n')[0].replace('\n    ', ' ') + '\n\n'
+            'Errors are detected minus truth, frames at 30 Hz (negative = early). A cycle counts once per '
+            'grasp/release pair of the truth; cycles found = repetitions the split produced for it. Noise: '
+            f'Gaussian, per coordinate, on the camera-frame palm and fingertips, {NOISE_SEEDS} seeds.\n\n'
+            + goals + md_table(header, rows) + '\n' + '\n'.join(details))
+    write(out, 'real_data.md', text)
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--out', default=os.path.join(share_dir(), 'report', 'ch2'))
@@ -266,6 +407,7 @@ def main(argv=None):
     fig_2_5(demos, seg, skills, args.out, check)
     fig_2_6(demos, skills, args.out, check)
     grammar_report(demos, seg, args.out, check)
+    real_data_report(args.out, check)
     if check.failed:
         print('\nFAILED checks: ' + '; '.join(check.failed))
         return 1

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from manip_learning_ros.demonstration import hand_skill
-from manip_learning_ros.demonstration.hand_skill import HandSkill, SkillLibrary, generate, learn_skill
+from manip_learning_ros.demonstration.hand_skill import HandSkill, SkillLibrary, generate, learn_skill, learn_skills
 from manip_learning_ros.demonstration.segmentation import local_maxima
 from test_segmentation import synthetic   # test/ is on sys.path under pytest's default import mode
 
@@ -55,6 +55,36 @@ def test_generalises_to_shifted_object(chop, offset):
     assert strokes_in(m) == truth['strokes']
     assert m.times[-1] == pytest.approx(1.2 * skill.duration, abs=skill.dt)
     assert np.all(np.isfinite(m.velocities)) and np.abs(np.diff(m.positions, axis=0)).max() < 0.05
+
+
+def test_one_skill_per_back_to_back_repetition():
+    from manip_learning_ros.demonstration.synthetic_demonstrations import default_setup, generate_session
+    from manip_learning_ros.demonstration.tracker_processing import process_session
+    session, truth = generate_session('place', 'train', seed=2, repetitions=3)
+    (demo,) = process_session(session, *default_setup())
+    skills = learn_skills(demo.stamps, demo.palm, demo.finger_gap, name='place')
+    assert len(skills) == 3 and all(s.open_gap > s.grasp_gap for s in skills)
+    assert [s.n_keys for s in skills] == [learn_skills(demo.stamps, demo.palm, demo.finger_gap)[k].n_keys
+                                          for k in range(3)]
+    assert len(learn_skills(demo.stamps[:200], demo.palm[:200], demo.finger_gap[:200])) == 1
+
+
+def test_gripper_follows_the_demonstrations_own_gap_range(chop):
+    from manip_learning_ros.robot.arm_motion import GRIPPER_MAX_OPENING, gap_to_gripper_percent
+    skill, palm, gap, truth = chop
+    m = generate(skill, palm[0], skill.key_positions[0], skill.key_positions[-1], skill.duration)
+    human = np.array([0.09, 0.16])                       # a human hand's gaps exceed the gripper opening
+    raw, warning = gap_to_gripper_percent(human)
+    assert np.all(raw == 100.0) and 'saturated in 100%' in warning
+    own, warning = gap_to_gripper_percent(m.gripper, (skill.grasp_gap, skill.open_gap), 0.01)
+    mani = np.array(m.phases) == 'manipulation'
+    np.testing.assert_allclose(own[mani], 100.0 * 0.01 / GRIPPER_MAX_OPENING)
+    np.testing.assert_allclose(own[~mani], 100.0)
+    assert warning == ''
+    assert 'without contrast' in gap_to_gripper_percent(human, (0.1, 0.1))[1]
+    assert 'saturated in 50%' in gap_to_gripper_percent(np.array([0.05, 0.2]), (0.05, 0.15))[1]
+    with pytest.raises(ValueError):
+        gap_to_gripper_percent(human, (0.05, 0.1), object_width=0.2)
 
 
 def test_phase_durations_and_gripper(chop):

@@ -7,7 +7,10 @@ import pytest
 from manip_learning_ros.paths import share_path
 from manip_learning_ros.demonstration.segmentation import (ManipulationSegmenter, count_strokes, gap_events, local_maxima,
                                              local_minima, motion_reference, moving_average, palm_extrema,
-                                             segment_demonstration)
+                                             segment_demonstration, segment_repetitions,
+                                             split_repetitions)
+from manip_learning_ros.demonstration.synthetic_demonstrations import default_setup, generate_session
+from manip_learning_ros.demonstration.tracker_processing import ProcessingParams, process_session
 
 FPS = 30.0
 
@@ -137,7 +140,7 @@ def test_count_strokes():
 
 def test_bad_input():
     stamps, palm, gap, _ = synthetic('chop')
-    with pytest.raises(ValueError, match='finger gap'):
+    with pytest.raises(ValueError, match='the finger gap never closes'):
         segment_demonstration(stamps, palm, np.full_like(gap, 0.05))
     with pytest.raises(ValueError):
         segment_demonstration(stamps, palm[:, :2], gap)
@@ -164,3 +167,57 @@ def test_shipped_chop_demonstration():
     assert abs(res.t_grasp - truth['grasp_index']) <= 3
     assert abs(res.t_release - truth['release_index']) <= 3
     assert res.stroke_count == truth['stroke_count']
+
+
+# ---------------------------------------------------------------- the failure cases of issue 17 (generated)
+
+def _ingest(task, seed, **kw):
+    session, truth = generate_session(task, 'train', seed=seed, **kw)
+    ext, body = default_setup()
+    (demo,) = process_session(session, ext, body)
+    return demo, truth
+
+
+def _cycles(demo):
+    """(grasp time, release time, strokes, one_dwell) of every repetition split_repetitions finds."""
+    return [(demo.stamps[a + res.t_grasp], demo.stamps[a + res.t_release], res.stroke_count, res.one_dwell)
+            for a, _, res in segment_repetitions(demo.stamps, demo.palm, demo.finger_gap)]
+
+
+def _within(t, truth_time, frames=3):
+    return abs(t - truth_time) * FPS <= frames + 0.5
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_one_dwell_grasp_at_closing_and_release_at_opening(seed):
+    demo, truth = _ingest('press', seed)
+    ((t_g, t_r, strokes, one_dwell),) = _cycles(demo)
+    assert one_dwell and strokes == 0
+    assert _within(t_g, truth['grasp_time']) and _within(t_r, truth['release_time'])
+
+
+@pytest.mark.parametrize('task,seed', [('chop', 0), ('chop', 1), ('place', 2), ('press', 3)])
+def test_back_to_back_repetitions_are_split(task, seed):
+    demo, truth = _ingest(task, seed, repetitions=3)
+    found = _cycles(demo)
+    assert len(found) == 3
+    for (t_g, t_r, strokes, one_dwell), c in zip(found, truth['cycles']):
+        assert _within(t_g, c['grasp_time']) and _within(t_r, c['release_time'])
+        assert strokes == c['stroke_count'] and one_dwell == (task == 'press')
+
+
+@pytest.mark.parametrize('seed', range(3))
+def test_finger_dropout_at_grasp_is_bridged(seed):
+    demo, truth = _ingest('place', seed, finger_dropout=0.5)
+    assert demo.ok and [b['point'] for b in demo.source['bridged']].count('thumb') >= 1
+    assert max(b['length'] for b in demo.source['bridged']) >= 0.5
+    ((t_g, t_r, _, _),) = _cycles(demo)
+    assert _within(t_g, truth['grasp_time']) and _within(t_r, truth['release_time'])
+    session, _ = generate_session('place', 'train', seed=seed, finger_dropout=0.5)
+    (rejected,) = process_session(session, *default_setup(), ProcessingParams(max_finger_gap=0.3))
+    assert not rejected.ok and rejected.reason.startswith('thumb tip lost for')
+
+
+def test_relaxing_hand_after_release_starts_no_new_hold():
+    demo, _ = _ingest('place', 0)
+    assert len(split_repetitions(demo.stamps, demo.palm, demo.finger_gap)) == 1

@@ -136,6 +136,23 @@ def test_bad_arguments_raise():
         generate_session('stir')
     with pytest.raises(ValueError):
         generate_session('chop', 'validation')
+    with pytest.raises(ValueError):
+        generate_session('chop', repetitions=0)
+
+
+def test_failure_cases_of_issue_17_in_the_generator():
+    single, truth = generate_session('chop', seed=7)
+    reps, rtruth = generate_session('chop', seed=7, repetitions=3)
+    assert len(rtruth['cycles']) == 3 and 'cycles' not in truth
+    assert rtruth['cycles'][0]['grasp_index'] == truth['grasp_index']   # the first cycle is the same movement
+    times = [c['grasp_time'] for c in rtruth['cycles']]
+    assert np.all(np.diff(times) > 3.0) and reps.stamps[-1] < 3 * single.stamps[-1]   # no rests between cycles
+    occluded, otruth = generate_session('place', seed=7, finger_dropout=0.5)
+    rows = otruth['occluded_thumb_rows']
+    assert len(rows) == 15 and np.all(np.isnan(occluded.thumb[rows])) and np.all(np.isfinite(occluded.palm[rows]))
+    assert occluded.stamps[rows[0]] >= otruth['grasp_dwell'][0]
+    press, ptruth = generate_session('press', seed=7)
+    assert ptruth['grasp_position'] == ptruth['release_position'] and ptruth['stroke_count'] == 0
 
 
 # ---------------------------------------------------------------- shipped files

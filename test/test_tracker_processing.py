@@ -166,6 +166,44 @@ def _reason(session, params=None):
     return r.reason
 
 
+def test_fingertip_hidden_at_grasp_is_bridged_from_the_hand_and_marked():
+    clean = only(process_session(make_session(), EXT, BODY))
+    s = make_session()
+    s.thumb[30:45] = np.nan                         # 0.53 s: longer than max_gap, shorter than max_finger_gap
+    s.index[40:43] = np.nan
+    d = only(process_session(s, EXT, BODY))
+    assert d.ok
+    # the offset to the palm is constant here, so bridging from the hand geometry is exact
+    np.testing.assert_allclose(d.finger_gap, clean.finger_gap, atol=1e-9)
+    np.testing.assert_allclose(d.palm, clean.palm, atol=1e-12)
+    assert np.flatnonzero(d.repaired).tolist() == list(range(30, 45))
+    assert [(b['point'], round(b['length'] * RATE)) for b in d.source['bridged']] == [('thumb', 16), ('index', 4)]
+    assert d.source['repairs']['palm_dropouts'] == 0 and d.source['repairs']['bridged_finger_gaps'] == 2
+
+
+def test_fingertip_lost_too_long_names_the_tip():
+    s = make_session()
+    s.index[20:50] = np.nan                         # 1 s
+    reason = _reason(s)
+    assert reason.startswith('index tip lost for 1.033 s') and 'max_finger_gap 0.6 s' in reason
+    assert only(process_session(s, EXT, BODY, ProcessingParams(max_finger_gap=1.5, split_gap=2.0))).ok
+    s.index[:] = np.nan
+    assert 'index tip never tracked' in _reason(s)
+
+
+def test_workspace_warning_without_moving_the_data():
+    d = only(process_session(make_session(), EXT, BODY))
+    assert d.warnings == []
+    far = make_session()
+    for p in (far.palm, far.thumb, far.index):
+        p += [0.0, 0.0, 1.5]                        # 1.5 m deeper: the hand lands behind the robot's reach
+    w = only(process_session(far, EXT, BODY))
+    assert w.ok and len(w.warnings) == 1 and 'm in 100% of the samples' in w.warnings[0]
+    np.testing.assert_allclose(w.palm, BODY.apply(EXT.apply(far.palm)), atol=0.01)
+    with pytest.raises(ValueError, match='workspace_min'):
+        ProcessingParams(workspace_min=(0.0, 0.0, 0.0), workspace_max=(1.0, -1.0, 1.0))
+
+
 def test_long_dropout_rejected():
     s = make_session()
     s.palm[30:40] = np.nan                          # 11 frames = 0.37 s > max_gap 0.2 s
@@ -222,7 +260,7 @@ def test_too_short_empty_and_lost():
     assert 'empty session' in _reason(empty)
     lost = make_session()
     lost.palm[:] = np.nan
-    assert 'no valid tracker frame' in _reason(lost)
+    assert 'no valid palm frame' in _reason(lost)
 
 
 def test_bad_shapes_raise():

@@ -6,10 +6,12 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from manip_learning_ros.paths import share_path
 from manip_learning_ros.demonstration.tracker_processing import BodyFrame, Extrinsics, ProcessingParams, TrackerSession
 from manip_learning_ros.demonstration.tracker_sessions import (CSV_COLUMNS, HAND_TRACKER_FRAME_SCHEMA, MSG_TYPE, NO_DEMO_INDEX,
                                                  TOPIC, frame_message, load_demonstrations, read_session,
                                                  read_session_csv, read_session_mcap, read_setup_yaml,
+                                                 resolve_setup,
                                                  session_from_messages, write_session, write_setup_yaml)
 
 
@@ -177,19 +179,23 @@ def test_setup_yaml_round_trip(tmp_path):
         read_setup_yaml(str(tmp_path / 'x.yaml'))
 
 
-def test_load_demonstrations_uses_setup_beside_the_recording(tmp_path):
+def test_one_setup_rule_explicit_then_beside_then_shipped(tmp_path):
     s = make_session()
     s.palm[5] = s.palm[4]
     s.thumb[7] = s.thumb[6]
-    write_session(str(tmp_path / 'rec.json'), s)
-    with pytest.raises(ValueError, match='no set-up'):
-        load_demonstrations(str(tmp_path / 'rec.json'))
+    rec = str(tmp_path / 'rec.json')
+    write_session(rec, s)
+    params = ProcessingParams(min_duration=0.3, outlier_jump=5.0)
+    shipped = share_path('data', 'demonstrations', 'kinect_extrinsics.yaml')
+    assert resolve_setup(rec)[2] == shipped == load_demonstrations(rec, params=params)[0].source['setup']
     ext = Extrinsics(np.eye(4))
-    write_setup_yaml(str(tmp_path / 'kinect_extrinsics.yaml'), ext, BodyFrame([0.0, 0.0, 0.0], mapping='identity'))
-    results = load_demonstrations(str(tmp_path / 'rec.json'), params=ProcessingParams(min_duration=0.3,
-                                                                                       outlier_jump=5.0))
+    beside = str(tmp_path / 'kinect_extrinsics.yaml')
+    write_setup_yaml(beside, ext, BodyFrame([0.0, 0.0, 0.0], mapping='identity'))
+    results = load_demonstrations(rec, params=params)
     assert [r.name for r in results] == ['rec#0', 'rec#1'] and all(r.ok for r in results)
+    assert results[0].source['setup'] == beside and resolve_setup(rec, shipped)[2] == shipped
     np.testing.assert_allclose(results[0].stamps, s.stamps[:15], atol=1e-6, rtol=0)
+    np.testing.assert_allclose(results[0].palm[0], s.palm[0], atol=0.01)     # identity set-up, no shift
 
 
 def test_unknown_extension_raises(tmp_path):

@@ -16,8 +16,10 @@ generate() implements the three steps of Sec. 2.3.4:
 Choices where the thesis leaves room: the withdraw goal is release' plus the demonstrated withdraw
 displacement unless an end point is given; segment boundaries are snapped to the output sample grid
 (durations change by less than dt / 2); the reach starts at rest; the gripper opening is the learned
-grasping finger gap from grasp to release (inclusive) and the demonstration's mean gap during reach and
-withdraw (the open hand) otherwise.
+grasping finger gap from grasp to release (inclusive) and the open hand otherwise: the 95th percentile of the gap
+during reach and withdraw (the pre-shaping; the mean would mix in the relaxed hand, which on real recordings
+is narrower than the hand holding a wide object). (grasp_gap, open_gap) is the demonstration's own
+closed/open range that robot.arm_motion.gap_to_gripper_percent maps onto the gripper.
 
 SkillLibrary persists skills as <dir>/<name>.v<k>.json, one immutable file per version, written
 atomically (manip_learning_ros.storage) and claimed with a hard link so concurrent savers never overwrite
@@ -30,13 +32,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from manip_learning_ros.demonstration.dmp import DEFAULT_N_BASIS, DMP
-from manip_learning_ros.demonstration.segmentation import check_demonstration, segment_demonstration
+from manip_learning_ros.demonstration.segmentation import check_demonstration, segment_demonstration, \
+    segment_repetitions
 from manip_learning_ros.storage import atomic_write_json, read_json
 
 FORMAT = 'manip_learning_ros.demonstration.hand_skill'
 FORMAT_VERSION = 1
 PHASES = ('reach', 'manipulation', 'withdraw')
 _NAME_RE = re.compile(r'^[A-Za-z0-9_\-]+$')
+OPEN_PERCENTILE = 95    # the open hand of a demonstration: this percentile of its gap outside the hold
 
 
 @dataclass(eq=False)
@@ -50,7 +54,7 @@ class HandSkill:
     end: np.ndarray            # (3,) demonstrated end
     duration: float            # demonstrated total duration (s)
     grasp_gap: float           # mean finger gap during manipulation (m)
-    open_gap: float            # mean finger gap during reach and withdraw (m)
+    open_gap: float            # the open hand: 95th percentile of the gap during reach and withdraw (m)
     lam: float
     errors: dict               # j_reach, j_mani, j_withdraw, j_whole (m^2)
     dt: float
@@ -115,17 +119,35 @@ def learn_skill(stamps, palm, finger_gap, lam=0.5, n_basis=DEFAULT_N_BASIS, name
 
     kwargs go to segmentation.segment_demonstration (smoothing, prominence, DMP gains, ...).
     """
-    if not _NAME_RE.match(str(name)):
-        raise ValueError(f'skill name must match {_NAME_RE.pattern}, got {name!r}')
+    _check_name(name)
     stamps, palm, finger_gap, dt = check_demonstration(stamps, palm, finger_gap)
     seg = segment_demonstration(stamps, palm, finger_gap, lam=lam, n_basis=n_basis, **kwargs)
+    return _skill(seg, stamps, palm, finger_gap, lam, name, dt)
+
+
+def learn_skills(stamps, palm, finger_gap, lam=0.5, n_basis=DEFAULT_N_BASIS, name='skill', **kwargs):
+    """One HandSkill per back-to-back repetition of the task in the demonstration
+    (segmentation.segment_repetitions); a demonstration of one repetition gives one skill."""
+    _check_name(name)
+    stamps, palm, finger_gap, dt = check_demonstration(stamps, palm, finger_gap)
+    return [_skill(seg, stamps[a:b + 1], palm[a:b + 1], finger_gap[a:b + 1], lam, name, dt)
+            for a, b, seg in segment_repetitions(stamps, palm, finger_gap, lam=lam, n_basis=n_basis, **kwargs)]
+
+
+def _check_name(name):
+    if not _NAME_RE.match(str(name)):
+        raise ValueError(f'skill name must match {_NAME_RE.pattern}, got {name!r}')
+
+
+def _skill(seg, stamps, palm, finger_gap, lam, name, dt):
     keys = np.array(seg.key_points)
     t = stamps - stamps[0]
     outside = np.r_[finger_gap[:seg.t_grasp], finger_gap[seg.t_release + 1:]]
+    outside = outside if outside.size else finger_gap
     return HandSkill(name=str(name), dmps=seg.dmps, key_times=t[keys], key_positions=palm[keys].copy(),
                      start=palm[0].copy(), end=palm[-1].copy(), duration=float(t[-1]),
                      grasp_gap=float(np.mean(finger_gap[seg.t_grasp:seg.t_release + 1])),
-                     open_gap=float(np.mean(outside)), lam=float(lam),
+                     open_gap=float(np.percentile(outside, OPEN_PERCENTILE)), lam=float(lam),
                      errors={'j_reach': seg.j_reach, 'j_mani': seg.j_mani, 'j_withdraw': seg.j_withdraw,
                              'j_whole': seg.j_whole}, dt=dt)
 

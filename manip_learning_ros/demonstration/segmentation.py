@@ -20,13 +20,24 @@ Readings chosen where the thesis leaves room (each one needed for the method to 
   the largest value of the signal family (all palm dimensions together for s(t); s_gap for itself).  The
   raw definition returns every noise wiggle of a resting hand or of a dimension that hardly moves; those
   wiggles would become spurious key points and GRASP candidates.
-* s_gap (Eq. 2.7) uses a wider smoothing (gap_smoothing = 9 frames) and a larger prominence (0.2 of its
-  maximum): the finger gap is the difference of two noisy fingertips and its real events (pre-shaping,
-  closing, opening, relaxing) are slow.  A hand pre-shapes (opens) during the reach and relaxes during the
-  withdraw, so "the first / last maximum of s_gap" of the literal text is the pre-shaping / relaxing, not
-  the grasp / release.  Following the text ("the GRASP point occurs after the human closes the hand", "the
-  RELEASE point happens before the human opens the hand") the maxima are split by the sign of the gap
-  velocity: grasp anchor = first closing maximum, release anchor = last opening maximum.
+* s_gap (Eq. 2.7, lambda_gap = 0.5 whatever the palm's lambda) uses a wider smoothing (gap_smoothing = 13
+  frames) and a prominence of 0.05 of its maximum: the finger gap is the difference of two noisy
+  fingertips and its real events (pre-shaping, closing, opening, relaxing) are slow, and on real hands
+  holding a wide object the closing at the grasp is a quarter of the relaxing after the release.  A hand
+  pre-shapes (opens) during the reach and relaxes during the withdraw, so "the first / last maximum of
+  s_gap" of the literal text is the pre-shaping / relaxing, not the grasp / release.  Following the text
+  ("the GRASP point occurs after the human closes the hand", "the RELEASE point happens before the human
+  opens the hand") the maxima are split by the sign of the gap velocity, and an event counts only together
+  with the palm (find_holds): a grasp is a closing near a palm dwell after a reach, the hold ends at the
+  next closing or pre-shaping opening after the palm travelled (carried / manipulated object), or at an
+  opening in the same dwell (one dwell: squeeze, press, pick and put back).  Where no hold exists the
+  anchors are the literal first closing and last opening maxima.
+* Back-to-back repetitions (split_repetitions): one repetition per hold, split at the palm-motion minimum
+  in the middle half between a hold's end and the next grasp (where the withdraw turns into the reach).
+* The thresholds of find_holds (dwell_speed 0.15, event_window 0.6 s, gap_prominence 0.05,
+  gap_smoothing 13) were chosen on the shipped synthetic sets plus 104 generated cycles (one-dwell,
+  back-to-back, finger dropouts) and on two of the three people of the real vMCI recordings
+  (scripts/evidence_ch2.py, real_data.md); the third person is held out.
 * Eq. 2.8 candidates come from the motion of the palm as a whole, sum_i s^i(t), moving-averaged over the
   dwell time scale (dwell_window = 17 frames, ~0.55 s): C_grasp = the first up to three of its local minima
   after the grasp anchor, C_release = the last up to three before the release anchor; pairs need
@@ -59,9 +70,12 @@ DEFAULT_SMOOTHING = 5
 DEFAULT_PROMINENCE = 0.02
 DEFAULT_MIN_SEGMENT = 3
 DEFAULT_MIN_SEGMENT_TIME = 0.2
-DEFAULT_GAP_SMOOTHING = 9
-DEFAULT_GAP_PROMINENCE = 0.2
+DEFAULT_GAP_SMOOTHING = 13
+DEFAULT_GAP_PROMINENCE = 0.05
 DEFAULT_DWELL_WINDOW = 17
+DEFAULT_DWELL_SPEED = 0.15
+DEFAULT_EVENT_WINDOW = 0.6
+DEFAULT_LAM_GAP = 0.5
 
 
 def moving_average(y, window):
@@ -141,6 +155,68 @@ def grasp_release_candidates(motion_minima, closing, opening, count=3):
     grasp = mins[mins > closing[0]][:count] if closing.size else mins[:0]
     release = mins[mins < opening[-1]][-count:] if opening.size else mins[:0]
     return grasp.astype(int), release.astype(int)
+
+
+def palm_speed(palm, dt, smoothing=DEFAULT_SMOOTHING):
+    """Palm speed (m/s), per-sample finite differences, centred moving average over `smoothing` samples."""
+    return moving_average(np.linalg.norm(np.gradient(np.asarray(palm, dtype=float), axis=0), axis=1) / dt,
+                          smoothing)
+
+
+def dwell_mask(palm, dt, smoothing=DEFAULT_SMOOTHING, dwell_speed=DEFAULT_DWELL_SPEED):
+    """(N,) True where the palm dwells: speed below dwell_speed times its 95th-percentile speed."""
+    speed = palm_speed(palm, dt, smoothing)
+    return speed < dwell_speed * np.percentile(speed, 95)
+
+
+def find_holds(palm, finger_gap, dt, lam_gap=0.5, gap_smoothing=DEFAULT_GAP_SMOOTHING,
+               gap_prominence=DEFAULT_GAP_PROMINENCE, smoothing=DEFAULT_SMOOTHING, dwell_speed=DEFAULT_DWELL_SPEED,
+               event_window=DEFAULT_EVENT_WINDOW):
+    """Grasp-hold-release cycles [(grasp, end, one_dwell)] (sample indices) from the finger gap and the palm.
+
+    grasp: a closing of the finger gap (an Eq. 2.7 event) within event_window seconds of a palm dwell
+    (dwell_mask), after the palm has moved (a reach, at least event_window long) since the previous hold and, after a previous
+    hold, after the hand opened again while moving (pre-shaping: an opening event while the palm moves),
+    so the hand relaxing during the withdraw is no grasp. The hold ends at the next gap event that is not
+    part of the closing itself: an opening near a dwell before the palm travelled means grasp and release
+    share ONE dwell (squeeze, press, pick and put back) and `end` is that opening event, the release;
+    otherwise the object is carried (Place) or manipulated (Chop, Saw) and the release lies before `end`:
+    the first closing (the hand relaxing after letting go) or pre-shaping opening after the palm
+    travelled, or the last sample. Openings near a dwell after the palm travelled (the fingers letting go
+    of the object, or noise at a stroke's turning point) do not end the hold.
+    """
+    closing, opening = gap_events(finger_gap, lam_gap, gap_smoothing, gap_prominence)
+    slow = dwell_mask(palm, dt, smoothing, dwell_speed)
+    n, w = len(slow), int(round(event_window / dt))
+
+    def near_dwell(i):
+        return bool(np.any(slow[max(i - w, 0):i + w + 1]))
+    preshapes = np.array([o for o in opening if not slow[o]], dtype=int)
+    events = sorted([(int(i), False) for i in closing] + [(int(i), True) for i in opening])
+    holds, start = [], 0
+    while True:
+        grasps = [i for i, is_opening in events if not is_opening and i > start and near_dwell(i)
+                  and np.sum(~slow[start:i + 1]) >= w and (not holds or np.any((preshapes > start) & (preshapes < i)))]
+        if not grasps:
+            return holds
+        g = grasps[0]
+        end = None
+        for i, is_opening in events:
+            if i <= g:
+                continue
+            travelled = not np.all(slow[g:i + 1])
+            if is_opening and near_dwell(i) and not travelled:
+                end = (i, True)
+            elif travelled and not (is_opening and near_dwell(i)):
+                end = (i, False)
+            if end is not None:
+                break
+        if end is None:
+            if np.all(slow[g:]):
+                return holds
+            end = (n - 1, False)
+        holds.append((g,) + end)
+        start = end[0]
 
 
 class ManipulationSegmenter:
@@ -246,6 +322,7 @@ class SegmentationResult:
     release_candidates: tuple = ()
     pair_errors: dict = field(default_factory=dict)
     fit_calls: int = 0
+    one_dwell: bool = False
 
     @property
     def j_whole(self):
@@ -296,24 +373,61 @@ def check_demonstration(stamps, palm, finger_gap):
     return stamps, palm, finger_gap, dt
 
 
+def hold_candidates(motion_minima, hold, window, count=3):
+    """C_grasp, C_release of Eq. 2.8 around a carried hold (closing event g, end r, samples; find_holds):
+    the first `count` minima of the palm motion after g - window and the last `count` up to r."""
+    mins = np.asarray(motion_minima, dtype=int)
+    g, r = hold
+    return mins[mins > g - window][:count], mins[mins <= r][-count:]
+
+
+def _describe_failure(finger_gap, closing, opening, holds, dt):
+    gap = 1000.0 * np.asarray(finger_gap)
+    span = f'finger gap {gap.min():.0f}-{gap.max():.0f} mm'
+    if closing.size == 0:
+        return f'the finger gap never closes ({span}): no grasp; is the hand tracked, or the gap signal flat?'
+    if not holds:
+        times = ', '.join(f'{k * dt:.2f}' for k in closing[:4])
+        return (f'the finger gap closes (t = {times} s) but never while the palm dwells, or never opens again '
+                f'after it ({span}): no grasp-hold-release')
+    return f'grasp and release candidates around the hold at t = {holds[0][0] * dt:.2f}..{holds[0][1] * dt:.2f} s ' \
+           f'are too close to the ends of the demonstration or to each other ({span})'
+
+
 def segment_demonstration(stamps, palm, finger_gap, lam=0.5, lam_gap=None, n_basis=DEFAULT_N_BASIS,
                           smoothing=DEFAULT_SMOOTHING, prominence=DEFAULT_PROMINENCE,
                           gap_smoothing=DEFAULT_GAP_SMOOTHING, gap_prominence=DEFAULT_GAP_PROMINENCE,
                           min_segment_time=DEFAULT_MIN_SEGMENT_TIME, dwell_window=DEFAULT_DWELL_WINDOW,
-                          n_candidates=3, **dmp_kwargs):
+                          n_candidates=3, dwell_speed=DEFAULT_DWELL_SPEED, event_window=DEFAULT_EVENT_WINDOW,
+                          hold=None, **dmp_kwargs):
     """Segment one demonstration (Sec. 2.3.3) and fit the n + 3 DMPs of the result (Sec. 2.3.4).
 
-    Raises ValueError when no valid GRASP / RELEASE pair exists (e.g. the finger gap never changes).
+    GRASP and RELEASE are those of `hold` (grasp, release, one_dwell) when given (split_repetitions finds
+    it on the whole recording), else of the first hold find_holds finds; without one, the candidates of
+    Eq. 2.8 around the first closing and the last opening maximum of s_gap, chosen by Eq. 2.10. When the palm does not
+    travel between the closing and the opening of the hold (grasp and release share one dwell: squeeze,
+    press, pick and put back), the palm motion has one minimum there and no pair of Eq. 2.8 exists: the
+    grasp is the closing event and the release the opening event of that hold. Raises ValueError naming the
+    cause when no valid GRASP / RELEASE pair exists.
     """
     stamps, palm, finger_gap, dt = check_demonstration(stamps, palm, finger_gap)
     n = palm.shape[0]
     s_palm = motion_reference(palm, lam, smoothing)
     minima, maxima = palm_extrema(s_palm, prominence)
-    closing, opening = gap_events(finger_gap, lam if lam_gap is None else lam_gap, gap_smoothing,
-                                  gap_prominence)
+    lam_gap = DEFAULT_LAM_GAP if lam_gap is None else lam_gap
+    closing, opening = gap_events(finger_gap, lam_gap, gap_smoothing, gap_prominence)
+    holds = [tuple(hold)] if hold is not None else find_holds(
+        palm, finger_gap, dt, lam_gap, gap_smoothing, gap_prominence, smoothing, dwell_speed, event_window)
+    one_dwell = bool(holds and holds[0][2])
     motion = palm_motion(s_palm, dwell_window)
-    c_grasp, c_release = grasp_release_candidates(local_minima(motion, prominence * float(np.max(motion))),
-                                                  closing, opening, n_candidates)
+    motion_minima = local_minima(motion, prominence * float(np.max(motion)))
+    if one_dwell:
+        c_grasp, c_release = np.array(holds[0][:1]), np.array(holds[0][1:2])
+    elif holds:
+        c_grasp, c_release = hold_candidates(motion_minima, holds[0][:2], int(round(event_window / dt)),
+                                             n_candidates)
+    else:
+        c_grasp, c_release = grasp_release_candidates(motion_minima, closing, opening, n_candidates)
     min_segment = max(DEFAULT_MIN_SEGMENT, int(round(min_segment_time / dt)) + 1)
     seg = ManipulationSegmenter(palm, minima, maxima, min_segment=min_segment, n_basis=n_basis,
                                 **dmp_kwargs)
@@ -332,7 +446,8 @@ def segment_demonstration(stamps, palm, finger_gap, lam=0.5, lam_gap=None, n_bas
                         j_withdraw)
     if best is None:
         raise ValueError(f'no valid GRASP/RELEASE pair (grasp candidates {c_grasp.tolist()}, release '
-                         f'candidates {c_release.tolist()}): does the finger gap close and open?')
+                         f'candidates {c_release.tolist()}): '
+                         + _describe_failure(finger_gap, closing, opening, holds, dt))
     _, t_g, t_r, keys, j_reach, j_mani, j_withdraw = best
     points = (0, t_g) + tuple(keys) + (t_r, n - 1)
     bounds = list(zip(points[:-1], points[1:]))
@@ -343,4 +458,43 @@ def segment_demonstration(stamps, palm, finger_gap, lam=0.5, lam_gap=None, n_bas
                               stamps=stamps, key_positions=palm[list(points[1:-1])].copy(),
                               lam=float(lam), grasp_candidates=tuple(c_grasp.tolist()),
                               release_candidates=tuple(c_release.tolist()), pair_errors=pair_errors,
-                              fit_calls=seg.fit_calls)
+                              fit_calls=seg.fit_calls, one_dwell=one_dwell)
+
+
+def split_repetitions(stamps, palm, finger_gap, lam=0.5, lam_gap=DEFAULT_LAM_GAP, smoothing=DEFAULT_SMOOTHING,
+                      gap_smoothing=DEFAULT_GAP_SMOOTHING, gap_prominence=DEFAULT_GAP_PROMINENCE,
+                      dwell_window=DEFAULT_DWELL_WINDOW, dwell_speed=DEFAULT_DWELL_SPEED,
+                      event_window=DEFAULT_EVENT_WINDOW):
+    """Back-to-back repetitions of a task in one demonstration: [(a, b, hold)], a..b an inclusive sample
+    range and hold (grasp, release, one_dwell) relative to a, or None when no hold was found.
+
+    Every hold (find_holds) is one repetition; between the release of one hold and the grasp of the next,
+    the boundary (withdraw / reach) is the minimum of the palm motion (palm_motion) in the middle half of
+    that interval, where the hand turns from withdrawing to reaching.
+    """
+    stamps, palm, finger_gap, dt = check_demonstration(stamps, palm, finger_gap)
+    holds = find_holds(palm, finger_gap, dt, lam_gap, gap_smoothing, gap_prominence, smoothing, dwell_speed,
+                       event_window)
+    motion = palm_motion(motion_reference(palm, lam, smoothing), dwell_window)
+    cuts = []
+    for (_, r, _), (g, _, _) in zip(holds[:-1], holds[1:]):
+        a, b = r + (g - r) // 4, g - (g - r) // 4
+        cuts.append(a + int(np.argmin(motion[a:b + 1])))
+    starts, ends = [0] + cuts, cuts + [palm.shape[0] - 1]
+    if not holds:
+        return [(0, ends[-1], None)]
+    return [(a, b, (g - a, r - a, one)) for a, b, (g, r, one) in zip(starts, ends, holds)]
+
+
+SPLIT_KEYS = ('lam', 'lam_gap', 'smoothing', 'gap_smoothing', 'gap_prominence', 'dwell_window', 'dwell_speed', 'event_window')
+
+
+def segment_repetitions(stamps, palm, finger_gap, **kwargs):
+    """split_repetitions, then segment_demonstration on every repetition with its hold: [(a, b, result)],
+    result indices relative to a. kwargs go to both (each takes the ones it knows)."""
+    split = {k: v for k, v in kwargs.items() if k in SPLIT_KEYS}
+    out = []
+    for a, b, hold in split_repetitions(stamps, palm, finger_gap, **split):
+        part = slice(a, b + 1)
+        out.append((a, b, segment_demonstration(stamps[part], palm[part], finger_gap[part], hold=hold, **kwargs)))
+    return out

@@ -25,7 +25,8 @@ import numpy as np
 
 from .tracker_processing import BodyFrame, Extrinsics, TrackerSession
 
-TASKS = ('place', 'chop', 'saw')
+TASKS = ('place', 'chop', 'saw')      # the shipped sets (thesis Sec. 2.4)
+ONE_DWELL_TASKS = ('press',)          # grasp, hold and release in one place (issue 17 failure case)
 ROLES = ('train', 'test')
 
 
@@ -53,6 +54,7 @@ _TASK = {   # base stroke amplitude (m), period (s), per-stroke drift (m) / Plac
     'chop': {'amplitude': 0.09, 'period': 0.6, 'drift': (0.0, -0.012, 0.0)},
     'saw': {'amplitude': 0.12, 'period': 0.9, 'drift': (0.0, 0.0, -0.003)},
     'place': {'duration': 1.6, 'lift': 0.12},
+    'press': {'hold': 0.8, 'closing': 0.3, 'depth': 0.005},
 }
 _HAND_DIRECTION = np.array([0.6, -0.2, -0.77])   # palm to fingertips, robot frame (fixed orientation)
 _FINGER_LENGTH = 0.08
@@ -115,24 +117,52 @@ def _line(p0, p1, height=0.0):
     return lambda s: p0 + np.outer(minimum_jerk(s), p1 - p0) + np.outer(height * _bump(s), [0.0, 0.0, 1.0])
 
 
-def _robot_frame_movement(task, style, rng):
-    """Clean palm (robot frame) and finger gap as a timeline, plus ground-truth events."""
+def _press(tl, style, grasp, opened, grip, jitter):
+    """One-dwell manipulation: the hand arrives open, closes on the object, presses it `depth` down, holds
+    and opens again, the palm dwelling at the object throughout."""
+    p = _TASK['press']
+    down = np.array([0.0, 0.0, -p['depth']])
+    close = tl.add('close', p['closing'] / style.speed,
+                   lambda s: (np.tile(grasp, (np.size(s), 1)), opened - (opened - grip) * minimum_jerk(s)))
+    tl.add('hold', jitter(p['hold']) / style.speed,
+           lambda s: (grasp + np.outer(np.sin(np.pi * np.asarray(s)), down), np.full(np.size(s), grip)))
+    opening = tl.add('open', p['closing'] / style.speed,
+                     lambda s: (np.tile(grasp, (np.size(s), 1)), grip + (opened - grip) * minimum_jerk(s)))
+    return close, opening
+
+
+def _robot_frame_movement(task, style, rng, tl=None, start=None, last=True):
+    """Clean palm (robot frame) and finger gap as a timeline, plus ground-truth events. With tl given, one
+    more repetition is appended, starting where the hand is (start), without the rests in between."""
     relaxed, opened, grip = style.grip
 
     def jitter(x):
         return x * (1.0 + 0.1 * rng.standard_normal())
     grasp = np.asarray(style.grasp, float)
     rest = np.asarray(style.rest, float)
-    tl = _Timeline()
-    tl.add('rest', jitter(2.0), lambda s: (np.tile(rest, (s.size, 1)), np.full(s.size, relaxed)))
-    reach = _line(rest, grasp, style.arc_height)
+    first = tl is None
+    if first:
+        tl = _Timeline()
+        tl.add('rest', jitter(2.0), lambda s: (np.tile(rest, (s.size, 1)), np.full(s.size, relaxed)))
+        start = rest
+    reach = _line(start, grasp, style.arc_height)
+    one_dwell = task in ONE_DWELL_TASKS
+    closing = 0.0 if one_dwell else 1.0      # a one-dwell hand arrives open and closes at the object
     tl.add('reach', jitter(1.6) / style.speed,
            lambda s: (reach(s), relaxed + (opened - relaxed) * _ramp(s, 0.0, 0.4)
-                      - (opened - grip) * _ramp(s, 0.55, 1.0)))
+                      - closing * (opened - grip) * _ramp(s, 0.55, 1.0)))
+    truth = {'strokes': [], 'stroke_amplitudes': [], 'stroke_periods': []}
+    if one_dwell:
+        close, opening = _press(tl, style, grasp, opened, grip, jitter)
+        truth.update(grasp_dwell=list(close), release_dwell=list(opening), grasp=grasp, release=grasp, grip=grip)
+        withdraw = _line(grasp, rest + rng.normal(0.0, 0.01, 3), style.arc_height)
+        tl.add('withdraw', jitter(1.5) / style.speed,
+               lambda s: (withdraw(s), opened - (opened - relaxed) * _ramp(s, 0.5, 1.0)))
+        return _end(tl, withdraw, relaxed, last, rng), truth
     settle = np.array([0.0, 0.0, 0.002])
     grasp_dwell = tl.add('grasp', jitter(0.45) / style.speed,
                          lambda s: (grasp + np.outer(np.sin(np.pi * np.asarray(s)), settle), np.full(s.size, grip)))
-    truth = {'grasp_dwell': list(grasp_dwell), 'strokes': [], 'stroke_amplitudes': [], 'stroke_periods': []}
+    truth['grasp_dwell'] = list(grasp_dwell)
     if task == 'place':
         release = grasp + np.asarray(style.place_offset, float)
         p = _TASK['place']
@@ -163,10 +193,16 @@ def _robot_frame_movement(task, style, rng):
     tl.add('withdraw', jitter(1.5) / style.speed,
            lambda s: (withdraw(s), grip + (opened - grip) * _ramp(s, 0.0, 0.35)
                       - (opened - relaxed) * _ramp(s, 0.5, 1.0)))
-    end_rest = withdraw(np.array([1.0]))[0]
-    tl.add('rest', jitter(2.0), lambda s: (np.tile(end_rest, (s.size, 1)), np.full(s.size, relaxed)))
     truth.update(grasp=grasp, release=release, grip=grip)
-    return tl, truth
+    return _end(tl, withdraw, relaxed, last, rng), truth
+
+
+def _end(tl, withdraw, relaxed, last, rng):
+    end_rest = withdraw(np.array([1.0]))[0]
+    if last:
+        tl.add('rest', 2.0 * (1.0 + 0.1 * rng.standard_normal()),
+               lambda s: (np.tile(end_rest, (s.size, 1)), np.full(s.size, relaxed)))
+    return tl, end_rest
 
 
 def _hand_axes():
@@ -175,23 +211,34 @@ def _hand_axes():
     return f, u / np.linalg.norm(u)
 
 
-def generate_session(task, role='train', seed=0, extrinsics=None, body=None, rate=30.0, style=None):
-    """One synthetic tracker session (camera frame) of `task` by the `role` demonstrator and its ground truth.
-    Deterministic given seed. Returns (TrackerSession, dict)."""
-    if task not in TASKS:
-        raise ValueError(f'unknown task {task!r}; use one of {TASKS}')
+def generate_session(task, role='train', seed=0, extrinsics=None, body=None, rate=30.0, style=None,
+                     repetitions=1, finger_dropout=0.0):
+    """One synthetic tracker session (camera frame) of `task` (TASKS or ONE_DWELL_TASKS) by the `role`
+    demonstrator and its ground truth. Deterministic given seed. Returns (TrackerSession, dict).
+
+    repetitions > 1: the task repeated back to back (no rest between the cycles, one demonstration index),
+    ground truth per cycle in truth['cycles']. finger_dropout (s): the thumb tip is lost for that long
+    from the moment the hand reaches the object in every cycle (occluded by the hand at contact)."""
+    if task not in TASKS + ONE_DWELL_TASKS:
+        raise ValueError(f'unknown task {task!r}; use one of {TASKS + ONE_DWELL_TASKS}')
     if style is None:
         if role not in STYLES:
             raise ValueError(f'unknown role {role!r}; use one of {ROLES}')
         style = STYLES[role]
     if not rate > 0:
         raise ValueError(f'rate must be positive, got {rate}')
+    if not (isinstance(repetitions, int) and repetitions >= 1) or not finger_dropout >= 0:
+        raise ValueError(f'repetitions must be a positive integer and finger_dropout >= 0, got {repetitions}, '
+                         f'{finger_dropout}')
     if extrinsics is None or body is None:
         default_ext, default_body = default_setup()
         extrinsics = extrinsics if extrinsics is not None else default_ext
         body = body if body is not None else default_body
     rng = np.random.default_rng(seed)
-    tl, truth = _robot_frame_movement(task, style, rng)
+    tl, cycles, start = None, [], None
+    for k in range(repetitions):
+        (tl, start), truth = _robot_frame_movement(task, style, rng, tl, start, last=k == repetitions - 1)
+        cycles.append(truth)
     n = int(np.floor(tl.t * rate)) + 1
     stamps = np.arange(n) / rate + np.clip(rng.normal(0.0, 0.0015, n), -0.25 / rate, 0.25 / rate)
     stamps[0] = 0.0
@@ -211,26 +258,40 @@ def generate_session(task, role='train', seed=0, extrinsics=None, body=None, rat
     for p in cam:
         p[dropped] = np.nan
     confidence[dropped] = 0.0
+    occluded = []
+    if finger_dropout > 0:
+        for c in cycles:
+            t0 = c['grasp_dwell'][0]
+            occluded += np.flatnonzero((stamps >= t0) & (stamps < t0 + finger_dropout)).tolist()
+        cam[1][occluded] = np.nan
     name = f'{task}_{role}'
     session = TrackerSession(stamps, cam[0], cam[1], cam[2], confidence, np.zeros(n, dtype=np.int64), 'm',
                              name=name)
 
     def frame(t):
         return int(np.argmin(np.abs(stamps - t)))
-    g_time = float(np.mean(truth['grasp_dwell']))
-    r_time = float(np.mean(truth['release_dwell']))
-    ground_truth = {
-        'task': task, 'role': role, 'demonstrator': style.name, 'seed': int(seed), 'rate': float(rate),
-        'frames': n, 'duration': float(stamps[-1]), 'frame': 'robot base (x forward, y left, z up), m',
-        'grasp_time': g_time, 'grasp_index': frame(g_time), 'grasp_dwell': truth['grasp_dwell'],
-        'grasp_position': truth['grasp'].tolist(),
-        'release_time': r_time, 'release_index': frame(r_time), 'release_dwell': truth['release_dwell'],
-        'release_position': np.asarray(truth['release']).tolist(),
-        'stroke_count': len(truth['strokes']), 'stroke_times': truth['strokes'],
-        'stroke_amplitudes': truth['stroke_amplitudes'], 'stroke_periods': truth['stroke_periods'],
-        'grasp_finger_gap': float(truth['grip']), 'dropped_rows': dropped, 'noise_std': style.noise,
-        'setup': {'extrinsics': extrinsics.to_dict(), 'body_frame': body.to_dict()},
-    }
-    if 'transport' in truth:
-        ground_truth['transport_time'] = truth['transport']
+
+    def events(truth):
+        g_time = float(np.mean(truth['grasp_dwell']))
+        r_time = float(np.mean(truth['release_dwell']))
+        out = {'grasp_time': g_time, 'grasp_index': frame(g_time), 'grasp_dwell': truth['grasp_dwell'],
+               'grasp_position': truth['grasp'].tolist(),
+               'release_time': r_time, 'release_index': frame(r_time), 'release_dwell': truth['release_dwell'],
+               'release_position': np.asarray(truth['release']).tolist(),
+               'stroke_count': len(truth['strokes']), 'stroke_times': truth['strokes'],
+               'stroke_amplitudes': truth['stroke_amplitudes'], 'stroke_periods': truth['stroke_periods'],
+               'grasp_finger_gap': float(truth['grip'])}
+        if 'transport' in truth:
+            out['transport_time'] = truth['transport']
+        return out
+    ground_truth = {'task': task, 'role': role, 'demonstrator': style.name, 'seed': int(seed),
+                    'rate': float(rate), 'frames': n, 'duration': float(stamps[-1]),
+                    'frame': 'robot base (x forward, y left, z up), m'}
+    ground_truth.update(events(cycles[0]))
+    ground_truth.update(dropped_rows=dropped, noise_std=style.noise,
+                        setup={'extrinsics': extrinsics.to_dict(), 'body_frame': body.to_dict()})
+    if repetitions > 1:
+        ground_truth['cycles'] = [events(c) for c in cycles]
+    if finger_dropout > 0:
+        ground_truth['occluded_thumb_rows'] = occluded
     return session, ground_truth

@@ -14,12 +14,19 @@ Pipeline of Sec. 2.3.1, per demonstration, and the choices made where the thesis
 2. Units (:func:`check_units`): a session declaring ``units='mm'`` is converted to metres. Positions are then
    checked against the Kinect depth range (median palm distance from the camera in
    [``min_camera_range``, ``max_camera_range``]); millimetres declared as metres are rejected with that reason.
-3. Dropouts (:func:`valid_frames`, :func:`mark_outliers`, :func:`repair_dropouts`): a frame is a dropout if
-   any coordinate is NaN/inf or its confidence is below ``min_confidence`` (NaN confidence = not reported);
-   a frame jumping more than ``outlier_jump`` from the running median of its neighbours is a tracking glitch
-   and counts as a dropout too. Leading/trailing dropouts are trimmed. The demonstration is resampled on a
-   uniform grid at ``rate`` (this also fills missing frames) by linear interpolation between valid frames; a
-   gap between valid frames longer than ``max_gap`` cannot be repaired and rejects the demonstration.
+3. Dropouts (:func:`point_valid`, :func:`mark_outliers`, :func:`repair_dropouts`, :func:`bridge_fingers`):
+   palm and fingertips are judged separately. A point is missing in a frame if any of its coordinates is
+   NaN/inf; a whole frame is a dropout if its confidence is below ``min_confidence`` (NaN confidence = not
+   reported). A point jumping more than ``outlier_jump`` from the running median of its own valid frames is
+   a tracking glitch and counts as missing. Leading/trailing frames without a palm are trimmed. The palm is
+   resampled on a uniform grid at ``rate`` (this also fills missing frames) by linear interpolation between
+   its valid frames; a palm gap longer than ``max_gap`` cannot be repaired and rejects the demonstration.
+   A fingertip hidden by the hand (any real tracker loses fingertips at contact) is bridged from the hand
+   geometry: its offset from the palm is interpolated linearly across the gap and added to the repaired
+   palm, so the tip moves with the hand; at the ends the nearest offset is held. A fingertip gap longer
+   than ``max_finger_gap`` rejects the demonstration with the tip, the time and the length. Every bridged
+   grid sample is marked (``Demonstration.repaired``) and every bridged gap is listed in
+   ``source['bridged']`` (point, start, length).
    Demonstrations shorter than ``min_duration``, or whose palm never gets farther than ``min_travel`` from
    where it started (a resting hand), are rejected.
 4. Camera to robot base (:func:`transform_points`): p_base = R p_cam + t with the extrinsics T_base_camera
@@ -38,11 +45,16 @@ Pipeline of Sec. 2.3.1, per demonstration, and the choices made where the thesis
 6. Moving-average smoothing (:func:`moving_average`): centred window of ``smoothing_window`` frames, shrunk
    symmetrically at the ends so the first and last samples (DMP start and goal) are not biased.
 7. Finger gap (:func:`finger_gap`): ||thumb - index|| of the smoothed tips (invariant under steps 4-5).
+8. Workspace (:func:`workspace_warnings`): an accepted demonstration whose palm (robot frame) leaves the box
+   [``workspace_min``, ``workspace_max``] (default: where Baxter's left arm reaches with the gripper pointing
+   down, measured with robot.kinematics) carries a warning with the share of samples outside and the largest
+   excursion: positions in a wrong frame or a demonstrator working far from the robot's reach. The data is
+   never moved or scaled to hide it.
 
 Splitting a session into demonstrations (:func:`split_session`): if the session carries demonstration
 indices (a ``demo`` column >= 0), frames are grouped by index (order of first appearance) and frames with a
 negative index (between demonstrations) are dropped. Otherwise the session is split in recording order
-wherever two consecutive valid frames are more than ``split_gap`` apart in time: a pause of the recording, a
+wherever two consecutive frames with a valid palm are more than ``split_gap`` apart in time: a pause of the recording, a
 clock jump, or a tracking loss longer than ``split_gap`` (the dropout frames of that loss are the separator).
 With ``rest_split`` set (s), a session without indices is also split in the middle of every interior rest:
 the palm (camera frame) moving slower than ``rest_speed`` for at least ``rest_split`` seconds, as when the
@@ -57,6 +69,11 @@ from scipy.ndimage import median_filter
 from scipy.spatial.transform import Rotation
 
 UNKNOWN_DEMO = -1
+POINTS = ('palm', 'thumb', 'index')
+# Baxter's left arm, gripper pointing down, 5 cm inside the joint limits (robot base frame, m): the box around
+# the IK-reachable positions of a 10 cm grid (measured with robot.kinematics.BaxterArm)
+WORKSPACE_MIN = (0.2, -0.3, -0.3)
+WORKSPACE_MAX = (1.1, 0.9, 0.5)
 _STAMP_EPS = 1e-4        # stamps closer than this (s) are the same frame
 _MIRROR_FACING = np.diag([-1.0, 1.0, 1.0])
 NAMED_MAPPINGS = {
@@ -264,7 +281,8 @@ class ProcessingParams:
     """Parameters of the ingest (seconds, metres, frames)."""
     rate: float = 30.0                # nominal tracker rate (Hz) and output grid
     smoothing_window: int = 5         # moving-average window (frames, odd)
-    max_gap: float = 0.2              # longest dropout repaired by interpolation (s)
+    max_gap: float = 0.2              # longest palm dropout repaired by interpolation (s)
+    max_finger_gap: float = 0.6       # longest fingertip dropout bridged from the hand geometry (s)
     split_gap: float = 1.0            # pause / tracking loss that separates demonstrations (s)
     min_duration: float = 1.0         # shortest accepted demonstration (s)
     min_confidence: float = 0.3       # frames with lower tracker confidence are dropouts
@@ -276,12 +294,14 @@ class ProcessingParams:
     min_travel: float = 0.05          # a demonstration's palm must move at least this far (m)
     rest_split: float = None          # split sessions without indices at rests this long (s); None = off
     rest_speed: float = 0.05          # palm speed below which the hand is at rest (m/s)
+    workspace_min: tuple = WORKSPACE_MIN   # robot-frame box outside which a demonstration is warned about (m)
+    workspace_max: tuple = WORKSPACE_MAX
 
     def __post_init__(self):
         if not (isinstance(self.smoothing_window, (int, np.integer)) and self.smoothing_window >= 1
                 and self.smoothing_window % 2 == 1):
             raise ValueError(f'smoothing_window must be a positive odd integer, got {self.smoothing_window}')
-        positive = ('rate', 'max_gap', 'split_gap', 'min_duration', 'outlier_jump', 'min_camera_range',
+        positive = ('rate', 'max_gap', 'max_finger_gap', 'split_gap', 'min_duration', 'outlier_jump', 'min_camera_range',
                     'rest_speed', 'min_travel') + (('rest_split',) if self.rest_split is not None else ())
         for name in positive:
             v = getattr(self, name)
@@ -293,11 +313,16 @@ class ProcessingParams:
             raise ValueError('max_disorder_fraction and min_confidence must be in [0, 1]')
         if not self.rate_tolerance >= 1.0 or not self.max_camera_range > self.min_camera_range:
             raise ValueError('rate_tolerance must be >= 1 and max_camera_range > min_camera_range')
+        lo, hi = np.asarray(self.workspace_min, dtype=float), np.asarray(self.workspace_max, dtype=float)
+        if lo.shape != (3,) or hi.shape != (3,) or not np.all(lo < hi):
+            raise ValueError(f'workspace_min {self.workspace_min} must be below workspace_max {self.workspace_max} '
+                             'in x, y and z')
 
 
 @dataclass(eq=False)
 class Demonstration:
-    """An accepted demonstration in the robot frame: stamps (N,), palm/thumb/index (N, 3), finger_gap (N,)."""
+    """An accepted demonstration in the robot frame: stamps (N,), palm/thumb/index (N, 3), finger_gap (N,);
+    repaired (N,) marks the samples where a point was interpolated or bridged; warnings (workspace)."""
     name: str
     stamps: np.ndarray
     palm: np.ndarray
@@ -305,7 +330,13 @@ class Demonstration:
     index: np.ndarray
     finger_gap: np.ndarray
     source: dict
+    repaired: np.ndarray = None
+    warnings: list = field(default_factory=list)
     ok = True
+
+    def __post_init__(self):
+        if self.repaired is None:
+            self.repaired = np.zeros(len(self.stamps), dtype=bool)
 
     @property
     def duration(self):
@@ -359,12 +390,12 @@ def finger_gap(thumb, index):
     return np.linalg.norm(t - i, axis=1)
 
 
-def valid_frames(session, min_confidence):
-    """Frames with finite palm/thumb/index and confidence >= min_confidence (NaN confidence: not reported)."""
-    finite = (np.all(np.isfinite(session.palm), axis=1) & np.all(np.isfinite(session.thumb), axis=1)
-              & np.all(np.isfinite(session.index), axis=1))
+def point_valid(session, min_confidence):
+    """Per point (palm, thumb, index) the frames where it is finite and the frame's confidence is at least
+    min_confidence (NaN confidence: not reported). Returns a list of three (N,) masks."""
     conf = session.confidence
-    return finite & (np.isnan(conf) | (conf >= min_confidence))
+    trusted = np.isnan(conf) | (conf >= min_confidence)
+    return [np.all(np.isfinite(p), axis=1) & trusted for p in (session.palm, session.thumb, session.index)]
 
 
 def sanitize_stamps(stamps, valid, max_disorder_fraction):
@@ -454,12 +485,59 @@ def repair_dropouts(stamps, values, valid, rate, max_gap):
     largest = float(gaps.max()) if gaps.size else 0.0
     if largest > max_gap + _STAMP_EPS:
         k = int(np.argmax(gaps))
-        raise IngestRejection(f'tracking dropout of {largest:.3f} s at t={t[k]:.3f} s exceeds max_gap '
-                              f'{max_gap:g} s')
+        raise IngestRejection(f'palm tracking dropout of {largest:.3f} s at t={t[k]:.3f} s exceeds max_gap '
+                              f'{max_gap:g} s (the palm cannot be bridged)')
     count = int(np.floor((t[-1] - t[0]) * rate + 1e-6)) + 1
     grid = t[0] + np.arange(count) / rate
     out = [np.column_stack([np.interp(grid, t, v[rows, j]) for j in range(v.shape[1])]) for v in values]
     return grid, out, largest
+
+
+def gap_samples(stamps, valid, grid, rate):
+    """(M,) mask of grid times farther than half a frame period from every valid frame of a point: the
+    samples that interpolation or bridging made up."""
+    t = stamps[valid]
+    k = np.clip(np.searchsorted(t, grid), 1, max(t.size - 1, 1))
+    nearest = np.minimum(np.abs(grid - t[k - 1]), np.abs(t[np.minimum(k, t.size - 1)] - grid))
+    return nearest > 0.5 / rate + _STAMP_EPS
+
+
+def bridge_fingers(stamps, palm_src, palm_ok, grid, palm_grid, fingers, fingers_ok, max_finger_gap, rate):
+    """Fingertips on the grid from the hand geometry: the offset finger - palm of the frames where both are
+    valid, interpolated linearly (held at the ends), plus the repaired palm. Raises IngestRejection for a
+    gap longer than max_finger_gap. Returns (list of (M, 3), list of bridged gaps as dicts, (M,) mask)."""
+    out, bridged = [], []
+    marked = np.zeros(grid.size, dtype=bool)
+    for name, p, ok in zip(POINTS[1:], fingers, fingers_ok):
+        use = ok & palm_ok
+        if not np.any(use):
+            raise IngestRejection(f'{name} tip never tracked while the palm was: no finger gap')
+        t = stamps[use]
+        edges = np.r_[grid[0], t, grid[-1]]
+        lengths = np.diff(edges)
+        for k in np.flatnonzero(lengths > 1.5 / rate + _STAMP_EPS):
+            length = float(lengths[k])
+            if length > max_finger_gap + _STAMP_EPS:
+                raise IngestRejection(f'{name} tip lost for {length:.3f} s at t={edges[k]:.3f} s, longer than '
+                                      f'max_finger_gap {max_finger_gap:g} s (the palm was tracked)')
+            bridged.append({'point': name, 'start': float(edges[k]), 'length': length})
+        offset = p[use] - palm_src[use]
+        out.append(palm_grid + np.column_stack([np.interp(grid, t, offset[:, j]) for j in range(3)]))
+        marked |= gap_samples(stamps, use, grid, rate)
+    return out, bridged, marked
+
+
+def workspace_warnings(palm, lower, upper):
+    """Warnings (list of str) when the palm (N, 3, robot frame) leaves the box [lower, upper]."""
+    lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+    excess = np.maximum(lower - palm, 0.0) + np.maximum(palm - upper, 0.0)
+    outside = np.any(excess > 0.0, axis=1)
+    if not np.any(outside):
+        return []
+    worst = int(np.argmax(np.linalg.norm(excess, axis=1)))
+    return [f'palm outside the robot workspace {np.round(lower, 2).tolist()}..{np.round(upper, 2).tolist()} m '
+            f'in {outside.mean():.0%} of the samples, by up to {np.linalg.norm(excess[worst]):.2f} m at '
+            f'{np.round(palm[worst], 2).tolist()} (wrong frame or set-up? the data is not moved)']
 
 
 def find_rests(stamps, palm, rest_speed, min_duration, k=5):
@@ -486,7 +564,7 @@ def split_session(session, params):
             if d >= 0 and d not in labels:
                 labels.append(int(d))
         return [(d, np.flatnonzero(session.demo == d)) for d in labels]
-    valid_rows = np.flatnonzero(valid_frames(session, params.min_confidence) & np.isfinite(session.stamps))
+    valid_rows = np.flatnonzero(point_valid(session, params.min_confidence)[0] & np.isfinite(session.stamps))
     if valid_rows.size == 0:
         return [(0, np.arange(len(session)))]
     t = session.stamps[valid_rows]
@@ -506,30 +584,34 @@ def split_session(session, params):
 
 
 def process_demonstration(part, extrinsics, body, params, name):
-    """Steps 1-7 of the module docstring for the frames of one demonstration; raises IngestRejection."""
-    valid = valid_frames(part, params.min_confidence)
-    rows, counts = sanitize_stamps(part.stamps, valid, params.max_disorder_fraction)
+    """Steps 1-8 of the module docstring for the frames of one demonstration; raises IngestRejection."""
+    ok = point_valid(part, params.min_confidence)
+    rows, counts = sanitize_stamps(part.stamps, ok[0], params.max_disorder_fraction)
     stamps = part.stamps[rows]
     pts = [to_metres(p[rows], part.units) for p in (part.palm, part.thumb, part.index)]
-    valid = valid[rows]
-    if not np.any(valid):
-        raise IngestRejection('no valid tracker frame (tracking lost for the whole demonstration)')
+    ok = [v[rows] for v in ok]
+    if not np.any(ok[0]):
+        raise IngestRejection('no valid palm frame (tracking lost for the whole demonstration)')
     measured_rate = check_frame_rate(stamps, params.rate, params.rate_tolerance)
-    check_units(pts[0][valid], params.min_camera_range, params.max_camera_range)
-    repaired = mark_outliers(pts, valid, params.outlier_jump)
-    counts['outliers'] = int(np.sum(valid & ~repaired))
-    valid = repaired
-    rows_valid = np.flatnonzero(valid)
+    check_units(pts[0][ok[0]], params.min_camera_range, params.max_camera_range)
+    kept = [mark_outliers([p], v, params.outlier_jump) for p, v in zip(pts, ok)]
+    counts['outliers'] = int(sum(np.sum(v & ~k) for v, k in zip(ok, kept)))
+    ok = kept
+    rows_valid = np.flatnonzero(ok[0])
     if rows_valid.size == 0:
-        raise IngestRejection('no valid tracker frame after removing glitches')
+        raise IngestRejection('no valid palm frame after removing glitches')
     duration = float(stamps[rows_valid[-1]] - stamps[rows_valid[0]])
     if duration < params.min_duration or rows_valid.size < 3:
-        raise IngestRejection(f'too short: {duration:.2f} s of tracking ({rows_valid.size} valid frames), '
+        raise IngestRejection(f'too short: {duration:.2f} s of palm tracking ({rows_valid.size} valid frames), '
                               f'need {params.min_duration:g} s')
     inner = slice(rows_valid[0], rows_valid[-1] + 1)
-    counts['dropouts'] = int(np.sum(~valid[inner]))
-    counts['trimmed'] = int(valid.size - (rows_valid[-1] + 1 - rows_valid[0]))
-    grid, (palm, thumb, index), largest_gap = repair_dropouts(stamps, pts, valid, params.rate, params.max_gap)
+    counts['dropouts'] = int(np.sum(~(ok[0] & ok[1] & ok[2])[inner]))
+    counts['palm_dropouts'] = int(np.sum(~ok[0][inner]))
+    counts['trimmed'] = int(ok[0].size - (rows_valid[-1] + 1 - rows_valid[0]))
+    grid, (palm,), largest_gap = repair_dropouts(stamps, pts[:1], ok[0], params.rate, params.max_gap)
+    (thumb, index), bridged, marked = bridge_fingers(stamps, pts[0], ok[0], grid, palm, pts[1:], ok[1:],
+                                                     params.max_finger_gap, params.rate)
+    counts['bridged_finger_gaps'] = len(bridged)
     travel = float(np.max(np.linalg.norm(palm - palm[0], axis=1)))
     if travel < params.min_travel:
         raise IngestRejection(f'no hand movement: the palm stays within {travel:.3f} m of its start '
@@ -538,8 +620,10 @@ def process_demonstration(part, extrinsics, body, params, name):
                           for p in (palm, thumb, index))
     source = {'session': part.name, 'frames': len(part), 'measured_rate': measured_rate,
               'largest_gap': largest_gap, 'first_stamp': float(grid[0]), 'last_stamp': float(grid[-1]),
-              'repairs': counts}
-    return Demonstration(name, grid, palm, thumb, index, finger_gap(thumb, index), source)
+              'repairs': counts, 'bridged': bridged}
+    repaired = marked | gap_samples(stamps, ok[0], grid, params.rate)
+    return Demonstration(name, grid, palm, thumb, index, finger_gap(thumb, index), source, repaired,
+                         workspace_warnings(palm, params.workspace_min, params.workspace_max))
 
 
 def process_session(session, extrinsics, body, params=None):

@@ -43,6 +43,7 @@ from mcap_ros2.decoder import DecoderFactory
 from mcap_ros2.writer import Writer
 
 from manip_learning_ros import storage
+from manip_learning_ros.paths import share_path
 from .tracker_processing import UNKNOWN_DEMO, BodyFrame, Extrinsics, TrackerSession, process_session
 
 CSV_COLUMNS = ('stamp', 'demo', 'palm_x', 'palm_y', 'palm_z', 'thumb_x', 'thumb_y', 'thumb_z',
@@ -326,12 +327,26 @@ def read_setup_yaml(path):
 SETUP_FILE = 'kinect_extrinsics.yaml'
 
 
-def load_demonstrations(path, setup_path=None, params=None):
-    """Read a recorded session and run the ingest (tracker_processing.process_session) on it. The set-up is
-    `setup_path`, else kinect_extrinsics.yaml beside the recording. Returns the list of results."""
-    if setup_path is None:
-        setup_path = os.path.join(os.path.dirname(os.path.abspath(path)), SETUP_FILE)
-        if not os.path.isfile(setup_path):
-            raise ValueError(f'no set-up given and no {SETUP_FILE} beside {path}')
+def resolve_setup(path=None, setup_path=None):
+    """The one set-up rule of the offline loader (load_demonstrations) and of the replay service and live
+    input of hand_tracker_ingest: a set-up file given explicitly (argument / node parameter ``setup_file``)
+    wins; else the kinect_extrinsics.yaml beside the recording `path`; else the one shipped with the
+    synthetic demonstrations (data/demonstrations). Returns (Extrinsics, BodyFrame, file used). Positions
+    placed with the wrong set-up are not rejected, but land outside the robot workspace and are warned about
+    (tracker_processing step 8)."""
+    if not setup_path and path is not None:
+        beside = os.path.join(os.path.dirname(os.path.abspath(path)), SETUP_FILE)
+        setup_path = beside if os.path.isfile(beside) else None
+    setup_path = setup_path or share_path('data', 'demonstrations', SETUP_FILE)
     extrinsics, body = read_setup_yaml(setup_path)
-    return process_session(read_session(path), extrinsics, body, params)
+    return extrinsics, body, setup_path
+
+
+def load_demonstrations(path, setup_path=None, params=None):
+    """Read a recorded session and run the ingest (tracker_processing.process_session) on it, with the set-up
+    of resolve_setup (named in every result's source['setup']). Returns the list of results."""
+    extrinsics, body, used = resolve_setup(path, setup_path)
+    results = process_session(read_session(path), extrinsics, body, params)
+    for r in results:
+        r.source['setup'] = used
+    return results

@@ -1,8 +1,12 @@
 """hand_tracker_ingest: markerless hand-tracker frames in, one Demonstration message per demonstration out.
 
 Thesis section 2.3.1 (manip_learning_ros.demonstration.tracker_processing): camera-to-base transform, positions relative
-to the demonstrator's body centre, moving-average smoothing, finger gap; dropouts repaired, unrepairable
-demonstrations rejected with the reason on /diagnostics. Live frames (/hand_tracker/frames) are grouped by
+to the demonstrator's body centre, moving-average smoothing, finger gap; palm dropouts interpolated up to
+`max_gap`, hidden fingertips bridged from the hand geometry up to `max_finger_gap` (what was bridged goes
+to /diagnostics), unrepairable demonstrations rejected with the reason, demonstrations outside the robot
+workspace warned about. The set-up (extrinsics, body frame) follows tracker_sessions.resolve_setup for
+replays and live frames alike: `setup_file` if set, else the kinect_extrinsics.yaml beside the replayed
+recording, else the shipped one. Live frames (/hand_tracker/frames) are grouped by
 demonstration index and closed when the index changes or no frame arrives for `end_of_demo_timeout`;
 recorded sessions (CSV, JSON, MCAP) are replayed by the ~/replay_session service.
 """
@@ -16,9 +20,8 @@ from manip_learning_msgs.msg import Demonstration, HandTrackerFrame
 from manip_learning_msgs.srv import ReplaySession
 from manip_learning_ros.ros import conversions as cv
 from manip_learning_ros.ros.node_tools import DEMONSTRATIONS_QOS, LATCHED, Status, declare, spin
-from manip_learning_ros.paths import share_path
 from manip_learning_ros.demonstration.tracker_processing import ProcessingParams, process_session
-from manip_learning_ros.demonstration.tracker_sessions import NO_DEMO_INDEX, load_demonstrations, read_setup_yaml, \
+from manip_learning_ros.demonstration.tracker_sessions import NO_DEMO_INDEX, load_demonstrations, resolve_setup, \
     session_from_messages
 
 
@@ -26,19 +29,32 @@ class HandTrackerIngestNode(Node):
     def __init__(self):
         super().__init__('hand_tracker_ingest')
         self.setup_file = declare(self, 'setup_file', '', 'YAML with the Kinect extrinsics and the demonstrator '
-                                  'body frame (empty: the one shipped with the demonstrations)') or \
-            share_path('data', 'demonstrations', 'kinect_extrinsics.yaml')
+                                  'body frame (empty: the kinect_extrinsics.yaml beside a replayed recording, else '
+                                  'the one shipped with the demonstrations)') or None
+        defaults = ProcessingParams()
         self.params = ProcessingParams(
-            rate=declare(self, 'rate', 30.0, 'nominal tracker frame rate (Hz)', 1.0, 240.0),
-            smoothing_window=declare(self, 'smoothing_window', 5, 'moving-average window (odd, frames)', 1, 61),
-            max_gap=declare(self, 'max_gap', 0.2, 'longest dropout repaired by interpolation (s)', 0.0, 5.0),
-            split_gap=declare(self, 'split_gap', 1.0, 'pause that separates two demonstrations (s)', 0.01, 60.0),
-            min_duration=declare(self, 'min_duration', 1.0, 'shortest accepted demonstration (s)', 0.1, 600.0))
+            rate=declare(self, 'rate', defaults.rate, 'nominal tracker frame rate (Hz)', 1.0, 240.0),
+            smoothing_window=declare(self, 'smoothing_window', defaults.smoothing_window,
+                                     'moving-average window (odd, frames)', 1, 61),
+            max_gap=declare(self, 'max_gap', defaults.max_gap, 'longest palm dropout repaired by interpolation (s)',
+                            0.0, 5.0),
+            max_finger_gap=declare(self, 'max_finger_gap', defaults.max_finger_gap, 'longest fingertip dropout '
+                                   'bridged from the hand geometry (s; tips hide at contact)', 0.0, 5.0),
+            split_gap=declare(self, 'split_gap', defaults.split_gap, 'pause that separates two demonstrations (s)',
+                              0.01, 60.0),
+            min_duration=declare(self, 'min_duration', defaults.min_duration, 'shortest accepted demonstration (s)',
+                                 0.1, 600.0),
+            rest_split=declare(self, 'rest_split', 0.0, 'split recordings without demonstration indices at palm '
+                               'rests this long (s; 0 = off)', 0.0, 60.0) or None,
+            workspace_min=tuple(declare(self, 'workspace_min', list(defaults.workspace_min),
+                                        'robot-frame corner below which a demonstration is warned about (m)')),
+            workspace_max=tuple(declare(self, 'workspace_max', list(defaults.workspace_max),
+                                        'robot-frame corner above which a demonstration is warned about (m)')))
         self.task = declare(self, 'task', '', 'task label given to live demonstrations (e.g. chop)')
         self.timeout = declare(self, 'end_of_demo_timeout', 1.0, 'live: no frame for this long ends a demo (s)',
                                0.1, 60.0)
         self.status = Status(self)
-        self.extrinsics, self.body = read_setup_yaml(self.setup_file)
+        self.extrinsics, self.body, used = resolve_setup(None, self.setup_file)
         self.pub = self.create_publisher(Demonstration, '/demonstrations', DEMONSTRATIONS_QOS)
         self.marker_pub = self.create_publisher(MarkerArray, '/visualization/demonstrations', LATCHED)
         self.create_subscription(HandTrackerFrame, '/hand_tracker/frames', self.on_frame, 1000)
@@ -46,7 +62,7 @@ class HandTrackerIngestNode(Node):
         self.create_timer(0.1, self.check_timeout)
         self.lock = threading.Lock()
         self.buffer, self.last_frame = [], None
-        self.status.report('ok', 'waiting for tracker frames', setup=self.setup_file)
+        self.status.report('ok', 'waiting for tracker frames', setup=used)
 
     def on_frame(self, msg):
         with self.lock:
@@ -99,8 +115,12 @@ class HandTrackerIngestNode(Node):
                 self.pub.publish(msg)
                 self.marker_pub.publish(cv.path_markers(f'demonstration/{result.name}', result.palm, (0.6, 0.2, 0.8)))
                 accepted += 1
-                self.status.report('ok', f'demonstration {result.name} published', samples=len(result.stamps),
-                                   duration=f'{result.duration:.2f}s')
+                bridged = ', '.join(f"{b['point']} {b['length']:.2f}s at {b['start']:.2f}s"
+                                    for b in result.source.get('bridged', []))
+                self.status.report('warn' if result.warnings else 'ok', f'demonstration {result.name} published'
+                                   + ''.join(f'; {w}' for w in result.warnings), samples=len(result.stamps),
+                                   duration=f'{result.duration:.2f}s', bridged=bridged or 'none',
+                                   setup=result.source.get('setup', ''))
             else:
                 reasons.append(f'{result.name}: {result.reason}')
                 self.status.report('warn', f'demonstration {result.name} rejected: {result.reason}')

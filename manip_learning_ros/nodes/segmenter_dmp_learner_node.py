@@ -2,10 +2,13 @@
 
 Thesis sections 2.3.2-2.3.4. Each /demonstrations message is segmented into reach / manipulation
 sub-movements / withdraw and modelled with n+3 DMPs (manip_learning_ros.demonstration.hand_skill); the skill is stored
-as a new version in the skill library and published on /skills. The ~/generate service produces the hand
-path and gripper opening for new start, grasp and release locations, converts it to a left-arm joint
-trajectory by IK (gripper pointing down) and, when asked, executes it on the arm's trajectory action with
-the gripper following the learned finger gap.
+as a new version in the skill library and published on /skills; with `split_repetitions` a demonstration
+of the task repeated back to back gives one skill version per repetition. The segmentation parameters
+(segmentation.segment_demonstration, split_repetitions) are declared parameters. The ~/generate service
+produces the hand path and gripper opening for new start, grasp and release locations, converts it to a
+left-arm joint trajectory by IK (gripper pointing down) and, when asked, executes it on the arm's
+trajectory action with the gripper following the learned finger gap, mapped from the demonstration's own
+closed/open gap range (or `hand_gap_range`) onto the gripper and `object_width`; saturation is reported.
 """
 import os
 import time
@@ -21,9 +24,10 @@ from manip_learning_msgs.action import ExecuteJointTrajectory
 from manip_learning_msgs.msg import Demonstration, GripperCommand, SkillModel
 from manip_learning_msgs.srv import GenerateMovement
 from manip_learning_ros.ros import conversions as cv
-from manip_learning_ros.robot.arm_motion import PathNotExecutable, cartesian_to_joint_path, check_joint_velocities, \
-    gap_to_gripper_percent, lead_in_time
-from manip_learning_ros.demonstration.hand_skill import SkillLibrary, generate, learn_skill
+from manip_learning_ros.robot.arm_motion import GRIPPER_MAX_OPENING, PathNotExecutable, cartesian_to_joint_path, \
+    check_joint_velocities, gap_to_gripper_percent, lead_in_time
+from manip_learning_ros.demonstration import segmentation as sg
+from manip_learning_ros.demonstration.hand_skill import SkillLibrary, generate, learn_skill, learn_skills
 from manip_learning_ros.robot.kinematics import BaxterArm
 from manip_learning_ros.ros.node_tools import DEMONSTRATIONS_QOS, LATCHED, SeenDemonstrations, Status, declare, \
     in_thread, spin
@@ -38,6 +42,27 @@ class SegmenterDmpLearnerNode(Node):
                                     data_home('skills'))
         self.lam = declare(self, 'motion_weight', 0.5, 'lambda of the motion reference s(t), eq. 2.6', 0.0, 1.0)
         self.n_basis = declare(self, 'n_basis', 30, 'basis functions per DMP, eq. 2.4', 2, 200)
+        self.segmentation = {name: declare(self, name, default, text, low, high) for name, default, text, low, high in (
+            ('smoothing', sg.DEFAULT_SMOOTHING, 'moving average of the derivatives in s(t) (frames)', 1, 61),
+            ('prominence', sg.DEFAULT_PROMINENCE, 'extremum prominence, fraction of the largest s(t)', 0.0, 1.0),
+            ('gap_smoothing', sg.DEFAULT_GAP_SMOOTHING, 'moving average of the finger-gap derivatives (frames)',
+             1, 61),
+            ('gap_prominence', sg.DEFAULT_GAP_PROMINENCE, 'finger-gap event prominence, fraction of the largest '
+             's_gap (eq. 2.7)', 0.0, 1.0),
+            ('dwell_window', sg.DEFAULT_DWELL_WINDOW, 'palm-motion smoothing over the dwell time scale (frames)',
+             1, 121),
+            ('dwell_speed', sg.DEFAULT_DWELL_SPEED, 'the palm dwells below this fraction of its 95th-percentile '
+             'speed', 0.01, 1.0),
+            ('event_window', sg.DEFAULT_EVENT_WINDOW, 'a finger-gap event belongs to a dwell this close (s)',
+             0.0, 5.0),
+            ('min_segment_time', sg.DEFAULT_MIN_SEGMENT_TIME, 'shortest manipulation segment (s)', 0.0, 5.0),
+            ('n_candidates', 3, 'GRASP / RELEASE candidates of eq. 2.8 per side', 1, 20))}
+        self.split = declare(self, 'split_repetitions', True, 'learn one skill per back-to-back repetition of '
+                             'the task (grasp-hold-release cycles) in a demonstration')
+        self.object_width = declare(self, 'object_width', 0.0, 'width of the grasped object (m): the gripper '
+                                    'closes to it', 0.0, GRIPPER_MAX_OPENING)
+        self.hand_gap_range = declare(self, 'hand_gap_range', [0.0, 0.0], 'declared [closed, open] finger gap '
+                                      'of the hand (m); [0, 0]: each demonstration\'s own range')
         self.path_rate = declare(self, 'trajectory_rate', 10.0, 'joint trajectory points per second', 1.0, 100.0)
         self.status = Status(self)
         self.arm = BaxterArm('left')
@@ -71,17 +96,20 @@ class SegmenterDmpLearnerNode(Node):
         if msg in self.seen:
             return
         started = time.perf_counter()
+        learn = learn_skills if self.split else (lambda *a, **k: [learn_skill(*a, **k)])
         try:
-            skill = learn_skill(times, palm, gap, lam=self.lam, n_basis=self.n_basis, name=skill_name)
+            skills = learn(times, palm, gap, lam=self.lam, n_basis=self.n_basis, name=skill_name, **self.segmentation)
         except ValueError as exc:
             self.status.report('warn', f'cannot learn {skill_name} from {name}: {exc}')
             return
-        version = self.library.save(skill)
         self.seen.add(msg)
-        self.skill_pub.publish(cv.hand_skill_to_msg(skill, version, task))
-        self.status.report('ok', f'learned skill {skill_name} v{version} from {name}',
-                           dmps=len(skill.dmps), j_whole=f"{skill.errors['j_whole']:.4f}",
-                           seconds=f'{time.perf_counter() - started:.2f}')
+        for k, skill in enumerate(skills):
+            version = self.library.save(skill)
+            self.skill_pub.publish(cv.hand_skill_to_msg(skill, version, task))
+            self.status.report('ok', f'learned skill {skill_name} v{version} from {name}'
+                               + (f' (repetition {k + 1} of {len(skills)})' if len(skills) > 1 else ''),
+                               dmps=len(skill.dmps), j_whole=f"{skill.errors['j_whole']:.4f}",
+                               seconds=f'{time.perf_counter() - started:.2f}')
 
     async def on_generate(self, request, response):
         # execution blocks on the trajectory action, whose messages this node's executor keeps taking meanwhile
@@ -98,7 +126,12 @@ class SegmenterDmpLearnerNode(Node):
             return response
         response.times = motion.times.tolist()
         response.positions = cv.array_to_points(motion.positions)
-        response.gripper_opening = gap_to_gripper_percent(motion.gripper).tolist()
+        declared = tuple(self.hand_gap_range) if max(self.hand_gap_range) > 0 else None
+        opening, saturation = gap_to_gripper_percent(motion.gripper, declared or (skill.grasp_gap, skill.open_gap),
+                                                     self.object_width)
+        if saturation:
+            self.status.report('warn', f'generate {request.skill_name}: {saturation}')
+        response.gripper_opening = opening.tolist()
         response.phases = list(motion.phases)
         self.marker_pub.publish(cv.path_markers('generated', motion.positions, (0.1, 0.6, 1.0)))
         step = max(1, int(round(1.0 / (self.path_rate * skill.dt))))

@@ -46,9 +46,35 @@ def check_joint_velocities(arm, times, joint_path, margin=0.9):
                                 f'(limit {arm.velocity_limits[j]:.2f}): give the movement more time')
 
 
-def gap_to_gripper_percent(gap):
-    """Finger gap (m) to the Baxter electric gripper opening in percent (0 closed, 100 fully open)."""
-    return np.clip(100.0 * np.asarray(gap, dtype=float) / GRIPPER_MAX_OPENING, 0.0, 100.0)
+def gap_to_gripper_percent(gap, gap_range=None, object_width=0.0):
+    """Finger gap (m) to the Baxter electric gripper opening in percent (0 closed, 100 fully open).
+
+    gap_range=(closed, open): the demonstration's own grasping and open-hand gaps (HandSkill.grasp_gap,
+    open_gap) or a declared hand size; `closed` maps to the object's width (object_width, m: the fingers
+    stop at the object, 0 closes fully), `open` to fully open, linearly in between. Without it the gap is
+    taken as the distance between the gripper fingers (a human hand's 90-160 mm exceed the gripper's
+    42 mm). Returns (percent (N,), warning or ''): the warning reports samples clipped at 0 or 100 %
+    (saturation) or a range without contrast.
+    """
+    gap = np.asarray(gap, dtype=float)
+    floor = 100.0 * float(object_width) / GRIPPER_MAX_OPENING
+    if not 0.0 <= floor <= 100.0:
+        raise ValueError(f'object width {object_width} m is outside the gripper range 0..{GRIPPER_MAX_OPENING} m')
+    if gap_range is None:
+        raw = 100.0 * gap / GRIPPER_MAX_OPENING
+    else:
+        closed, opened = (float(v) for v in gap_range)
+        if not opened > closed:
+            percent = np.full(gap.shape, 100.0)
+            return percent, (f'finger gap range without contrast (closed {1000 * closed:.0f} mm >= open '
+                             f'{1000 * opened:.0f} mm): the gripper stays open')
+        raw = floor + (100.0 - floor) * (gap - closed) / (opened - closed)
+    clipped = (raw < -1e-9) | (raw > 100.0 + 1e-9)
+    warning = (f'gripper saturated in {clipped.mean():.0%} of the samples (finger gap '
+               f'{1000 * gap.min():.0f}-{1000 * gap.max():.0f} mm, gripper opening {1000 * GRIPPER_MAX_OPENING:.0f} mm'
+               f'{"" if gap_range is None else ", mapped range %.0f-%.0f mm" % tuple(1000 * np.asarray(gap_range))})'
+               if np.any(clipped) else '')
+    return np.clip(raw, 0.0, 100.0), warning
 
 
 def execution_duration(y, velocity_limits, nominal=6.0, safety=0.8):

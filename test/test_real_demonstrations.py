@@ -1,0 +1,41 @@
+"""The committed real recordings (data/real_demonstrations/vmci_pnp, scripts/import_vmci_pnp.py) and their
+ingest: finger occlusion bridged instead of rejected, the large human workspace warned about."""
+import filecmp
+import os
+import subprocess
+import sys
+
+import pytest
+
+from manip_learning_ros.paths import share_path
+from manip_learning_ros.demonstration.tracker_sessions import load_demonstrations
+
+REAL = share_path('data', 'real_demonstrations', 'vmci_pnp')
+SCRIPT = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'scripts', 'import_vmci_pnp.py')
+pytestmark = pytest.mark.skipif(not os.path.isdir(os.path.join(REAL, 'raw')), reason='raw vMCI files absent')
+
+
+def test_committed_sessions_are_what_the_importer_writes(tmp_path):
+    subprocess.run([sys.executable, SCRIPT, '--out', str(tmp_path)], check=True, capture_output=True)
+    names = sorted(f for f in os.listdir(tmp_path))
+    assert len(names) == 7
+    for name in names:
+        assert filecmp.cmp(tmp_path / name, os.path.join(REAL, name), shallow=False), name
+    assert os.path.isfile(os.path.join(REAL, 'raw', 'LICENSE'))
+
+
+def test_importer_without_raw_data_says_where_to_get_it(tmp_path):
+    out = subprocess.run([sys.executable, SCRIPT, '--raw', str(tmp_path / 'missing'), '--out', str(tmp_path)],
+                         capture_output=True, text=True)
+    assert out.returncode == 2 and 'dfki-ric/vMCI_segmentation' in out.stderr
+
+
+def test_occluded_fingertips_are_bridged_and_the_workspace_warned_about():
+    results = load_demonstrations(os.path.join(REAL, 'vmci_pnp_subject2.csv'))
+    assert len(results) == 6 and all(r.ok for r in results)
+    run2 = results[1]
+    index = [b for b in run2.source['bridged'] if b['point'] == 'index']
+    assert max(b['length'] for b in index) > 0.2          # rejected by the palm's max_gap before issue 17
+    assert run2.repaired.sum() >= 6
+    assert all(r.warnings and 'outside the robot workspace' in r.warnings[0] for r in results)
+    assert results[0].source['setup'] == os.path.join(REAL, 'kinect_extrinsics.yaml')

@@ -3,6 +3,7 @@ movement is generated for new object locations and executed on the simulated Bax
 import json
 import math
 import os
+import shutil
 
 import numpy as np
 import pytest
@@ -13,6 +14,8 @@ from manip_learning_msgs.msg import ContactEvents, Demonstration, SkillModel
 from manip_learning_msgs.srv import GenerateMovement, ReplaySession
 from manip_learning_ros.ros.node_tools import DEMONSTRATIONS_QOS, LATCHED
 from manip_learning_ros.paths import share_path
+from manip_learning_ros.demonstration.synthetic_demonstrations import generate_session
+from manip_learning_ros.demonstration.tracker_sessions import SETUP_FILE, read_session, write_session_csv
 from ros_harness import Client, NodeProcess, stop_all, wait_until
 
 pytestmark = pytest.mark.integration
@@ -82,3 +85,57 @@ def test_replay_learns_the_chop_skill_and_generation_executes_it(graph):
     print(f'executed chop: gripper RMS error {reply.execution_rms_error * 1000:.1f} mm')
     assert reply.execution_rms_error < 0.02
     assert not [e for c in graph.contacts for e in c.events], 'the arm touched something'
+
+
+def _replay_copy(graph, tmp_path, session, name, task):
+    """Write a session with the set-up beside it (tracker_sessions.resolve_setup) and replay it."""
+    write_session_csv(str(tmp_path / f'{name}.csv'), session)
+    shutil.copy(os.path.join(os.path.dirname(session.meta.get('path', os.path.join(DATA, 'x'))), SETUP_FILE),
+                tmp_path / SETUP_FILE)
+    wait_until(lambda: graph.node.count_subscribers('/demonstrations') >= 1, 30.0, 'learner not subscribed')
+    return graph.call(ReplaySession, '/ch2_ingest/replay_session',
+                      ReplaySession.Request(path=str(tmp_path / f'{name}.csv'), task=task), timeout=60.0)
+
+
+def test_real_recording_with_occluded_finger_gives_one_skill_per_repetition(graph, tmp_path):
+    """vMCI subject2 run 2 (index tip hidden 0.23 s, rejected before issue 17): two pick-and-place cycles."""
+    session = read_session(os.path.join(share_path('data', 'real_demonstrations', 'vmci_pnp'),
+                                        'vmci_pnp_subject2.csv'))
+    reply = _replay_copy(graph, tmp_path, session.subset(session.demo == 1), 'vmci_run2', 'pnp')
+    assert reply.success and reply.accepted == 1 and reply.rejected == 0, reply.message
+    wait_until(lambda: sum(s.name == 'pnp' for s in graph.skills) >= 2, 60.0, 'no two pnp skill versions')
+    assert sorted(s.version for s in graph.skills if s.name == 'pnp') == [1, 2]
+    assert any('bridged' == kv.key and 'index' in kv.value for d in graph.diagnostics for s in d.status
+               for kv in s.values)
+
+
+def test_one_dwell_recording_executes_with_the_gripper_closing_and_opening_at_the_learned_times(graph, tmp_path):
+    from manip_learning_msgs.msg import GripperState
+    session, truth = generate_session('press', 'train', seed=1)
+    session.meta['path'] = os.path.join(DATA, 'press.csv')      # the shipped set-up goes beside it
+    reply = _replay_copy(graph, tmp_path, session, 'press_train', 'press')
+    assert reply.success and reply.accepted == 1, reply.message
+    wait_until(lambda: any(s.name == 'press' for s in graph.skills), 60.0, 'no press skill published')
+    skill = next(s for s in graph.skills if s.name == 'press')
+    assert abs(skill.key_times[0] - truth['grasp_time']) < 3 / 30.0
+    assert abs(skill.key_times[-1] - truth['release_time']) < 3 / 30.0
+    states = graph.collect(GripperState, '/robot/end_effector/left_gripper/state')
+    grasp, release = np.array(truth['grasp_position']), np.array(truth['release_position'])
+    request = GenerateMovement.Request(skill_name='press', start=Point(x=0.55, y=0.35, z=0.25),
+                                       grasp=Point(x=grasp[0], y=grasp[1], z=grasp[2]),
+                                       release=Point(x=release[0], y=release[1], z=release[2]),
+                                       duration=float(truth['duration']) * 2.5, execute=True)
+    reply = graph.call(GenerateMovement, '/ch2_learner/generate', request, timeout=180.0)
+    assert reply.success, reply.message
+    phases = np.array(reply.phases)
+    times = np.array(reply.times)
+    held = times[phases == 'manipulation']
+    opening = np.array(reply.gripper_opening)
+    assert np.all(opening[phases == 'manipulation'] == 0.0) and np.all(opening[phases != 'manipulation'] == 100.0)
+    t = np.array([s.header.stamp.sec + 1e-9 * s.header.stamp.nanosec for s in states])
+    pos = np.array([s.position for s in states])
+    closed = np.flatnonzero(pos < 50.0)
+    assert closed.size, 'the gripper never closed'
+    t_close, t_open = t[closed[0]], t[closed[-1] + 1] if closed[-1] + 1 < len(t) else t[-1]
+    print(f'press executed: gripper closed {t_open - t_close:.2f} s (sim), learned hold {held[-1] - held[0]:.2f} s')
+    assert abs((t_open - t_close) - (held[-1] - held[0])) < 0.3

@@ -1,13 +1,15 @@
 """The committed real recordings (data/real_demonstrations/vmci_pnp, scripts/import_vmci_pnp.py) and their
-ingest: finger occlusion bridged instead of rejected, the large human workspace warned about."""
+ingest: finger occlusion bridged instead of rejected, the human workspace's excursions warned about."""
 import filecmp
 import os
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from manip_learning_ros.paths import share_path
+from manip_learning_ros.demonstration.tracker_processing import WORKSPACE_MAX, WORKSPACE_MIN
 from manip_learning_ros.demonstration.tracker_sessions import load_demonstrations
 
 REAL = share_path('data', 'real_demonstrations', 'vmci_pnp')
@@ -37,5 +39,7 @@ def test_occluded_fingertips_are_bridged_and_the_workspace_warned_about():
     index = [b for b in run2.source['bridged'] if b['point'] == 'index']
     assert max(b['length'] for b in index) > 0.2          # rejected by the palm's max_gap before issue 17
     assert run2.repaired.sum() >= 6
-    assert all(r.warnings and 'outside the robot workspace' in r.warnings[0] for r in results)
+    lo, hi = np.array(WORKSPACE_MIN), np.array(WORKSPACE_MAX)
+    outside = [bool(np.any((r.palm < lo) | (r.palm > hi))) for r in results]
+    assert [bool(r.warnings) for r in results] == outside and any(outside)   # the shelf end, 0.6 m up
     assert results[0].source['setup'] == os.path.join(REAL, 'kinect_extrinsics.yaml')

@@ -70,10 +70,11 @@ from scipy.spatial.transform import Rotation
 
 UNKNOWN_DEMO = -1
 POINTS = ('palm', 'thumb', 'index')
-# Baxter's left arm, gripper pointing down, 5 cm inside the joint limits (robot base frame, m): the box around
-# the IK-reachable positions of a 10 cm grid (measured with robot.kinematics.BaxterArm)
-WORKSPACE_MIN = (0.2, -0.3, -0.3)
-WORKSPACE_MAX = (1.1, 0.9, 0.5)
+# Baxter's left arm, gripper pointing down, 0.05 rad inside the joint limits (robot base frame, m): the bounding
+# box, widened by one grid step, of the IK-reachable points of a 10 cm grid over x 0..1.3, y -0.4..1.0,
+# z -0.4..0.8 (782 points reachable within x 0..0.8, y -0.4..1.0, z -0.4..0.5; robot.kinematics.BaxterArm)
+WORKSPACE_MIN = (-0.1, -0.5, -0.5)
+WORKSPACE_MAX = (0.9, 1.1, 0.6)
 _STAMP_EPS = 1e-4        # stamps closer than this (s) are the same frame
 _MIRROR_FACING = np.diag([-1.0, 1.0, 1.0])
 NAMED_MAPPINGS = {

@@ -5,3 +5,17 @@ segmenter_dmp_learner:
     motion_weight: 0.5
     n_basis: 30
     trajectory_rate: 10.0
+    # segmentation (manip_learning_ros/demonstration/segmentation.py)
+    smoothing: 5
+    prominence: 0.02
+    gap_smoothing: 13
+    gap_prominence: 0.05
+    dwell_window: 17
+    dwell_speed: 0.15
+    event_window: 0.6
+    min_segment_time: 0.2
+    n_candidates: 3
+    split_repetitions: true        # one skill version per back-to-back grasp-hold-release cycle
+    # gripper
+    object_width: 0.0              # m; the gripper closes to this width at the learned grasp
+    hand_gap_range: [0.0, 0.0]     # [closed, open] finger gap (m); [0, 0] = each demonstration's own range

@@ -290,7 +290,8 @@ def real_recording(subject):
     results = load_demonstrations(path)
     runs, summary = [], {'runs': len(results), 'accepted': 0, 'cycles': 0, 'found': 0, 'grasp': [], 'release': [],
                          'manual': [], 'segments': [], 'j_whole': [], 'warned': 0,
-                         'bridged': 0, 'stable': {n: [0, 0] for n in NOISE_LEVELS}}
+                         'bridged': 0, 'stable': {n: [0, 0] for n in NOISE_LEVELS},
+                         'stable_reps': {n: 0 for n in NOISE_LEVELS}}
     clean = {}
     for res, gt in zip(results, truth['demos']):
         summary['cycles'] += len(gt['cycles'])
@@ -326,15 +327,19 @@ def real_recording(subject):
     session = read_session(path)
     for level in NOISE_LEVELS:
         same = {name: 0 for name in clean}
+        same_reps = dict(same)
         for seed in range(NOISE_SEEDS):
             noisy = session.subset(np.arange(len(session)))
             rng = np.random.default_rng(1000 * subject + seed)
             for p in (noisy.palm, noisy.thumb, noisy.index):
                 p += rng.normal(0.0, level, p.shape)
             for res in process_session(noisy, *resolve_setup(path)[:2]):
-                if res.ok and res.name in same and structure(segment_real(res)) == clean[res.name]:
-                    same[res.name] += 1
+                if res.ok and res.name in same:
+                    found = structure(segment_real(res))
+                    same[res.name] += found == clean[res.name]
+                    same_reps[res.name] += found[0] == clean[res.name][0]
         summary['stable'][level] = [sum(v >= NOISE_SEEDS - 1 for v in same.values()), len(same)]
+        summary['stable_reps'][level] = sum(v >= NOISE_SEEDS - 1 for v in same_reps.values())
     return runs, summary
 
 
@@ -355,7 +360,8 @@ def real_data_report(out, check):
         return
     header = ['recording', 'demos accepted', 'cycles found', 'grasp <= 3 fr', 'release <= 3 fr', 'both',
               'median grasp / release err (fr)', 'within manual window +-3 fr', 'segments (mean)', 'J_whole (mean, m^2)',
-              'bridged finger gaps', 'workspace warnings', 'same structure 3 mm', 'same structure 5 mm']
+              'bridged finger gaps', 'workspace warnings', 'same structure 3 mm', 'same structure 5 mm',
+              'same repetitions 3 mm', 'same repetitions 5 mm']
     rows, details, total = [], [], {'runs': 0, 'accepted': 0, 'both': []}
     for subject in REAL_SUBJECTS:
         runs, s = real_recording(subject)
@@ -372,7 +378,8 @@ def real_data_report(out, check):
                      pct(s['manual'], lambda v: v <= FRAME_TOLERANCE),
                      f"{np.mean(s['segments']):.1f}", f"{np.mean(s['j_whole']):.2e}", s['bridged'],
                      f"{s['warned']}/{s['accepted']}"] +
-                    [f"{s['stable'][n][0]}/{s['stable'][n][1]}" for n in NOISE_LEVELS])
+                    [f"{s['stable'][n][0]}/{s['stable'][n][1]}" for n in NOISE_LEVELS] +
+                    [f"{s['stable_reps'][n]}/{s['stable'][n][1]}" for n in NOISE_LEVELS])
         details.append(f'### {name}\n\n' + md_table(
             ['run', 'repetitions', 'grasp / release error (frames at 30 Hz)', 'segments', 'J_whole (m^2)',
              'bridged', 'workspace warning'], runs))
@@ -381,9 +388,10 @@ def real_data_report(out, check):
     check(accepted >= 0.9, 'real data: >= 90 % of the demonstrations accepted')
     goals = (f'Goals (issue 17): >= 90 % accepted: {accepted:.0%} ({"met" if accepted >= 0.9 else "MISSED"}); '
              f'grasp and release within {FRAME_TOLERANCE} frames in >= 90 % of the cycles: {both:.0%} '
-             f'({"met" if both >= 0.9 else "MISSED"}); same structure in >= 4 of 5 noise seeds: see the last two '
-             'columns (demonstrations with the same number of repetitions and manipulation segments per '
-             'repetition as without noise).\n\n')
+             f'({"met" if both >= 0.9 else "MISSED"}); same structure in >= 4 of 5 noise seeds: see the columns '
+             '"same structure" (demonstrations with the same number of repetitions and of manipulation segments '
+             'per repetition as without noise, in >= 4 of 5 seeds) and "same repetitions" (the number of '
+             'repetitions only).\n\n')
     text = (real_data_report.__doc__.split('\n\n')[0].replace('\n    ', ' ') + '\n\n'
             'Errors are detected minus truth, frames at 30 Hz (negative = early). A cycle counts once per '
             'grasp/release pair of the truth; cycles found = repetitions the split produced for it. Noise: '

@@ -1,5 +1,5 @@
 # Coactive reward learning from operator feedback (thesis section 3.4.3, Algorithm 2).
 coactive_feedback:
   ros__parameters:
-    weights_dir: ''                # '' = $MANIP_LEARNING_HOME/coactive (one file per object type)
+    weights_dir: ''                # '' = $MANIP_LEARNING_HOME/coactive (<object type>.v<k>.json, the newest 3 kept)
     max_obstacles: 3

@@ -3,7 +3,7 @@ promp_imitator:
   ros__parameters:
     skill_name: transfer
     demonstrations: ''             # '' = data/transfer_demos/train.json of this package
-    model_file: ''                 # '' = $MANIP_LEARNING_HOME/promp/<skill_name>.json
+    model_file: ''                 # '' = $MANIP_LEARNING_HOME/promp/<skill_name>.json (+ <skill_name>.demonstrations/)
     n_basis: 10
     steps: 200
     duration: 6.0                  # s of the imitation trajectory

@@ -2,7 +2,7 @@
 subgoal_learner:
   ros__parameters:
     task: microwave                # config/tasks/<task>.yaml
-    policy_file: ''                # '' = $MANIP_LEARNING_HOME/subgoal_policies/<task>.json
+    policy_file: ''                # '' = $MANIP_LEARNING_HOME/subgoal_policies/<task>.json (stored as <task>.v<k>.json)
     iterations: 2                  # a third changed nothing measurable (README)
     samples: 10                    # K episodes per iteration
     temperature: 1.0               # lambda, eq. 4.10

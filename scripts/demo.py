@@ -40,7 +40,7 @@ from manip_learning_ros.ros.graph import load_graph
 from manip_learning_ros.ros.graph_runner import GraphProcesses
 from manip_learning_ros.robot.kinematics import BaxterArm
 from manip_learning_ros.ros.mcap_recorder import McapRecorder
-from manip_learning_ros.ros.node_tools import LATCHED, WEIGHTS_QOS, wait_for
+from manip_learning_ros.ros.node_tools import SKILLS_QOS, WEIGHTS_QOS, wait_for
 from manip_learning_ros.paths import share_path
 from manip_learning_ros.adaptation.promp import ProMP
 from manip_learning_ros.adaptation.transfer_demonstrations import load_demos, obstacle_situation
@@ -72,7 +72,7 @@ class Demo:
         self.arm = BaxterArm('left')
         self.lines, self.failed, self.measured = [], False, {}
         self.skills, self.contacts, self.contexts = [], [], []
-        node.create_subscription(SkillModel, '/skills', self.skills.append, LATCHED)
+        node.create_subscription(SkillModel, '/skills', self.skills.append, SKILLS_QOS)
         node.create_subscription(ContactEvents, '/robot/contacts', self.contacts.append, 100)
         node.create_subscription(TaskContext, '/perception/task_context', self.contexts.append, 10)
         self.weights = []

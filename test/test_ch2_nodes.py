@@ -12,7 +12,7 @@ from geometry_msgs.msg import Point
 
 from manip_learning_msgs.msg import ContactEvents, Demonstration, SkillModel
 from manip_learning_msgs.srv import GenerateMovement, ReplaySession
-from manip_learning_ros.ros.node_tools import DEMONSTRATIONS_QOS, LATCHED
+from manip_learning_ros.ros.node_tools import DEMONSTRATIONS_QOS, SKILLS_QOS
 from manip_learning_ros.paths import share_path
 from manip_learning_ros.demonstration.synthetic_demonstrations import generate_session
 from manip_learning_ros.demonstration.tracker_sessions import SETUP_FILE, read_session, write_session_csv
@@ -30,7 +30,7 @@ def graph(tmp_path_factory):
              'learner': NodeProcess('segmenter_dmp_learner', 'ch2_learner', {'skill_library': library})}
     client = Client('ch2_test_client')
     client.library = library
-    client.skills = client.collect(SkillModel, '/skills', LATCHED)
+    client.skills = client.collect(SkillModel, '/skills', SKILLS_QOS)
     client.contacts = client.collect(ContactEvents, '/robot/contacts')
     client.diagnostics = client.collect(DiagnosticArray, '/diagnostics')
     client.demo_pub = client.node.create_publisher(Demonstration, '/demonstrations', DEMONSTRATIONS_QOS)

@@ -1,6 +1,5 @@
 """Chapter 4 over DDS: the sequential planner plans the microwave task and pulls the door open on the
 simulated Baxter with the shipped subgoal policy; the subgoal learner learns (the 16 corner states, one iteration of 2 episodes), persists and republishes its policy."""
-import os
 
 import numpy as np
 import pytest
@@ -8,6 +7,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from manip_learning_msgs.msg import SubgoalPolicy, TaskContext
 from manip_learning_msgs.srv import LearnSubgoals, PlanSequence
+from manip_learning_ros import storage
 from manip_learning_ros.ros import conversions as cv
 from manip_learning_ros.ros.node_tools import LATCHED
 from manip_learning_ros.sequential.subgoal_learning import SubgoalPolicy as Policy
@@ -89,7 +89,7 @@ def test_learner_learns_persists_and_republishes(graph):
     wait_until(lambda: graph.policies, 400.0, 'no policy learned')
     learned = graph.policies[-1]
     assert learned.n_training_states == 16 and list(learned.weights) != shipped
-    assert os.path.isfile(graph.learner_params['policy_file'])
+    assert storage.versions(graph.learner_params['policy_file']) == [1]
 
     graph.nodes['learner'].stop()
     del graph.policies[:]

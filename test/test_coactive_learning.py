@@ -74,19 +74,28 @@ def test_one_moderate_feedback_changes_w_D_by_less_than_one(arm, scene):
     assert np.max(np.abs(learner.weights[learner.layout.D] - w0[learner.layout.D])) < 1.0
 
 
-def test_state_persists_and_reloads(arm, scene, tmp_path):
+def after_one_update(arm, scene, path):
     y, y_bar, y_D, sigma, obs = scene
-    path = str(tmp_path / 'learner.json')
     learner = CoactiveLearner(path, arm=arm)
     learner.set_adapted(y, y_D, sigma, obs)
     learner.feedback(y_bar)
+    return learner
+
+
+def test_state_persists_and_reloads(arm, scene, tmp_path):
+    y, y_bar, y_D, sigma, obs = scene
+    path = str(tmp_path / 'learner.json')
+    learner = after_one_update(arm, scene, path)
     again = CoactiveLearner(path, arm=arm)
     assert again.iteration == 1 and np.allclose(again.weights, learner.weights)
     assert len(again.history) == 1 and np.allclose(again.history[0]['feedback'], y_bar)
     assert np.allclose(again.last['y'], y) and again.last['obstacles'].shape == (1, 4)
     rec = again.feedback(y_bar)                 # continues with i = 2
     assert rec['iteration'] == 2 and rec['alpha'] == pytest.approx(1 / np.sqrt(2))
-    assert storage.read_json(path)['iteration'] == 2
+    assert storage.versions(path) == [1, 2, 3]   # set_adapted, then one version per update
+    assert storage.read_json(storage.version_path(path, 3))['iteration'] == 2
+    again.set_adapted(y + 0.01, y_D, sigma, obs)
+    assert storage.versions(path) == [2, 3, 4]   # the newest 3 are kept
 
 
 def test_invalid_feedback_is_rejected_without_state_change(arm, scene, tmp_path):
@@ -95,9 +104,9 @@ def test_invalid_feedback_is_rejected_without_state_change(arm, scene, tmp_path)
     learner = CoactiveLearner(path, arm=arm)
     with pytest.raises(ValueError, match='no adapted trajectory'):
         learner.feedback(y_bar)
-    assert not os.path.exists(path)
+    assert not os.listdir(tmp_path)
     learner.set_adapted(y, y_D, sigma, obs)
-    before = open(path, 'rb').read()
+    before = sorted(os.listdir(tmp_path))
     w_before = learner.weights.copy()
     nan = y_bar.copy()
     nan[3, 2] = np.nan
@@ -105,11 +114,70 @@ def test_invalid_feedback_is_rejected_without_state_change(arm, scene, tmp_path)
         with pytest.raises(ValueError, match=msg):
             learner.feedback(bad)
     assert learner.iteration == 0 and learner.history == [] and np.array_equal(learner.weights, w_before)
-    assert open(path, 'rb').read() == before
+    assert sorted(os.listdir(tmp_path)) == before
 
 
-def test_mismatching_file_is_refused(arm, scene, tmp_path):
+def test_mismatching_file_is_set_aside(arm, scene, tmp_path):
     path = str(tmp_path / 'x.json')
     storage.atomic_write_json(path, {'format': 'something else'})
-    with pytest.raises(ValueError, match='not a co-active learner file'):
-        CoactiveLearner(path, arm=arm)
+    warnings = []
+    learner = CoactiveLearner(path, arm=arm, warn=warnings.append)
+    assert learner.iteration == 0 and learner.version is None
+    assert len(warnings) == 1 and 'not a co-active learner file' in warnings[0]
+    assert [f.split('.corrupt-')[0] for f in os.listdir(tmp_path)] == ['x.json']
+
+
+def test_retried_feedback_is_recognised_across_a_crash(arm, scene, tmp_path):
+    """A kill after the update's write but before the reply: the restarted learner recognises the retry
+    (same feedback for the same adapted trajectory) and returns the recorded update without applying it."""
+    y, y_bar, y_D, sigma, obs = scene
+    path = str(tmp_path / 'bottle.json')
+    learner = CoactiveLearner(path, arm=arm)
+    learner.set_adapted(y, y_D, sigma, obs, source=[12, 5])
+    first = learner.feedback(y_bar, idempotent=True)
+    restarted = CoactiveLearner(path, arm=arm)
+    restarted.set_adapted(y, y_D, sigma, obs, source=[12, 5])    # the latched message, delivered again
+    versions = storage.versions(path)
+    retry = restarted.feedback(y_bar, idempotent=True)
+    assert retry['repeated'] and retry['iteration'] == 1 and np.array_equal(retry['weights_after'],
+                                                                            first['weights_after'])
+    assert restarted.iteration == 1 and storage.versions(path) == versions    # nothing written
+    other = restarted.feedback(y_bar + 0.01, idempotent=True)               # another feedback is applied
+    assert other['iteration'] == 2 and not other.get('repeated')
+    restarted.set_adapted(y, y_D, sigma, obs, source=[13, 0])    # the same trajectory adapted again
+    assert restarted.feedback(y_bar, idempotent=True)['iteration'] == 3
+
+
+def test_crash_before_the_write_applies_the_retry_once(arm, scene, tmp_path, monkeypatch):
+    y, y_bar, y_D, sigma, obs = scene
+    path = str(tmp_path / 'bottle.json')
+    learner = CoactiveLearner(path, arm=arm)
+    learner.set_adapted(y, y_D, sigma, obs, source=[1, 0])
+
+    def killed(*args, **kwargs):
+        raise KeyboardInterrupt('killed between the update and its write')
+    monkeypatch.setattr(storage.os, 'link', killed)
+    with pytest.raises(KeyboardInterrupt):
+        learner.feedback(y_bar, idempotent=True)
+    monkeypatch.undo()
+    assert learner.iteration == 0 and learner.history == []
+    restarted = CoactiveLearner(path, arm=arm)
+    assert restarted.iteration == 0
+    assert restarted.feedback(y_bar, idempotent=True)['iteration'] == 1
+    assert not [f for f in os.listdir(tmp_path) if f.startswith('.')]      # no temporary file left
+
+
+def test_truncated_newest_version_falls_back(arm, scene, tmp_path):
+    y_bar = scene[1]
+    path = str(tmp_path / 'bottle.json')
+    learner = after_one_update(arm, scene, path)
+    good = learner.weights.copy()
+    learner.feedback(y_bar)
+    newest = storage.version_path(path, storage.versions(path)[-1])
+    text = open(newest).read()
+    open(newest, 'w').write(text[:len(text) // 2])
+    warnings = []
+    again = CoactiveLearner(path, arm=arm, warn=warnings.append)
+    assert again.iteration == 1 and np.array_equal(again.weights, good)
+    assert len(warnings) == 1 and 'set aside' in warnings[0]
+    assert any('.corrupt-' in f for f in os.listdir(tmp_path))

@@ -5,7 +5,7 @@ import os
 import numpy as np
 import pytest
 
-from manip_learning_ros.demonstration import hand_skill
+from manip_learning_ros import storage
 from manip_learning_ros.demonstration.hand_skill import HandSkill, SkillLibrary, generate, learn_skill, learn_skills
 from manip_learning_ros.demonstration.segmentation import local_maxima
 from test_segmentation import synthetic   # test/ is on sys.path under pytest's default import mode
@@ -148,9 +148,33 @@ def test_library_versions(tmp_path, chop):
     with pytest.raises(ValueError):
         lib.load('saw')
     (tmp_path / 'skills' / 'chop.v3.json').write_text('{"format": "truncated')
-    with pytest.raises(ValueError, match='cannot read'):
-        lib.load('chop')
-    assert lib.save(skill) == 4
+    (tmp_path / 'skills' / 'chop (copy).json').write_text('{}')
+    warnings = []
+    lib.warn = warnings.append
+    skill_, version, _ = lib.entry('chop')           # the corrupt newest version is set aside, v2 is used
+    assert version == 2 and np.allclose(skill_.key_positions, skill.key_positions)
+    assert lib.list() == {'chop': [1, 2]}
+    assert sorted(f.split('-')[0] for f in os.listdir(tmp_path / 'skills')) == [
+        'chop (copy).json.stray', 'chop.v1.json', 'chop.v2.json', 'chop.v3.json.corrupt']
+    assert len(warnings) == 2 and 'JSONDecodeError' in warnings[0] + warnings[1]
+    assert lib.save(skill) == 3
+
+
+def test_library_save_is_idempotent_per_source(tmp_path, chop):
+    lib = SkillLibrary(tmp_path)
+    skill = chop[0]
+    assert lib.save(skill, source={'ids': ['sha256:a', 'demo@1.0'], 'task': 'chop'}) == 1
+    assert lib.save(skill, source={'ids': ['demo@1.0'], 'task': 'chop'}) == 1    # recognised: nothing written
+    assert lib.save(skill, source={'ids': ['sha256:b'], 'task': 'chop'}) == 2
+    assert lib.learned_ids() == {'sha256:a', 'demo@1.0', 'sha256:b'}
+    assert lib.entry('chop', 1)[2] == {'ids': ['demo@1.0', 'sha256:a'], 'task': 'chop', 'part': 1, 'parts': 1}
+    assert sorted(os.listdir(tmp_path)) == ['chop.v1.json', 'chop.v2.json']
+    # a demonstration of 2 repetitions, killed after the first one's version: not learned until both are in
+    assert lib.save(skill, source={'ids': ['sha256:c'], 'part': 1, 'parts': 2}) == 3
+    assert 'sha256:c' not in lib.learned_ids()
+    assert lib.save(skill, source={'ids': ['sha256:c'], 'part': 1, 'parts': 2}) == 3    # learned on: kept
+    assert lib.save(skill, source={'ids': ['sha256:c'], 'part': 2, 'parts': 2}) == 4
+    assert 'sha256:c' in lib.learned_ids()
 
 
 def test_library_write_is_atomic(tmp_path, chop, monkeypatch):
@@ -161,7 +185,7 @@ def test_library_write_is_atomic(tmp_path, chop, monkeypatch):
 
     def crash(*args, **kwargs):
         raise OSError('disk full')
-    monkeypatch.setattr(hand_skill.os, 'link', crash)
+    monkeypatch.setattr(storage.os, 'link', crash)
     with pytest.raises(OSError):
         lib.save(skill)
     assert sorted(os.listdir(tmp_path)) == ['chop.v1.json']    # no partial file, no staging file left
@@ -170,7 +194,7 @@ def test_library_write_is_atomic(tmp_path, chop, monkeypatch):
     def bad_dump(obj):
         raise TypeError('not serialisable')
     monkeypatch.undo()
-    monkeypatch.setattr(hand_skill, 'atomic_write_json', lambda path, doc: bad_dump(doc))
+    monkeypatch.setattr(storage, '_encode', bad_dump)
     with pytest.raises(TypeError):
         lib.save(skill)
     assert sorted(os.listdir(tmp_path)) == ['chop.v1.json']

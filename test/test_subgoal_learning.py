@@ -1,3 +1,4 @@
+import io
 import os
 import subprocess
 import sys
@@ -5,6 +6,7 @@ import sys
 import numpy as np
 import pytest
 
+from manip_learning_ros import storage
 from manip_learning_ros.paths import share_path
 from manip_learning_ros.sequential.task_model import load_task
 from manip_learning_ros.storage import atomic_write_json, read_json
@@ -136,3 +138,34 @@ def test_learn_subgoals_on_a_dask_cluster_of_worker_processes(tmp_path):
     used = {int(r['worker'].rsplit(':', 1)[1]) for r in recs}
     assert len(pids) == 2 and used == pids and os.getpid() not in used
     assert SubgoalPolicy.load(out).W.shape[0] == 3
+
+
+def test_learned_policy_versions_fall_back_to_the_last_good_one(tmp_path):
+    path = os.path.join(tmp_path, 'microwave.json')
+    assert SubgoalPolicy.load_latest(path) == (None, {}, None)
+    fixed = SubgoalPolicy.fixed('microwave')
+    fixed.save_version(path, extra={'fit': {'n_states': 16}})
+    moved = SubgoalPolicy('microwave', fixed.W + 0.01)
+    assert moved.save_version(path, extra={'fit': {'n_states': 625}}) == 2
+    policy, extra, version = SubgoalPolicy.load_latest(path)
+    assert version == 2 and extra == {'fit': {'n_states': 625}} and np.allclose(policy.W, moved.W)
+    newest = storage.version_path(path, 2)
+    open(newest, 'w').write(open(newest).read()[:40])
+    warnings = []
+    policy, extra, version = SubgoalPolicy.load_latest(path, warnings.append)
+    assert version == 1 and extra['fit']['n_states'] == 16 and np.allclose(policy.W, fixed.W)
+    assert 'set aside' in warnings[0]
+
+
+def test_unreadable_results_file_is_set_aside_and_the_run_starts_over(tmp_path):
+    results = os.path.join(tmp_path, 'states.json')
+    open(results, 'w').write('{"states": [{"state": [0.8, 0.2')
+    lines = io.StringIO()
+
+    class NoWorkers:
+        def submit(self, *args):
+            raise RuntimeError('the test only reads the results file')
+    with pytest.raises(RuntimeError, match='only reads'):
+        learn_policy('microwave', [[0.8, 0.2, 0.0, 0.0]], executor=NoWorkers(), results_path=results,
+                     progress=lines)
+    assert 'set aside' in lines.getvalue() and not os.path.exists(results)

@@ -13,17 +13,21 @@ Euclidean projection onto a box is clipping.  The learning error of Sec. 3.5.2 i
 e(i) = 1/T sum_{t=0..T} ||y_bar(t) - y(t)||^2.
 
 The learner keeps the weights, the last adapted trajectory with its context and the full history of
-updates, and writes them atomically to a JSON file after every change; a new learner on the same path
-continues where the previous one stopped.  Invalid feedback raises ValueError and changes nothing.
+updates, and writes them after every change as one new version of its file (storage.write_version, the
+newest KEEP versions kept); a new learner on the same path continues from the newest version that can be
+read (storage.read_latest sets unreadable ones aside). Each update records the id of its feedback, the
+content id of y_bar and of the adapted trajectory it corrects, in the same write, so a retried feedback
+(after a crash before the reply) can be recognised and return its recorded update instead of being applied
+again (feedback(idempotent=True); the adapted trajectory's id includes its source, e.g. the message stamp,
+so the same trajectory adapted again is a new one).  Invalid feedback raises ValueError and changes nothing.
 """
-import os
-
 import numpy as np
 
 from manip_learning_ros import storage
 from manip_learning_ros.adaptation.reward_features import WeightLayout, check_obstacles, trajectory_features
 
 FORMAT = 'coactive_learner/1'
+KEEP = 3
 
 
 def learning_error(y_bar, y):
@@ -35,7 +39,7 @@ def learning_error(y_bar, y):
 class CoactiveLearner:
     """Weights, last adapted trajectory and update history of Algorithm 2, persisted at `path`."""
 
-    def __init__(self, path=None, arm=None, layout=None, initial_weights=None):
+    def __init__(self, path=None, arm=None, layout=None, initial_weights=None, warn=None):
         self.layout = layout or WeightLayout()
         self.path = path
         self._arm = arm
@@ -44,8 +48,9 @@ class CoactiveLearner:
         self.iteration = 0
         self.history = []
         self.last = None
-        if path is not None and os.path.exists(path):
-            self._load(storage.read_json(path))
+        self.version = None
+        if path is not None:
+            self.version = storage.read_latest(path, self._load, warn)[1]
 
     @property
     def arm(self):
@@ -55,29 +60,40 @@ class CoactiveLearner:
         return self._arm
 
     # ------------------------------------------------------------------ robot side
-    def set_adapted(self, y, y_D, sigma_D, obstacles):
-        """Record the robot's last adapted trajectory y (T+1, d) and its context (y_D, Sigma_D, obstacles)."""
+    def set_adapted(self, y, y_D, sigma_D, obstacles, source=None):
+        """Record the robot's last adapted trajectory y (T+1, d) and its context (y_D, Sigma_D, obstacles).
+        source: what tells this adaptation from an identical earlier one (e.g. the message stamp); the same
+        trajectory from the same source again (a re-delivery) changes nothing."""
         y = self._check_traj('adapted trajectory', y)
         y_D = self._check_traj('y_D', y_D, y.shape)
         sigma_D = self._check_traj('Sigma_D', sigma_D, y.shape)
         if np.any(sigma_D < 0):
             raise ValueError('Sigma_D must be non-negative')
         obs = check_obstacles(obstacles, self.layout.n_obstacles)
-        self.last = {'y': y, 'y_D': y_D, 'sigma_D': sigma_D, 'obstacles': obs}
+        adapted_id = storage.content_id(y, y_D, sigma_D, obs, source)
+        if self.last is not None and self.last['id'] == adapted_id:
+            return
+        self.last = {'y': y, 'y_D': y_D, 'sigma_D': sigma_D, 'obstacles': obs, 'id': adapted_id}
         self._save()
 
     # ------------------------------------------------------------------ user side (Algorithm 2)
-    def feedback(self, y_bar):
+    def feedback(self, y_bar, idempotent=False):
         """Apply one update of Algorithm 2 with feedback y_bar for the last adapted trajectory.
 
         Returns the history record {iteration, alpha, error, phi_feedback, phi_adapted, weights_before,
-        weights_after, ...}.  Raises ValueError (no state change) when there is no adapted trajectory or
-        y_bar has the wrong joint count / length or contains NaN.
+        weights_after, feedback_id, ...}.  idempotent=True (a service whose caller may retry): a feedback
+        whose id (content id of y_bar and of the adapted trajectory's id) a recorded update has returns that
+        record, with repeated=True, and nothing changes.  Raises ValueError (no state change) when there is
+        no adapted trajectory or y_bar has the wrong joint count / length or contains NaN.
         """
         if self.last is None:
             raise ValueError('no adapted trajectory to compare the feedback with (call set_adapted first)')
         y = self.last['y']
         y_bar = self._check_traj('feedback trajectory', y_bar, y.shape)
+        feedback_id = storage.content_id(y_bar, self.last['id'])
+        for rec in self.history if idempotent else ():
+            if rec.get('feedback_id') == feedback_id:
+                return dict(rec, repeated=True)
         ctx = (self.last['y_D'], self.last['sigma_D'], self.last['obstacles'])
         p_D = self.arm.fk_positions(ctx[0])
         phi_bar = trajectory_features(y_bar, *ctx, self.arm, self.layout, p_D=p_D)
@@ -90,7 +106,7 @@ class CoactiveLearner:
         record = {'iteration': i, 'alpha': alpha, 'eta': eta, 'error': learning_error(y_bar, y),
                   'feedback': y_bar, 'adapted': y, 'obstacles': ctx[2],
                   'phi_feedback': phi_bar, 'phi_adapted': phi_y,
-                  'weights_before': before, 'weights_after': after}
+                  'weights_before': before, 'weights_after': after, 'feedback_id': feedback_id}
         self.weights, self.iteration = after, i
         self.history.append(record)
         try:
@@ -119,26 +135,33 @@ class CoactiveLearner:
         return a.copy()
 
     def to_dict(self):
-        last = None if self.last is None else {k: v.tolist() for k, v in self.last.items()}
+        last = None if self.last is None else {k: v if k == 'id' else v.tolist() for k, v in self.last.items()}
         return {'format': FORMAT, 'd': self.layout.d, 'n_obstacles': self.layout.n_obstacles,
                 'weight_names': self.layout.names(), 'weights': self.weights.tolist(),
                 'iteration': self.iteration, 'last': last, 'history': self.history}
 
     def _save(self):
         if self.path is not None:
-            storage.atomic_write_json(self.path, self.to_dict())
+            self.version = storage.write_version(self.path, self.to_dict(), keep=KEEP)
 
     def _load(self, data):
+        """Take the state of a stored document (the check of storage.read_latest): True, or ValueError (or
+        KeyError, TypeError) leaving the learner unchanged when it is not a learner file of this layout."""
         if data.get('format') != FORMAT:
             raise ValueError(f'{self.path}: not a co-active learner file (format {data.get("format")!r})')
         if data.get('d') != self.layout.d or data.get('n_obstacles') != self.layout.n_obstacles:
             raise ValueError(f'{self.path}: layout d={data.get("d")}, n_obstacles={data.get("n_obstacles")} '
                              f'does not match d={self.layout.d}, n_obstacles={self.layout.n_obstacles}')
-        self.weights = self.layout.check(data['weights']).copy()
-        self.iteration = int(data['iteration'])
-        self.history = [{k: (np.asarray(v) if isinstance(v, list) else v) for k, v in rec.items()}
-                        for rec in data.get('history', [])]
+        weights = self.layout.check(data['weights']).copy()
+        iteration = int(data['iteration'])
+        history = [{k: (np.asarray(v) if isinstance(v, list) else v) for k, v in rec.items()}
+                   for rec in data.get('history', [])]
         last = data.get('last')
-        self.last = None if last is None else {k: np.asarray(v, dtype=float).reshape(-1, 4)
-                                               if k == 'obstacles' else np.asarray(v, dtype=float)
-                                               for k, v in last.items()}
+        if last is not None:
+            arrays = {k: np.asarray(last[k], dtype=float) for k in ('y', 'y_D', 'sigma_D')}
+            arrays['obstacles'] = np.asarray(last['obstacles'], dtype=float).reshape(-1, 4)
+            # files written before adaptations had ids: the id of the content alone
+            arrays['id'] = str(last.get('id') or storage.content_id(*arrays.values(), None))
+            last = arrays
+        self.weights, self.iteration, self.history, self.last = weights, iteration, history, last
+        return True

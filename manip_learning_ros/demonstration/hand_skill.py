@@ -22,8 +22,8 @@ is narrower than the hand holding a wide object). (grasp_gap, open_gap) is the d
 closed/open range that robot.arm_motion.gap_to_gripper_percent maps onto the gripper.
 
 SkillLibrary persists skills as <dir>/<name>.v<k>.json, one immutable file per version, written
-atomically (manip_learning_ros.storage) and claimed with a hard link so concurrent savers never overwrite
-each other's version.
+atomically and claimed with a hard link so concurrent savers never overwrite each other's version
+(manip_learning_ros.storage); a version records the demonstrations it was learned from.
 """
 import os
 import re
@@ -32,9 +32,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from manip_learning_ros.demonstration.dmp import DEFAULT_N_BASIS, DMP
+from manip_learning_ros import storage
 from manip_learning_ros.demonstration.segmentation import check_demonstration, segment_demonstration, \
     segment_repetitions
-from manip_learning_ros.storage import atomic_write_json, read_json
 
 FORMAT = 'manip_learning_ros.demonstration.hand_skill'
 FORMAT_VERSION = 1
@@ -232,60 +232,85 @@ def generate(skill, start, grasp, release, duration, end=None, dt=None, open_gap
 
 
 class SkillLibrary:
-    """Versioned skill store: <directory>/<name>.v<k>.json, each version written once, atomically."""
+    """Versioned skill store: <directory>/<name>.v<k>.json, each version written once, atomically
+    (storage.write_version). A version may record its source, {'ids': content ids of the demonstrations
+    it was learned from, 'task': ...}, in the same file, so that a demonstration delivered again is
+    recognised (learned_ids, save) and nothing records a demonstration the library does not hold. A version
+    that cannot be read is set aside with a message to warn(); load falls back to the newest good one."""
 
-    _FILE_RE = re.compile(r'^([A-Za-z0-9_\-]+)\.v(\d+)\.json$')
-
-    def __init__(self, directory):
+    def __init__(self, directory, warn=None):
         self.directory = os.path.abspath(directory)
+        self.warn = warn
 
     def path(self, name, version):
-        return os.path.join(self.directory, f'{name}.v{int(version)}.json')
+        return storage.version_path(os.path.join(self.directory, f'{name}.json'), version)
 
     def list(self):
-        """{name: sorted versions} of every stored skill."""
-        out = {}
-        if os.path.isdir(self.directory):
-            for fname in os.listdir(self.directory):
-                m = self._FILE_RE.match(fname)
-                if m:
-                    out.setdefault(m.group(1), []).append(int(m.group(2)))
-        return {k: sorted(v) for k, v in sorted(out.items())}
+        """{name: sorted versions} of every stored skill (stray files are set aside)."""
+        out = {name: storage.versions(os.path.join(self.directory, f'{name}.json'))
+               for name in storage.list_items(self.directory, self.warn)}
+        return {k: v for k, v in out.items() if v}
 
     def versions(self, name):
-        return self.list().get(name, [])
+        return storage.versions(os.path.join(self.directory, f'{name}.json')) if _NAME_RE.match(str(name)) else []
 
-    def save(self, skill):
-        """Store skill as the next version of its name; returns that version (1, 2, ...)."""
+    def save(self, skill, source=None):
+        """Store skill as the next version of its name; returns that version (1, 2, ...). source: {'ids',
+        'task', 'part', 'parts'} (part k of the parts one demonstration gave, default 1 of 1); when a stored
+        version records one of its ids for the same part, nothing is written and that version is returned."""
         if not _NAME_RE.match(skill.name):
             raise ValueError(f'skill name must match {_NAME_RE.pattern}, got {skill.name!r}')
+        source = dict(source or {})
+        ids, part = set(source.get('ids', ())), int(source.get('part', 1))
+        if ids:
+            for version in self.versions(skill.name):
+                stored = self._read(skill.name, version)
+                if stored is not None and ids & set(stored[1].get('ids', ())) and stored[1].get('part', 1) == part:
+                    return version
         doc = skill.to_dict()
         HandSkill.from_dict(doc)  # never store what cannot be loaded back
-        os.makedirs(self.directory, exist_ok=True)
-        staging = os.path.join(self.directory, f'.staging.{skill.name}.{os.getpid()}.json')
-        atomic_write_json(staging, doc)
-        try:
-            version = (self.versions(skill.name) or [0])[-1] + 1
-            while True:
-                try:
-                    os.link(staging, self.path(skill.name, version))
-                    return version
-                except FileExistsError:
-                    version += 1
-        finally:
-            os.unlink(staging)
+        if source:
+            doc['source'] = {'ids': sorted(ids), 'task': str(source.get('task', '')), 'part': part,
+                             'parts': int(source.get('parts', 1))}
+        return storage.write_version(os.path.join(self.directory, f'{skill.name}.json'), doc)
 
-    def load(self, name, version=None):
-        """Load a skill (latest version by default); ValueError if missing or corrupt."""
+    def entry(self, name, version=None):
+        """(skill, version, source) of the given version, or of the newest one that can be read (older
+        ones are the fallback when the newest is corrupt); ValueError if there is none."""
         versions = self.versions(name)
         if not versions:
             raise ValueError(f'no skill named {name!r} in {self.directory}')
-        version = versions[-1] if version is None else int(version)
-        if version not in versions:
+        if version is not None and int(version) not in versions:
             raise ValueError(f'skill {name!r} has no version {version} (have {versions})')
-        path = self.path(name, version)
-        try:
-            doc = read_json(path)
-        except (OSError, ValueError) as exc:
-            raise ValueError(f'cannot read {path}: {exc}') from exc
-        return HandSkill.from_dict(doc)
+        for v in ([int(version)] if version is not None else reversed(versions)):
+            stored = self._read(name, v)
+            if stored is not None:
+                return stored[0], v, stored[1]
+        raise ValueError(f'no readable version of skill {name!r} in {self.directory} (set aside)')
+
+    def load(self, name, version=None):
+        """Load a skill (the newest readable version by default); ValueError if missing or unreadable."""
+        return self.entry(name, version)[0]
+
+    def learned_ids(self):
+        """Ids of every demonstration whose parts are all stored (a crash between the versions of one
+        demonstration's parts leaves it out, so it is learned again and the stored parts are kept)."""
+        parts = {}
+        for name, versions in self.list().items():
+            for version in versions:
+                stored = self._read(name, version)
+                if stored is not None:
+                    source = stored[1]
+                    for i in source.get('ids', ()):
+                        parts.setdefault(i, [set(), 0])
+                        parts[i][0].add(source.get('part', 1))
+                        parts[i][1] = max(parts[i][1], source.get('parts', 1))
+        return {i for i, (have, n) in parts.items() if len(have) >= n}
+
+    def _read(self, name, version):
+        def check(doc):
+            source = doc.get('source') or {}
+            if not isinstance(source, dict):
+                raise ValueError('source is not a mapping')
+            return HandSkill.from_dict(doc), source
+        return storage.read_checked(self.path(name, version), check, self.warn)

@@ -1,7 +1,9 @@
 """coactive_feedback: the service an operator tool calls with a feedback trajectory (thesis Algorithm 2).
 
 Keeps one coactive learner per manipulated-object type (manip_learning_ros.adaptation.coactive_learning), each with
-its weights and full update history persisted atomically in `weights_dir`, so a restart loses nothing.
+its weights and full update history persisted atomically in versioned files in `weights_dir`; at start it
+reads the newest good version of each (unreadable or stray files are set aside with a warning) and publishes
+the weights. A retried feedback (same trajectory for the same adapted one) returns the recorded update.
 The robot's last adapted trajectory comes from /adapted_trajectory; ~/submit compares the operator's
 feedback y_bar with it, updates w with alpha = 1/sqrt(i), projects onto C and publishes the new weights on
 /reward_weights, which the MPC adapter uses from its next step. Malformed feedback changes nothing.
@@ -15,6 +17,7 @@ from rclpy.node import Node
 
 from manip_learning_msgs.msg import AdaptedTrajectory, RewardWeights
 from manip_learning_msgs.srv import SubmitFeedback
+from manip_learning_ros import storage
 from manip_learning_ros.ros import conversions as cv
 from manip_learning_ros.adaptation.coactive_learning import CoactiveLearner
 from manip_learning_ros.robot.kinematics import BaxterArm
@@ -23,6 +26,7 @@ from manip_learning_ros.paths import data_home
 from manip_learning_ros.adaptation.reward_features import WeightLayout
 
 _TYPE_RE = re.compile(r'^[A-Za-z0-9_\-]*$')
+DEFAULT_FILE = '_default'  # file name of the learner of object type ''
 
 
 class CoactiveFeedbackNode(Node):
@@ -40,19 +44,21 @@ class CoactiveFeedbackNode(Node):
         self.create_subscription(AdaptedTrajectory, '/adapted_trajectory', self.on_adapted, LATCHED)
         self.create_service(SubmitFeedback, '~/submit', self.on_submit)
         os.makedirs(self.directory, exist_ok=True)
-        for fname in sorted(os.listdir(self.directory)):
-            if fname.endswith('.json'):
-                learner = self.learner(fname[:-5] if fname != '_default.json' else '')
-                self.publish(learner, fname[:-5])
+        for name in storage.list_items(self.directory, self.warn):
+            object_type = '' if name == DEFAULT_FILE else name
+            self.publish(self.learner(object_type), object_type)
         self.status.report('ok', 'ready', object_types=len(self.learners), weights_dir=self.directory)
 
     def learner(self, object_type):
         if not _TYPE_RE.match(object_type):
             raise ValueError(f'object type must match {_TYPE_RE.pattern}, got {object_type!r}')
         if object_type not in self.learners:
-            path = os.path.join(self.directory, f'{object_type or "_default"}.json')
-            self.learners[object_type] = CoactiveLearner(path, self.arm, self.layout)
+            path = os.path.join(self.directory, f'{object_type or DEFAULT_FILE}.json')
+            self.learners[object_type] = CoactiveLearner(path, self.arm, self.layout, warn=self.warn)
         return self.learners[object_type]
+
+    def warn(self, message):
+        self.status.report('warn', message)
 
     def publish(self, learner, object_type):
         self.pub.publish(cv.weights_to_msg(self.layout, learner.weights, object_type, learner.iteration))
@@ -64,7 +70,8 @@ class CoactiveFeedbackNode(Node):
             obstacles = cv.obstacle_array(msg.context)
             with self.lock:
                 self.learner(msg.context.object_type).set_adapted(
-                    y, y_D, np.zeros_like(y_D) if sigma_D is None else sigma_D, obstacles)
+                    y, y_D, np.zeros_like(y_D) if sigma_D is None else sigma_D, obstacles,
+                    source=[msg.header.stamp.sec, msg.header.stamp.nanosec])
         except ValueError as exc:
             self.status.report('warn', f'adapted trajectory ignored: {exc}')
 
@@ -74,7 +81,7 @@ class CoactiveFeedbackNode(Node):
             _, _, y_bar, _ = cv.joint_trajectory_to_arrays(request.feedback, self.arm.joint_names)
             with self.lock:
                 learner = self.learner(object_type)
-                record = learner.feedback(y_bar)
+                record = learner.feedback(y_bar, idempotent=True)
         except ValueError as exc:
             response.success, response.message = False, f'feedback rejected: {exc}'
             self.status.report('warn', response.message)
@@ -87,6 +94,10 @@ class CoactiveFeedbackNode(Node):
         response.weights_after = cv.weights_to_msg(self.layout, record['weights_after'], object_type,
                                                    record['iteration'])
         response.message = f'iteration {record["iteration"]}: e = {record["error"]:.4f}'
+        if record.get('repeated'):
+            response.message += ' (this feedback was applied before: nothing changed)'
+            self.status.report('ok', f'weights for {object_type or "default"}: {response.message}')
+            return response
         self.pub.publish(response.weights_after)
         self.status.report('ok', f'weights for {object_type or "default"} updated: {response.message}')
         return response

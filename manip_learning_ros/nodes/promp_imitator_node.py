@@ -3,10 +3,12 @@
 Thesis section 3.4.1 (manip_learning_ros.adaptation.promp). The skill's demonstrations are the shipped kinesthetic
 transfer demonstrations (parameter `demonstrations`) plus every /demonstrations message whose task is the
 skill's name: joint-space ones directly, hand (Cartesian) ones from the chapter 2 pipeline through IK.
-The model and its demonstrations are persisted atomically and reloaded on restart. ~/imitate returns the
-imitation trajectory y_D with its per-step variance Sigma_D, which is also published on /imitation.
+Each learned demonstration is one atomic file recording the message's ids, and the model is refitted from
+all of them when its own file is missing or unreadable (manip_learning_ros.adaptation.promp_store), so a
+restart loses nothing and a re-delivered demonstration is not learned twice; one outside the arm's joint
+limits is refused with a reason. ~/imitate returns the imitation trajectory y_D with its per-step variance
+Sigma_D, which is also published on /imitation.
 """
-import os
 import threading
 
 import numpy as np
@@ -18,10 +20,10 @@ from manip_learning_msgs.srv import ImitateMovement
 from manip_learning_ros.ros import conversions as cv
 from manip_learning_ros.robot.arm_motion import PathNotExecutable, cartesian_to_joint_path
 from manip_learning_ros.robot.kinematics import BaxterArm
-from manip_learning_ros.ros.node_tools import DEMONSTRATIONS_QOS, LATCHED, SeenDemonstrations, Status, declare, spin
+from manip_learning_ros.ros.node_tools import DEMONSTRATIONS_QOS, LATCHED, Status, declare, demonstration_ids, \
+    spin
 from manip_learning_ros.paths import data_home, share_path
-from manip_learning_ros.adaptation.promp import ProMP
-from manip_learning_ros.storage import atomic_write_json, read_json
+from manip_learning_ros.adaptation.promp_store import ProMPStore
 from manip_learning_ros.adaptation.transfer_demonstrations import load_demos
 
 
@@ -45,48 +47,37 @@ class PrompImitatorNode(Node):
         self.lock = threading.Lock()
         self.pub = self.create_publisher(TrajectoryWithVariance, '/imitation', LATCHED)
         self.marker_pub = self.create_publisher(MarkerArray, '/visualization/imitation', LATCHED)
-        self.seen = SeenDemonstrations(os.path.splitext(self.model_file)[0] + '.learned_demonstrations.json')
+        shipped = [(d['stamps'], d['positions']) for d in load_demos(self.demo_file)]
+        self.store = ProMPStore(self.model_file, shipped, self.n_basis, self.n_steps, self.arm.lower, self.arm.upper,
+                                warn=lambda message: self.status.report('warn', message))
         self.create_subscription(Demonstration, '/demonstrations', self.on_demonstration, DEMONSTRATIONS_QOS)
         self.create_service(ImitateMovement, '~/imitate', self.on_imitate)
-        self.demos, self.promp = self.load_or_learn()
-        self.status.report('ok', f'ProMP {self.skill} ready', demonstrations=len(self.demos),
-                           model=self.model_file)
+        self.status.report('ok', f'ProMP {self.skill} ready', demonstrations=len(self.store.demos),
+                           learned=len(self.store.learned), model=self.model_file)
 
-    def load_or_learn(self):
-        if os.path.isfile(self.model_file):
-            try:
-                doc = read_json(self.model_file)
-                demos = [(np.asarray(d['stamps']), np.asarray(d['positions'])) for d in doc['demonstrations']]
-                return demos, ProMP.from_dict(doc['promp'])
-            except (OSError, ValueError, KeyError) as exc:
-                self.status.report('warn', f'stored model unreadable ({exc}); learning again')
-        demos = [(d['stamps'], d['positions']) for d in load_demos(self.demo_file)]
-        return demos, self.learn(demos)
-
-    def learn(self, demos):
-        promp = ProMP(n_basis=self.n_basis, n_steps=self.n_steps, d=self.arm.dof).fit(demos)
-        atomic_write_json(self.model_file, {'skill': self.skill, 'promp': promp.to_dict(), 'demonstrations': [
-            {'stamps': np.asarray(s), 'positions': np.asarray(p)} for s, p in demos]})
-        return promp
+    @property
+    def promp(self):
+        return self.store.promp
 
     def on_demonstration(self, msg):
-        if msg.task != self.skill or msg in self.seen:
+        if msg.task != self.skill:
+            return
+        ids = demonstration_ids(msg)
+        if self.store.known(ids):
             return
         try:
             if msg.joint_trajectory.points:
                 _, times, positions, _ = cv.joint_trajectory_to_arrays(msg.joint_trajectory, self.arm.joint_names)
             else:
                 _, _, times, palm, _ = cv.msg_to_hand_demonstration(msg)
-                q0 = self.promp.prior()[0][0] if self.promp else 0.5 * (self.arm.lower + self.arm.upper)
-                positions = cartesian_to_joint_path(self.arm, palm, q0)
+                positions = cartesian_to_joint_path(self.arm, palm, self.promp.prior()[0][0])
             with self.lock:
-                demos = self.demos + [(times, positions)]
-                self.promp, self.demos = self.learn(demos), demos
-                self.seen.add(msg)
+                learned = self.store.learn(ids, times, positions)
         except (ValueError, PathNotExecutable) as exc:
             self.status.report('warn', f'demonstration {msg.name} not used: {exc}')
             return
-        self.status.report('ok', f'ProMP {self.skill} relearned', demonstrations=len(self.demos))
+        if learned:
+            self.status.report('ok', f'ProMP {self.skill} relearned', demonstrations=len(self.store.demos))
 
     def on_imitate(self, request, response):
         if request.skill_name and request.skill_name != self.skill:

@@ -1,14 +1,16 @@
 """segmenter_dmp_learner: demonstrations in, learned hand skills out; generates and executes movements.
 
 Thesis sections 2.3.2-2.3.4. Each /demonstrations message is segmented into reach / manipulation
-sub-movements / withdraw and modelled with n+3 DMPs (manip_learning_ros.demonstration.hand_skill); the skill is stored
-as a new version in the skill library and published on /skills; with `split_repetitions` a demonstration
-of the task repeated back to back gives one skill version per repetition. The segmentation parameters
-(segmentation.segment_demonstration, split_repetitions) are declared parameters. The ~/generate service
-produces the hand path and gripper opening for new start, grasp and release locations, converts it to a
-left-arm joint trajectory by IK (gripper pointing down) and, when asked, executes it on the arm's
-trajectory action with the gripper following the learned finger gap, mapped from the demonstration's own
-closed/open gap range (or `hand_gap_range`) onto the gripper and `object_width`; saturation is reported.
+sub-movements / withdraw and modelled with n+3 DMPs (manip_learning_ros.demonstration.hand_skill); the skill
+is stored as a new version in the skill library, which records the demonstration's ids in the same file
+(one that comes again is not learned twice), and published on /skills; at start the newest version of every
+stored skill is published again. With `split_repetitions` a demonstration of the task repeated back to back
+gives one skill version per repetition. The segmentation parameters (segmentation.segment_demonstration,
+split_repetitions) are declared parameters. The ~/generate service produces the hand path and gripper
+opening for new start, grasp and release locations, converts it to a left-arm joint trajectory by IK
+(gripper pointing down) and, when asked, executes it on the arm's trajectory action with the gripper
+following the learned finger gap, mapped from the demonstration's own closed/open gap range (or
+`hand_gap_range`) onto the gripper and `object_width`; saturation is reported.
 """
 import os
 import time
@@ -29,17 +31,19 @@ from manip_learning_ros.robot.arm_motion import GRIPPER_MAX_OPENING, PathNotExec
 from manip_learning_ros.demonstration import segmentation as sg
 from manip_learning_ros.demonstration.hand_skill import SkillLibrary, generate, learn_skill, learn_skills
 from manip_learning_ros.robot.kinematics import BaxterArm
-from manip_learning_ros.ros.node_tools import DEMONSTRATIONS_QOS, LATCHED, SeenDemonstrations, Status, declare, \
-    in_thread, spin
+from manip_learning_ros.ros.node_tools import DEMONSTRATIONS_QOS, LATCHED, SKILLS_QOS, Status, declare, \
+    demonstration_ids, in_thread, spin
 from manip_learning_ros.paths import data_home
+from manip_learning_ros.storage import read_checked
 
 
 class SegmenterDmpLearnerNode(Node):
     def __init__(self):
         super().__init__('segmenter_dmp_learner')
+        self.status = Status(self)
         self.library = SkillLibrary(declare(self, 'skill_library', '', 'directory of the skill library, one file '
                                             'per skill version (empty: $MANIP_LEARNING_HOME/skills)') or
-                                    data_home('skills'))
+                                    data_home('skills'), warn=lambda message: self.status.report('warn', message))
         self.lam = declare(self, 'motion_weight', 0.5, 'lambda of the motion reference s(t), eq. 2.6', 0.0, 1.0)
         self.n_basis = declare(self, 'n_basis', 30, 'basis functions per DMP, eq. 2.4', 2, 200)
         self.segmentation = {name: declare(self, name, default, text, low, high) for name, default, text, low, high in (
@@ -64,19 +68,44 @@ class SegmenterDmpLearnerNode(Node):
         self.hand_gap_range = declare(self, 'hand_gap_range', [0.0, 0.0], 'declared [closed, open] finger gap '
                                       'of the hand (m); [0, 0]: each demonstration\'s own range')
         self.path_rate = declare(self, 'trajectory_rate', 10.0, 'joint trajectory points per second', 1.0, 100.0)
-        self.status = Status(self)
         self.arm = BaxterArm('left')
-        self.skill_pub = self.create_publisher(SkillModel, '/skills', LATCHED)
+        self.skill_pub = self.create_publisher(SkillModel, '/skills', SKILLS_QOS)
         self.marker_pub = self.create_publisher(MarkerArray, '/visualization/hand_paths', LATCHED)
         self.gripper_pub = self.create_publisher(GripperCommand, '/robot/end_effector/left_gripper/command', 10)
-        self.seen = SeenDemonstrations(os.path.join(self.library.directory, '.learned_demonstrations.json'))
+        self.learned = self.library.learned_ids() | self.legacy_learned_ids()
         self.create_subscription(Demonstration, '/demonstrations', self.on_demonstration, DEMONSTRATIONS_QOS)
         self.create_subscription(JointState, '/robot/joint_states', self.on_joint_state, 10)
         # its own group: while it awaits the execution, the default group's callbacks (the action client) run
         self.create_service(GenerateMovement, '~/generate', self.on_generate, callback_group=ReentrantCallbackGroup())
         self.action = ActionClient(self, ExecuteJointTrajectory, '/robot/limb/left/follow_joint_trajectory')
         self.joints = None
-        self.status.report('ok', 'ready', skills=len(self.library.list()), library=self.library.directory)
+        skills = self.publish_stored_skills()
+        self.status.report('ok', 'ready', skills=skills, library=self.library.directory)
+
+    def legacy_learned_ids(self):
+        """The name@stamp ids of the seen-set file written before skill files recorded their sources."""
+        path = os.path.join(self.library.directory, '.learned_demonstrations.json')
+        if not os.path.isfile(path):
+            return set()
+
+        def check(doc):
+            if not isinstance(doc, list):
+                raise ValueError('not a list of ids')
+            return {str(key) for key in doc}
+        return read_checked(path, check, self.library.warn) or set()
+
+    def publish_stored_skills(self):
+        """Publish the newest readable version of every stored skill on /skills; returns how many."""
+        count = 0
+        for name in self.library.list():
+            try:
+                skill, version, source = self.library.entry(name)
+            except ValueError as exc:
+                self.status.report('warn', f'stored skill not published: {exc}')
+                continue
+            self.skill_pub.publish(cv.hand_skill_to_msg(skill, version, source.get('task', '')))
+            count += 1
+        return count
 
     def on_joint_state(self, msg):
         try:
@@ -85,15 +114,16 @@ class SegmenterDmpLearnerNode(Node):
             self.get_logger().warning(f'joint state ignored: {exc}', throttle_duration_sec=5.0)
 
     def on_demonstration(self, msg):
+        if msg.joint_trajectory.points:
+            return  # joint-space demonstrations are for the ProMP imitator
         try:
             name, task, times, palm, gap = cv.msg_to_hand_demonstration(msg)
         except ValueError as exc:
             self.status.report('warn', f'demonstration {msg.name!r} rejected: {exc}')
             return
-        if msg.joint_trajectory.points:
-            return  # joint-space demonstrations are for the ProMP imitator
         skill_name = task or name
-        if msg in self.seen:
+        ids = demonstration_ids(msg)
+        if self.learned.intersection(ids):
             return
         started = time.perf_counter()
         learn = learn_skills if self.split else (lambda *a, **k: [learn_skill(*a, **k)])
@@ -102,14 +132,17 @@ class SegmenterDmpLearnerNode(Node):
         except ValueError as exc:
             self.status.report('warn', f'cannot learn {skill_name} from {name}: {exc}')
             return
-        self.seen.add(msg)
         for k, skill in enumerate(skills):
-            version = self.library.save(skill)
+            # each repetition is one write that records the demonstration and which part of it it is: a
+            # crash between two of them leaves the demonstration incomplete, so it is learned on (part by part)
+            version = self.library.save(skill, source={'ids': ids, 'task': task, 'part': k + 1,
+                                                       'parts': len(skills)})
             self.skill_pub.publish(cv.hand_skill_to_msg(skill, version, task))
             self.status.report('ok', f'learned skill {skill_name} v{version} from {name}'
                                + (f' (repetition {k + 1} of {len(skills)})' if len(skills) > 1 else ''),
                                dmps=len(skill.dmps), j_whole=f"{skill.errors['j_whole']:.4f}",
                                seconds=f'{time.perf_counter() - started:.2f}')
+        self.learned.update(ids)
 
     async def on_generate(self, request, response):
         # execution blocks on the trajectory action, whose messages this node's executor keeps taking meanwhile

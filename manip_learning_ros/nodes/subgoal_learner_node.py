@@ -1,7 +1,8 @@
 """subgoal_learner: learns the subgoal policy of a sequential task by practice (thesis Algorithm 3).
 
 Publishes the task's subgoal distribution N(mu_g(s), Sigma_g), mu_g = W phi(s), on /subgoal_policy
-(latched): the one learned here before (persisted atomically), else the policy shipped with the package.
+(latched): the newest readable version of the one learned here before (versioned atomic files; unreadable
+ones are set aside with a warning), else the policy shipped with the package.
 ~/learn runs Algorithm 3 in the background over the training grid (grid_stride 1 = the thesis' 625 states):
 K subgoal samples per iteration, each planned and executed as an episode in an in-process simulator,
 probability-weighted mean updates, then the linear regression of eq. 4.12. Episodes run in parallel over
@@ -62,12 +63,16 @@ class SubgoalLearnerNode(Node):
         self.status.report('ok', f'subgoal policy of {self.task} from {source}')
 
     def load(self):
-        for path in (self.policy_file, share_path('data', 'subgoal_policies', f'{self.task}.json')):
-            if os.path.isfile(path):
-                try:
-                    return SubgoalPolicy.load(path), read_json(path).get('fit', {}), path
-                except (OSError, ValueError, KeyError) as exc:
-                    self.status.report('warn', f'policy {path} unreadable: {exc}')
+        policy, extra, version = SubgoalPolicy.load_latest(
+            self.policy_file, lambda message: self.status.report('warn', message))
+        if policy is not None:
+            return policy, extra.get('fit', {}), f'{self.policy_file} version {version}'
+        shipped = share_path('data', 'subgoal_policies', f'{self.task}.json')
+        if os.path.isfile(shipped):
+            try:
+                return SubgoalPolicy.load(shipped), read_json(shipped).get('fit', {}), shipped
+            except (OSError, ValueError, KeyError) as exc:
+                self.status.report('warn', f'policy {shipped} unreadable: {exc}')
         return SubgoalPolicy.fixed(self.task), {}, 'the initial subgoals (no learned policy yet)'
 
     def publish(self, policy, info):
@@ -104,7 +109,7 @@ class SubgoalLearnerNode(Node):
             return
         finally:
             pool.shutdown(cancel_futures=True)
-        policy.save(self.policy_file, extra={'fit': info})
+        policy.save_version(self.policy_file, extra={'fit': info})
         self.publish(policy, info)
         self.status.report('ok', f'subgoal policy of {self.task} learned', states=info['n_states'],
                            test_rmse=info['test_rmse'])

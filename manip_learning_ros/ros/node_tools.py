@@ -1,7 +1,6 @@
 """What every node of the graph shares: described, range-checked parameters; a diagnostics status topic;
 latched QoS; a main() that spins until Ctrl-C and shuts down cleanly; and a way for a single-threaded node
 to block in a callback."""
-import os
 import sys
 import threading
 import time
@@ -13,12 +12,14 @@ from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, Si
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 
-from manip_learning_ros.storage import atomic_write_json, read_json
+from manip_learning_ros.storage import content_id
 
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
 # /demonstrations keeps the recent ones for learners that match late (learners skip ids they learned)
 DEMONSTRATIONS_QOS = QoSProfile(depth=50, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                                 reliability=ReliabilityPolicy.RELIABLE)
+# /skills keeps the latest version of every skill for late joiners (the learner republishes them at start)
+SKILLS_QOS = QoSProfile(depth=100, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
 # /reward_weights keeps the last set of every manipulated-object type for late joiners
 WEIGHTS_QOS = QoSProfile(depth=20, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
 
@@ -37,24 +38,16 @@ def declare(node, name, default, description, low=None, high=None, read_only=Fal
     return node.declare_parameter(name, default, descriptor).value
 
 
-class SeenDemonstrations:
-    """Ids (name@stamp) of the demonstrations a learner has used, persisted, so that re-delivered
-    (transient-local) demonstrations are not learned twice, also across restarts."""
-
-    def __init__(self, path):
-        self.path = path
-        self.ids = set(read_json(path)) if os.path.isfile(path) else set()
-
-    @staticmethod
-    def key(msg):
-        return f'{msg.name}@{msg.header.stamp.sec}.{msg.header.stamp.nanosec:09d}'
-
-    def __contains__(self, msg):
-        return self.key(msg) in self.ids
-
-    def add(self, msg):
-        self.ids.add(self.key(msg))
-        atomic_write_json(self.path, sorted(self.ids))
+def demonstration_ids(msg):
+    """The ids under which a learner recognises a Demonstration when it comes again: the content id of its
+    task and data (storage.content_id; header and name left out, so a re-sent copy with a new stamp is
+    recognised too), then name@stamp, the key of the seen-sets written before the learned files recorded
+    their sources."""
+    jt = msg.joint_trajectory
+    content = content_id(msg.task, list(msg.times), [[p.x, p.y, p.z] for p in msg.palm], list(msg.finger_gap),
+                         list(jt.joint_names), [list(p.positions) for p in jt.points],
+                         [[p.time_from_start.sec, p.time_from_start.nanosec] for p in jt.points])
+    return [content, f'{msg.name}@{msg.header.stamp.sec}.{msg.header.stamp.nanosec:09d}']
 
 
 class Status:

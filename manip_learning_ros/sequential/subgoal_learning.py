@@ -31,6 +31,7 @@ import time
 
 import numpy as np
 
+from manip_learning_ros import storage
 from manip_learning_ros.sequential.episodes import EpisodeRunner
 from manip_learning_ros.sequential.task_model import features, load_task
 from manip_learning_ros.storage import atomic_write_json, read_json
@@ -184,6 +185,8 @@ class SubgoalPolicy:
             return ['handle_x', 'handle_y', 'handle_z', 'cos_yaw', 'sin_yaw', 'bias']
         return [f'kernel_{m}' for m in range(len(self.centres))]
 
+    KEYS = ('task', 'W', 'sigma', 'features', 'centres', 'bandwidth')
+
     def to_dict(self):
         d = {'task': self.task.name, 'W': self.W.tolist(), 'sigma': self.sigma.tolist(),
              'features': self.feature_names()}
@@ -202,19 +205,35 @@ class SubgoalPolicy:
     def load(cls, path):
         return cls.from_dict(read_json(path))
 
+    def save_version(self, path, extra=None, keep=3):
+        """Store as a new version of the learned policy at path (storage.write_version); returns it."""
+        return storage.write_version(path, {**self.to_dict(), **(extra or {})}, keep=keep)
+
+    @classmethod
+    def load_latest(cls, path, warn=None):
+        """(policy, the document's extra fields, version) of the newest readable version stored at path (or
+        the plain file at path), (None, {}, None) if there is none; unreadable versions are set aside."""
+        def check(doc):
+            return cls.from_dict(doc), {k: v for k, v in doc.items() if k not in cls.KEYS}
+        found, version = storage.read_latest(path, check, warn)
+        return (None, {}, None) if found is None else (found[0], found[1], version)
+
 
 def learn_policy(task, states, iterations=2, k=10, lam=1.0, executor=None, workers=2, results_path=None,
                  resume=True, seed=0, progress=sys.stdout, ridge=1e-2, bandwidth=None):
     """Algorithm 3 over training states (in parallel), then eq. 4.12 (linear in the pose features, or with
     kernel features of the given bandwidth: fit_policy). Returns (policy, results, fit info).
 
-    results_path: JSON file of finished states (updated atomically after each one; reused on resume).
+    results_path: JSON file of finished states (updated atomically after each one; reused on resume; one
+    that cannot be read is set aside and the run starts over, with a line to progress).
     """
     task = load_task(task)
     states = np.asarray(states, float)
     done = {}
     if results_path and resume and os.path.isfile(results_path):
-        done = {tuple(np.round(r['state'], 6)): r for r in read_json(results_path)['states']}
+        done = storage.read_checked(
+            results_path, lambda doc: {tuple(np.round(r['state'], 6)): r for r in doc['states']},
+            None if progress is None else lambda message: print(message, file=progress, flush=True)) or {}
     todo = [s for s in states if tuple(np.round(s, 6)) not in done]
     own = executor is None
     if own:

@@ -198,6 +198,13 @@ def write_version(base, doc, keep=None):
     return version
 
 
+def discard(base):
+    """Delete every version of the item at base and the pre-versioning base file (a fresh start)."""
+    for version in versions(base):
+        _unlink_if_present(version_path(base, version))
+    _unlink_if_present(base)
+
+
 def _unlink_if_present(path):
     try:
         os.unlink(path)

@@ -190,8 +190,7 @@ def scenario(name, scene, body, mode, depth, promp, arm, adapter, out, iteration
     world = World(scene, body)
     rng = np.random.default_rng(seed)
     path = os.path.join(out, f'{name}_learner.json')
-    if os.path.exists(path):
-        os.unlink(path)
+    storage.discard(path)                       # every scenario starts from the initial weights
     learner = CoactiveLearner(path, arm=arm)
     w0 = learner.weights.copy()
     for _ in range(20):   # learning situation: the robot does not already take the preferred side

@@ -36,6 +36,9 @@ def test_check_failure_sets_aside_and_the_legacy_file_is_the_last_fallback(tmp_p
     assert 'ValueError' in warnings[0]
     assert storage.write_version(base, {'k': 2}, keep=1) == 1     # v1 was set aside
     assert not os.path.exists(base) and storage.versions(base) == [1]
+    storage.atomic_write_json(base, {'k': 0})
+    storage.discard(base)
+    assert storage.read_latest(base, check) == (None, None)
 
 
 def test_unreadable_documents_are_value_errors(tmp_path):

@@ -1,10 +1,29 @@
 #!/usr/bin/env python3
-"""Chapter 4 evidence (report/ch4/): Fig. 4.4/4.5 learning curves for several lambda, held-out success rate of
-the learned subgoal policy vs the fixed initial subgoals (both executed in the simulator: one episode with
-the mean subgoals, and the sequential planner of Algorithm 4 with 10 subgoal samples per primitive from
-each distribution), and closed-loop re-planning runs in which the microwave moves during the task.
+"""Chapter 4 evidence (report/ch4/results.json, figures): held-out evaluation with baselines, Figs 4.4-4.5,
+closed loop under perception error.
 
-.venv/bin/python scripts/evidence_ch4.py [--n-test 100] [--workers 2] [--iterations 5]
+Held-out evaluation: candidate poses are drawn uniformly from the task's training range (seed 123); a pose
+is reachable if EpisodeRunner.reachable (the pre-grasp of some grasp height has IK and a collision-free
+approach on the true pose), the unreachable fraction is reported apart and the first --poses reachable
+poses are evaluated. Three subgoal distributions N(mu_g(s), Sigma_g): the fixed initial mu0, the constant
+mean of the tuned subgoals (the mean over the training states of the shipped run's tuned means: learning
+without a state dependence) and the learned policy; each alone (one episode with its mean subgoals) and
+inside the planner (Algorithm 4 closed loop, 10 samples per primitive), --episodes times per pose (the PRM*
+roadmaps keep growing and the planner's seed changes, so repeated episodes are not copies; the order of
+the three rotates). Success rates per pose, 95 % intervals by a bootstrap over poses; paired comparisons
+over the same poses: the mean per-pose difference of success rates with its bootstrap interval and a
+sign-flip permutation test of it (accounts for the repeated stochastic outcomes of one pose). The planner
+also reports planning time (perception updates plus searches) and edge evaluations per run.
+
+Figs 4.4-4.5: the inner loop of Algorithm 3 at --curve-states random training states, for each lambda in
+--lambdas (the same sampling seeds), --iterations iterations of 10 episodes: mean sequential cost
+J(Gamma_1) and success per iteration, averaged over the states with a 95 % t-band.
+
+Perception error: the closed loop with the task's perception error (config/tasks/<task>.yaml `perception`,
+task_model.PoseEstimator) on --noise-poses reachable poses, and runs in which the estimate is drawn anew
+0.8 s into the reach (the planner must re-plan for it).
+
+.venv/bin/python scripts/evidence_ch4.py [--poses 30] [--episodes 3] [--workers 2] [--out report/ch4]
 """
 import argparse
 import concurrent.futures
@@ -22,70 +41,122 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 
 from manip_learning_ros.paths import share_path  # noqa: E402
-from manip_learning_ros.sequential.task_model import features, load_task, random_states  # noqa: E402
-from manip_learning_ros.storage import atomic_write_bytes, atomic_write_json  # noqa: E402
-from manip_learning_ros.sequential.subgoal_learning import SubgoalPolicy, _runner, learn_state  # noqa: E402
+from manip_learning_ros.sequential.episodes import EpisodeRunner  # noqa: E402
+from manip_learning_ros.sequential.spatiotemporal_roadmap import run_closed_loop  # noqa: E402
+from manip_learning_ros.sequential.subgoal_learning import SubgoalPolicy, learn_state  # noqa: E402
+from manip_learning_ros.sequential.task_model import load_task, random_states, training_states  # noqa: E402
+from manip_learning_ros.storage import atomic_write_bytes, atomic_write_json, read_json  # noqa: E402
 
-LEARN_STATE = [0.7, 0.3, -0.1, -0.5]
-REPLAN_RUNS = [([0.7, 0.1, -0.1, -0.5], [0.75, 0.12, -0.1, -0.3]),
-               ([0.7, 0.3, -0.1, -0.5], [0.72, 0.22, -0.05, -0.4]),
-               ([0.75, 0.15, -0.05, -0.45], [0.7, 0.25, -0.1, -0.5])]
+_RUNNERS = {}
+BASELINES = ('mu0', 'constant', 'learned')
 
 
-def evaluate_state(state, policy):
-    """Run one episode with the learned mean subgoals (policy: SubgoalPolicy.to_dict) and one with the fixed
-    initial ones."""
-    task = load_task('microwave')
-    runner = _runner(task)
-    runner.set_state(np.asarray(state))
-    phi = features(runner.perceive(), task)
-    learned = SubgoalPolicy.from_dict(policy).mean(phi)
-    out = {'state': list(state)}
-    for name, g in (('learned', learned), ('fixed', task.mu0)):
-        res = runner.run(g)
-        out[name] = {'subgoals': g.tolist(), 'success': bool(res.success), 'reason': res.reason[:160]}
+def runner(task, noisy):
+    """This process's runner of the task, with the task's perception error or the simulator's truth."""
+    key = (task, noisy, os.getpid())
+    if key not in _RUNNERS:
+        _RUNNERS[key] = EpisodeRunner(task, perception='task' if noisy else None)
+    return _RUNNERS[key]
+
+
+def classify(task, state):
+    return bool(runner(task, False).reachable(np.asarray(state)))
+
+
+def policies(task, learned, constant):
+    const = np.zeros((len(constant), 6))
+    const[:, -1] = constant
+    return {'mu0': SubgoalPolicy.fixed(task), 'constant': SubgoalPolicy(task, const),
+            'learned': SubgoalPolicy.from_dict(learned)}
+
+
+def evaluate_pose(task, state, learned, constant, episodes, seed):
+    """--episodes rounds at one pose; in each, every distribution alone and inside the planner."""
+    r = runner(task, False)
+    pols = policies(task, learned, constant)
+    out = {'state': list(state), 'alone': {b: [] for b in BASELINES}, 'planner': {b: [] for b in BASELINES}}
+    for k in range(int(episodes)):
+        order = BASELINES[k % 3:] + BASELINES[:k % 3]
+        for b in order:
+            r.set_state(np.asarray(state))
+            r.sim.reset()
+            g = pols[b].mean(r.task.features(r.sim.task_context()))
+            res = r.run(g)
+            out['alone'][b].append({'success': bool(res.success), 'subgoals': g.tolist(), 'reason': res.reason[:120]})
+        for b in order:
+            t0 = time.time()
+            info = run_closed_loop(r, pols[b], np.asarray(state), seed=seed + 1000 * k)
+            out['planner'][b].append({'success': bool(info['success']), 'reason': info['reason'][:120],
+                                      'planning_s': float(sum(info['plan_times']) + sum(info['update_times'])),
+                                      'evaluations': info.get('stats', {}).get('evaluations'),
+                                      'subgoals': info.get('subgoals'), 'wall_s': time.time() - t0})
     return out
 
 
-def planner_state(state, policy):
-    """Algorithm 4 (the sequential planner: 10 subgoal samples per primitive on the spatiotemporal roadmap,
-    then executed) once with the learned subgoal distribution and once with the fixed initial one."""
-    from manip_learning_ros.sequential.spatiotemporal_roadmap import run_closed_loop
-    task = load_task('microwave')
-    runner = _runner(task)
-    out = {'state': list(state)}
-    for name, pol in (('learned', SubgoalPolicy.from_dict(policy)), ('fixed', SubgoalPolicy.fixed(task))):
-        info = run_closed_loop(runner, pol, np.asarray(state))
-        out[name] = {'success': bool(info['success']), 'reason': info['reason'][:160]}
-    return out
-
-
-def replanning_run(policy, start, moved_to):
-    """Algorithm 4 closed loop; the microwave is moved to `moved_to` 0.8 s into the reach."""
-    import pybullet as pb
-    from manip_learning_ros.sequential.spatiotemporal_roadmap import run_closed_loop
-    task = load_task('microwave')
-    runner = _runner(task)
-    moved = []
+def noisy_run(task, state, learned, seed, change_estimate):
+    """The closed loop with the task's perception error; change_estimate: a new estimate 0.8 s into the reach."""
+    r = runner(task, True)
+    r.estimator.rng = np.random.default_rng(seed)
+    changed = []
 
     def perturb(sim):
-        if sim.sim_time > 0.8 and not moved:
-            sim.set_object_pose('microwave', moved_to[:3], pb.getQuaternionFromEuler([0, 0, moved_to[3]]))
-            moved.append(sim.sim_time)
-    t0 = time.time()
-    info = run_closed_loop(runner, SubgoalPolicy.from_dict(policy), np.array(start), perturb=perturb)
-    info.update(start=start, moved_to=moved_to, moved_at=moved[0] if moved else None, wall=time.time() - t0)
-    return info
+        if change_estimate and sim.sim_time > 0.8 and not changed:
+            r.estimator.redraw()
+            changed.append(sim.sim_time)
+    info = run_closed_loop(r, SubgoalPolicy.from_dict(learned), np.asarray(state), perturb=perturb, seed=seed)
+    return {'state': list(state), 'success': bool(info['success']), 'reason': info['reason'][:120],
+            'replans': info['replans'], 'estimates': info['poses'], 'changed_at': changed[0] if changed else None,
+            'planning_s': float(sum(info['plan_times']) + sum(info['update_times']))}
 
 
-def paired(rows):
-    """Paired comparison over the same poses: counts of poses where only the learned / only the fixed
-    policy succeeded, and the exact two-sided McNemar p-value (binomial test on those discordant poses)."""
-    from scipy.stats import binomtest
-    only_l = sum(r['learned']['success'] and not r['fixed']['success'] for r in rows)
-    only_f = sum(r['fixed']['success'] and not r['learned']['success'] for r in rows)
-    p = binomtest(only_l, only_l + only_f).pvalue if only_l + only_f else 1.0
-    return {'only_learned': only_l, 'only_fixed': only_f, 'mcnemar_p': float(p)}
+def curve(task, state, lam, iterations, seed):
+    rec = learn_state(task, state, iterations, 10, lam, seed)
+    return {'state': list(state), 'lambda': lam, 'mean_J1': [float(np.mean(np.array(h['sequential_costs'])[:, 0]))
+                                                             for h in rec['history']],
+            'success': [float(np.mean(h['success'])) for h in rec['history']], 'history': rec['history'],
+            'mu': rec['mu']}
+
+
+# ------------------------------------------------------------------ statistics
+def bootstrap_ci(per_pose, rng, n=10000):
+    """95 % percentile interval of the mean of per-pose values (resampling poses)."""
+    x = np.asarray(per_pose, float)
+    means = x[rng.integers(0, len(x), size=(n, len(x)))].mean(axis=1)
+    return [float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5))]
+
+
+def sign_flip_p(d, rng, n=20000):
+    """Two-sided permutation p-value of the mean of per-pose differences d under H0 (each pose's difference
+    is symmetric about 0): random sign flips, exact when there are at most 16 non-zero differences."""
+    d = np.asarray(d, float)
+    d = d[d != 0]
+    if len(d) == 0:
+        return 1.0
+    obs = abs(d.mean())
+    if len(d) <= 16:
+        signs = np.array(np.meshgrid(*[[-1, 1]] * len(d))).reshape(len(d), -1).T
+    else:
+        signs = rng.choice([-1, 1], size=(n, len(d)))
+    return float(np.mean(np.abs((signs * d).mean(axis=1)) >= obs - 1e-12))
+
+
+def summarise(rows, part, rng):
+    rates = {b: np.array([np.mean([e['success'] for e in r[part][b]]) for r in rows]) for b in BASELINES}
+    out = {b: {'success': float(v.mean()), 'ci95': bootstrap_ci(v, rng)} for b, v in rates.items()}
+    for other in ('mu0', 'constant'):
+        d = rates['learned'] - rates[other]
+        out[f'learned_minus_{other}'] = {'mean': float(d.mean()), 'ci95': bootstrap_ci(d, rng),
+                                         'p_sign_flip': sign_flip_p(d, rng),
+                                         'poses_better': int(np.sum(d > 0)), 'poses_worse': int(np.sum(d < 0))}
+    if part == 'planner':
+        for b in BASELINES:
+            runs = [e for r in rows for e in r[part][b]]
+            out[b]['planning_s_median'] = float(np.median([e['planning_s'] for e in runs]))
+            out[b]['evaluations_median'] = float(np.median([e['evaluations'] or 0 for e in runs]))
+        out['planning_time_ratio_learned_to_mu0'] = out['learned']['planning_s_median'] / out['mu0']['planning_s_median']
+        out['evaluations_ratio_learned_to_mu0'] = (out['learned']['evaluations_median'] /
+                                                   max(out['mu0']['evaluations_median'], 1.0))
+    return out
 
 
 def savefig(fig, path):
@@ -96,89 +167,136 @@ def savefig(fig, path):
     atomic_write_bytes(path, buf.getvalue())
 
 
+def figures(task, curves, out):
+    """Fig 4.5: mean J(Gamma_1) and success over iterations per lambda (mean over states, 95 % t-band);
+    Fig 4.4: the subgoal samples of the first state at lambda = 1 (or the first lambda), coloured by cost."""
+    from scipy.stats import t as student
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    summary = {}
+    for lam in sorted({c['lambda'] for c in curves}):
+        cs = [c for c in curves if c['lambda'] == lam]
+        for ax, key in zip(axes, ('mean_J1', 'success')):
+            Y = np.array([c[key] for c in cs])
+            m = Y.mean(axis=0)
+            h = student.ppf(0.975, len(Y) - 1) * Y.std(axis=0, ddof=1) / np.sqrt(len(Y)) if len(Y) > 1 else 0 * m
+            ax.plot(range(len(m)), m, '-o', label=f'lambda={lam}')
+            ax.fill_between(range(len(m)), m - h, m + h, alpha=0.2)
+            summary.setdefault(str(lam), {})[key] = {'mean': m.tolist(), 'ci95_half': np.asarray(h).tolist()}
+    axes[0].set_ylabel('mean sequential cost J(Gamma_1)')
+    axes[1].set_ylabel('episode success')
+    for ax in axes:
+        ax.set_xlabel('iteration')
+        ax.legend()
+    fig.suptitle(f'Fig 4.5: Algorithm 3 over {len(curves) // max(len(summary), 1)} training states (95 % bands)')
+    savefig(fig, os.path.join(out, 'fig4_5_learning_curve.png'))
+    ref = [c for c in curves if c['lambda'] == 1.0] or curves
+    hist = ref[0]['history']
+    fig, axes = plt.subplots(1, len(task.primitives), figsize=(4.6 * len(task.primitives), 3.8))
+    for i, ax in enumerate(axes):
+        for it, h in enumerate(hist):
+            G, J = np.array(h['samples']), np.array(h['sequential_costs'])
+            sc = ax.scatter(np.full(len(G), it), G[:, i], c=J[:, i], cmap='RdYlGn_r', vmin=0,
+                            vmax=task.costs['w_T'] * (len(task.primitives) - i), edgecolors='k', s=30)
+        ax.plot(range(len(hist) + 1), [h['mu'][i] for h in hist] + [ref[0]['mu'][i]], 'b-o', ms=3, label='mean')
+        p = task.primitives[i]
+        ax.set_title(f'{p.name}: {p.subgoal} [{p.unit}]', fontsize=9)
+        ax.set_xlabel('iteration')
+        fig.colorbar(sc, ax=ax, label='J(Gamma_i)')
+    fig.suptitle(f'Fig 4.4: subgoal samples over iterations (state {ref[0]["state"]}, lambda={ref[0]["lambda"]})')
+    savefig(fig, os.path.join(out, 'fig4_4_subgoals.png'))
+    return summary
+
+
 def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument('--n-test', type=int, default=100)
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument('--task', default='microwave')
+    ap.add_argument('--poses', type=int, default=30, help='reachable held-out poses evaluated')
+    ap.add_argument('--candidates', type=int, default=100, help='candidate poses drawn (reachability reported)')
+    ap.add_argument('--episodes', type=int, default=3, help='episodes per pose and distribution')
     ap.add_argument('--workers', type=int, default=2)
-    ap.add_argument('--iterations', type=int, default=5)
-    ap.add_argument('--lambdas', type=float, nargs='+', default=[0.3, 1.0, 3.0])
+    ap.add_argument('--iterations', type=int, default=4)
+    ap.add_argument('--curve-states', type=int, default=4)
+    ap.add_argument('--lambdas', type=float, nargs='+', default=[0.1, 1.0, 10.0])
+    ap.add_argument('--noise-poses', type=int, default=20)
     ap.add_argument('--policy', default=share_path('data', 'subgoal_policies', 'microwave.json'))
     ap.add_argument('--out', default='report/ch4')
     args = ap.parse_args()
     os.makedirs(args.out, exist_ok=True)
-    task = load_task('microwave')
-    policy = SubgoalPolicy.load(args.policy)
-    results = {'policy': args.policy}
+    task = load_task(args.task)
+    learned = SubgoalPolicy.load(args.policy).to_dict()
+    tuned = [r['mu'] for r in read_json(args.policy + '.states.json')['states']
+             if any(any(h['success']) for h in r['history'])]
+    constant = np.mean(tuned, axis=0).tolist()
+    rng = np.random.default_rng(0)
+    results = {'policy': args.policy, 'constant_mean': constant, 'args': vars(args)}
     t0 = time.time()
     with concurrent.futures.ProcessPoolExecutor(args.workers) as ex:
-        lam_jobs = {lam: ex.submit(learn_state, 'microwave', LEARN_STATE, args.iterations, 10, lam, 7)
-                    for lam in args.lambdas}
-        states = random_states(task, args.n_test, np.random.default_rng(123))
-        d = policy.to_dict()
-        test_jobs = [ex.submit(evaluate_state, s.tolist(), d) for s in states]
-        planner_jobs = [ex.submit(planner_state, s.tolist(), d) for s in states]
-        replan_jobs = [ex.submit(replanning_run, d, a, b) for a, b in REPLAN_RUNS]
-        curves = {lam: f.result() for lam, f in lam_jobs.items()}
-        tests = [f.result() for f in test_jobs]
-        planned = [f.result() for f in planner_jobs]
-        replans = [f.result() for f in replan_jobs]
+        candidates = random_states(task, args.candidates, np.random.default_rng(123))
+        reach = list(ex.map(classify, [task.name] * len(candidates), candidates.tolist()))
+        poses = candidates[np.array(reach, bool)][:args.poses]
+        results['reachability'] = {'candidates': len(candidates), 'reachable': int(np.sum(reach)),
+                                   'unreachable_fraction': 1.0 - float(np.mean(reach)),
+                                   'unreachable': candidates[~np.array(reach, bool)].tolist()}
+        grid = training_states(task)
+        curve_states = grid[np.random.default_rng(7).choice(len(grid), args.curve_states, replace=False)]
+        curve_jobs = [ex.submit(curve, task.name, s.tolist(), lam, args.iterations, 7 + j)
+                      for j, s in enumerate(curve_states) for lam in args.lambdas]
+        pose_jobs = [ex.submit(evaluate_pose, task.name, s.tolist(), learned, constant, args.episodes, j)
+                     for j, s in enumerate(poses)]
+        noise_poses = poses[:args.noise_poses]
+        noise_jobs = [ex.submit(noisy_run, task.name, s.tolist(), learned, 100 + j, False)
+                      for j, s in enumerate(noise_poses)]
+        change_jobs = [ex.submit(noisy_run, task.name, s.tolist(), learned, 200 + j, True)
+                       for j, s in enumerate(noise_poses[:5])]
+        rows = [f.result() for f in pose_jobs]
+        curves = [f.result() for f in curve_jobs]
+        noisy = [f.result() for f in noise_jobs]
+        changed = [f.result() for f in change_jobs]
     results['wall_seconds'] = time.time() - t0
-    # Fig. 4.4: subgoal samples per iteration coloured by sequential cost (lambda = 1 if present)
-    lam_ref = 1.0 if 1.0 in curves else args.lambdas[0]
-    hist = curves[lam_ref]['history']
-    fig, axes = plt.subplots(1, 3, figsize=(14, 3.8))
-    names = [f'{p.name}: {p.subgoal} [{p.unit}]' for p in task.primitives]
-    for i, ax in enumerate(axes):
-        for it, h in enumerate(hist):
-            G, J = np.array(h['samples']), np.array(h['sequential_costs'])
-            sc = ax.scatter(np.full(len(G), it), G[:, i], c=J[:, i], cmap='RdYlGn_r', vmin=0, vmax=10 * (3 - i),
-                            edgecolors='k', s=30)
-        ax.plot(range(len(hist) + 1), [h['mu'][i] for h in hist] + [curves[lam_ref]['mu'][i]], 'b-o', ms=3,
-                label='mean')
-        ax.set_xlabel('iteration')
-        ax.set_title(names[i], fontsize=9)
-        fig.colorbar(sc, ax=ax, label='J(Gamma_i)')
-    axes[0].legend()
-    fig.suptitle(f'Fig 4.4: subgoals over learning iterations (state {LEARN_STATE}, lambda={lam_ref})')
-    savefig(fig, os.path.join(args.out, 'fig4_4_subgoals.png'))
-    # Fig. 4.5: mean sequential cost over iterations for each lambda
-    fig, ax = plt.subplots(figsize=(6, 4))
-    results['learning_curves'] = {}
-    for lam, rec in curves.items():
-        c = [float(np.mean(np.array(h['sequential_costs'])[:, 0])) for h in rec['history']]
-        s = [float(np.mean(h['success'])) for h in rec['history']]
-        results['learning_curves'][str(lam)] = {'mean_J_Gamma_1': c, 'success_rate': s, 'final_mu': rec['mu']}
-        ax.plot(range(len(c)), c, '-o', label=f'lambda={lam}')
-    ax.set_xlabel('iteration')
-    ax.set_ylabel('mean sequential cost J(Gamma_1)')
-    ax.legend()
-    ax.set_title('Fig 4.5: learning curves')
-    savefig(fig, os.path.join(args.out, 'fig4_5_learning_curve.png'))
-    sl = float(np.mean([t['learned']['success'] for t in tests]))
-    sf = float(np.mean([t['fixed']['success'] for t in tests]))
-    results['held_out'] = {'n': len(tests), 'success_learned': sl, 'success_fixed': sf, **paired(tests),
-                           'episodes': tests}
-    pl = float(np.mean([t['learned']['success'] for t in planned]))
-    pf = float(np.mean([t['fixed']['success'] for t in planned]))
-    results['held_out_planner'] = {'n': len(planned), 'success_learned': pl, 'success_fixed': pf,
-                                   **paired(planned), 'runs': planned}
-    results['replanning'] = replans
+    results['held_out'] = {'poses': len(rows), 'episodes_per_pose': args.episodes,
+                           'alone': summarise(rows, 'alone', rng), 'planner': summarise(rows, 'planner', rng),
+                           'rows': rows}
+    results['figs_4_4_4_5'] = figures(task, curves, args.out)
+    ok = np.array([n['success'] for n in noisy], float)
+    results['perception_error'] = {
+        'noise': task.perception, 'runs': len(noisy), 'success': float(ok.mean()) if len(ok) else None,
+        'ci95': bootstrap_ci(ok, rng) if len(ok) else None, 'replans': [n['replans'] for n in noisy],
+        'estimate_changed': {'runs': len(changed), 'replanned': sum(c['replans'] >= 1 for c in changed),
+                             'success': sum(c['success'] for c in changed)},
+        'rows': noisy, 'changed_rows': changed}
+    results['curves'] = [{k: v for k, v in c.items() if k != 'history'} for c in curves]
     atomic_write_json(os.path.join(args.out, 'results.json'), results)
-    for what, key in (('one episode with the mean subgoals', 'held_out'),
-                      ('sequential planner (Algorithm 4, sampled subgoals)', 'held_out_planner')):
-        r = results[key]
-        print(f'held-out ({r["n"]} random poses), {what}: success learned {r["success_learned"]:.2f} vs fixed '
-              f'{r["success_fixed"]:.2f} ({100 * (r["success_learned"] - r["success_fixed"]):+.0f} percentage '
-              f'points; only learned {r["only_learned"]}, only fixed {r["only_fixed"]}, McNemar p = '
-              f'{r["mcnemar_p"]:.3f})')
-    for lam, c in results['learning_curves'].items():
-        print(f'lambda {lam}: mean J(Gamma_1) per iteration {np.round(c["mean_J_Gamma_1"], 2).tolist()}, '
-              f'success {np.round(c["success_rate"], 2).tolist()}')
-    for replan in replans:
-        print('re-planning run:', json.dumps({k: replan.get(k) for k in (
-            'start', 'moved_to', 'success', 'reason', 'replans', 'plan_times', 'update_times', 'subgoals',
-            'outcome', 'moved_at', 'wall')}, default=float))
-    print(f'wall time {results["wall_seconds"]:.0f} s')
+    print(report(results))
+
+
+def report(results):
+    r, h = results['reachability'], results['held_out']
+    lines = [f"reachable: {r['reachable']} of {r['candidates']} candidate poses (unreachable fraction "
+             f"{r['unreachable_fraction']:.2f}); {h['poses']} reachable poses x {h['episodes_per_pose']} episodes"]
+    for part in ('alone', 'planner'):
+        s = h[part]
+        cells = [f"{b} {s[b]['success']:.2f} [{s[b]['ci95'][0]:.2f}, {s[b]['ci95'][1]:.2f}]" for b in BASELINES]
+        lines.append(f"{part:8s}: " + ', '.join(cells))
+        for other in ('mu0', 'constant'):
+            d = s[f'learned_minus_{other}']
+            lines.append(f"          learned - {other}: {d['mean']:+.2f} [{d['ci95'][0]:+.2f}, {d['ci95'][1]:+.2f}], "
+                         f"p = {d['p_sign_flip']:.3f} (poses better {d['poses_better']}, worse {d['poses_worse']})")
+    p = h['planner']
+    lines.append('planner planning time median ' + ', '.join(f"{b} {p[b]['planning_s_median']:.2f} s" for b in BASELINES)
+                 + f"; learned/mu0 {p['planning_time_ratio_learned_to_mu0']:.2f}; edge evaluations median "
+                 + ', '.join(f"{b} {p[b]['evaluations_median']:.0f}" for b in BASELINES))
+    for lam, c in results['figs_4_4_4_5'].items():
+        lines.append(f"lambda {lam}: mean J(Gamma_1) per iteration {np.round(c['mean_J1']['mean'], 2).tolist()} "
+                     f"(+- {np.round(c['mean_J1']['ci95_half'], 2).tolist()}), success "
+                     f"{np.round(c['success']['mean'], 2).tolist()}")
+    n = results['perception_error']
+    if n['runs']:
+        lines.append(f"perception error {json.dumps(n['noise'])}: closed loop {n['success']:.2f} "
+                     f"[{n['ci95'][0]:.2f}, {n['ci95'][1]:.2f}] over {n['runs']} poses; estimate changed mid-reach: "
+                     f"re-planned {n['estimate_changed']['replanned']}/{n['estimate_changed']['runs']}, succeeded "
+                     f"{n['estimate_changed']['success']}")
+    lines.append(f"wall time {results['wall_seconds']:.0f} s")
+    return '\n'.join(lines)
 
 
 if __name__ == '__main__':

@@ -52,6 +52,8 @@ def test_time_parametrization_ramps_and_slows_at_corners():
     k = int(np.argmin(np.linalg.norm(corner - [1.0, 0.0], axis=1)))
     speed_in = 0.05 / (tc[k] - tc[k - 1])
     assert speed_in < 0.5  # slowed down into the corner (x: 1 -> 0, y: 0 -> 1), full speed would be 1
+    short = time_parametrize(np.array([[0.0, 0.0], [0.03, 0.0]]), vmax, ratio=1.0, ramp=0.3)  # rest to rest
+    assert short[-1] == pytest.approx(2 * np.sqrt(0.03 * 0.3))  # accelerate half-way, brake the rest
     per_segment = time_parametrize(straight, vmax, ratio=np.r_[np.full(20, 1.0), np.full(20, 0.5)], ramp=0.0)
     assert np.diff(per_segment)[0] == pytest.approx(0.05) and np.diff(per_segment)[-1] == pytest.approx(0.1)
 

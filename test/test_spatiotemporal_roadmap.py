@@ -88,3 +88,23 @@ def test_resampling_keeps_the_roadmap_and_what_was_evaluated_of_it():
     st.update(runner.perceive(), grow_seconds=0.0)  # the scene changed: the roadmap's edges are re-validated
     assert not any(st.edges[k].evaluated for k in roadmap)
     runner.close()
+
+
+def test_the_closed_loop_plans_on_the_estimate_and_replans_when_it_changes():
+    """With the task model's perception error (about 1 cm and 2 degrees, task_model.PoseEstimator) the planner
+    plans on the estimated pose; a new estimate 0.8 s into the reach (a new error drawn) is re-planned for."""
+    runner = EpisodeRunner('microwave', perception='task', seed=4)
+    state = np.array([0.8, 0.2, 0.0, 0.0])
+    changed = []
+
+    def perturb(sim):
+        if sim.sim_time > 0.8 and not changed:
+            runner.estimator.redraw()
+            changed.append(sim.sim_time)
+    info = run_closed_loop(runner, SubgoalPolicy.fixed('microwave'), state, perturb=perturb)
+    runner.close()
+    estimates = np.array(info['poses'])
+    assert changed and info['replans'] >= 1 and len(estimates) >= 2, info['reason']
+    error = np.abs(estimates - state)
+    assert np.all(error[:, :3] < 0.05) and np.all(error[:, 3] < 0.2) and np.any(error > 1e-4)
+    assert not np.allclose(estimates[0], estimates[1])

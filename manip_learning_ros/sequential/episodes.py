@@ -62,9 +62,10 @@ class EpisodeRunner:
     def __init__(self, task, delta=DELTA, plan_time=1.0, speed=0.6, transit_speed=0.9, robot=None,
                  perception=None, seed=0):
         self.task = load_task(task)
-        # perception: the error of the perceived object pose and joints (task_model.PoseEstimator keywords;
-        # default the task model's `perception`, {} for the simulator's truth)
-        noise = self.task.perception if perception is None else dict(perception)
+        # perception: the error of the perceived object pose and joints: 'task' for the task model's
+        # `perception` (about 1 cm and 2 degrees), a dict of task_model.PoseEstimator keywords, or None for
+        # the simulator's truth (the default: learning and the shipped policy use it)
+        noise = self.task.perception if perception == 'task' else dict(perception or {})
         self.estimator = PoseEstimator(self.task.object, **noise, seed=seed)
         self.arm = BaxterArm(LIMB)
         # robot: an in-process BaxterSimulation (default, for learning episodes) or any object with its

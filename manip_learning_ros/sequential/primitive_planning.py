@@ -94,7 +94,9 @@ def time_parametrize(path, velocity_limits, ratio=0.5, min_dt=0.02, ramp=0.3, co
             u[k + 1] = min(u[k + 1], np.sqrt(u[k] ** 2 + 2 * acc * L[k]))
         for k in range(len(L) - 1, -1, -1):
             u[k] = min(u[k], np.sqrt(u[k + 1] ** 2 + 2 * acc * L[k]))
-        dt = 2 * L / np.maximum(u[:-1] + u[1:], 1e-9)
+        # a segment from rest to rest (a two-waypoint path) accelerates over half of it and brakes over the rest
+        moving = u[:-1] + u[1:] > 1e-9
+        dt = np.where(moving, 2 * L / np.where(moving, u[:-1] + u[1:], 1.0), 2 * np.sqrt(L / acc))
     else:
         dt = L
     return np.concatenate([[0.0], np.cumsum(np.maximum(dt, min_dt))])

@@ -8,7 +8,7 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 
 from manip_learning_msgs.msg import AdaptedTrajectory, Demonstration, ObstacleSphere, RewardWeights, SkillModel, \
-    TaskContext
+    SubgoalPolicy as SubgoalPolicyMsg, TaskContext
 from manip_learning_msgs.srv import SubmitFeedback
 from manip_learning_ros import storage
 from manip_learning_ros.adaptation.coactive_learning import CoactiveLearner
@@ -16,6 +16,7 @@ from manip_learning_ros.adaptation.transfer_demonstrations import load_demos
 from manip_learning_ros.demonstration.hand_skill import SkillLibrary, learn_skill
 from manip_learning_ros.paths import share_path
 from manip_learning_ros.robot.kinematics import BaxterArm
+from manip_learning_ros.sequential.subgoal_learning import SubgoalPolicy
 from manip_learning_ros.ros import conversions as cv
 from manip_learning_ros.ros.node_tools import DEMONSTRATIONS_QOS, LATCHED, SKILLS_QOS, WEIGHTS_QOS
 from ros_harness import Client, NodeProcess, wait_until
@@ -37,10 +38,10 @@ def client():
         client.close()
 
 
-def start(client, executable, name, parameters):
+def start(client, executable, name, parameters, ready='ready'):
     node = NodeProcess(executable, name, parameters)
     client.started.append(node)
-    wait_until(lambda: 'ready' in node.output() or not node.alive(), 60.0, f'{name} did not start')
+    wait_until(lambda: ready in node.output() or not node.alive(), 60.0, f'{name} did not start')
     assert node.alive(), node.output()[-3000:]
     return node
 
@@ -203,3 +204,17 @@ def test_coactive_starts_on_damaged_files_keeps_default_weights_and_applies_a_re
                20.0, 'new adaptation not recorded')
     again = call_until_answered(client, '/persist_coactive/submit', request)
     assert again.success and again.iteration == 2, again.message
+
+
+def test_subgoal_learner_starts_on_a_truncated_newest_policy_with_the_one_before(client, tmp_path):
+    path = str(tmp_path / 'microwave.json')
+    fixed = SubgoalPolicy.fixed('microwave')
+    fixed.save_version(path, extra={'fit': {'n_states': 16}})
+    SubgoalPolicy('microwave', fixed.W + 0.01).save_version(path, extra={'fit': {'n_states': 625}})
+    newest = storage.version_path(path, 2)
+    open(newest, 'w').write(open(newest).read()[:100])
+    policies = client.collect(SubgoalPolicyMsg, '/subgoal_policy', LATCHED)
+    node = start(client, 'subgoal_learner', 'persist_subgoals', {'policy_file': path}, ready='subgoal policy of')
+    assert 'set aside' in node.output() and f'{path} version 1' in node.output(), node.output()
+    wait_until(lambda: policies, 20.0, 'no policy published')
+    assert policies[-1].n_training_states == 16 and np.allclose(policies[-1].weights, fixed.W.ravel())

@@ -22,7 +22,9 @@ import time
 import numpy as np
 
 _VERSION_RE = re.compile(r'^(.+)\.v(\d+)\.json$')
-ITEM_RE = re.compile(r'^[A-Za-z0-9_\-]+$')
+# names of stored items: at most 100 characters, which leaves room in a file name's 255 bytes for
+# '.v<k>.json.corrupt-<UTC time>-<n>' (a longer task or object type was a crash loop: 'File name too long')
+ITEM_RE = re.compile(r'^[A-Za-z0-9_\-]{1,100}$')
 # what read_json raises on a file that is not a readable JSON document (empty, truncated, binary, too deep)
 UNREADABLE = (OSError, ValueError, RecursionError)
 # what a caller's check raises on a document of the wrong shape

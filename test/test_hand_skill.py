@@ -117,6 +117,8 @@ def test_generate_bad_input(chop):
         learn_skill(np.arange(10) / 30.0, palm[:10], np.ones(10), name='x')
     with pytest.raises(ValueError):
         learn_skill(*synthetic('chop')[:3], name='../evil')
+    with pytest.raises(ValueError, match='skill name must match'):   # its files' names would be too long
+        learn_skill(*synthetic('chop')[:3], name='c' * 101)
 
 
 def test_dict_round_trip(chop):

@@ -26,7 +26,6 @@ atomically and claimed with a hard link so concurrent savers never overwrite eac
 (manip_learning_ros.storage); a version records the demonstrations it was learned from.
 """
 import os
-import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,7 +38,7 @@ from manip_learning_ros.demonstration.segmentation import check_demonstration, s
 FORMAT = 'manip_learning_ros.demonstration.hand_skill'
 FORMAT_VERSION = 1
 PHASES = ('reach', 'manipulation', 'withdraw')
-_NAME_RE = re.compile(r'^[A-Za-z0-9_\-]+$')
+_NAME_RE = storage.ITEM_RE  # a skill name names its files
 OPEN_PERCENTILE = 95    # the open hand of a demonstration: this percentile of its gap outside the hold
 
 

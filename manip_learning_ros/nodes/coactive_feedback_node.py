@@ -9,7 +9,6 @@ feedback y_bar with it, updates w with alpha = 1/sqrt(i), projects onto C and pu
 /reward_weights, which the MPC adapter uses from its next step. Malformed feedback changes nothing.
 """
 import os
-import re
 import threading
 
 import numpy as np
@@ -25,7 +24,6 @@ from manip_learning_ros.ros.node_tools import LATCHED, WEIGHTS_QOS, Status, decl
 from manip_learning_ros.paths import data_home
 from manip_learning_ros.adaptation.reward_features import WeightLayout
 
-_TYPE_RE = re.compile(r'^[A-Za-z0-9_\-]*$')
 DEFAULT_FILE = '_default'  # file name of the learner of object type ''
 
 
@@ -50,8 +48,9 @@ class CoactiveFeedbackNode(Node):
         self.status.report('ok', 'ready', object_types=len(self.learners), weights_dir=self.directory)
 
     def learner(self, object_type):
-        if not _TYPE_RE.match(object_type):
-            raise ValueError(f'object type must match {_TYPE_RE.pattern}, got {object_type!r}')
+        if object_type and (not storage.ITEM_RE.match(object_type) or object_type == DEFAULT_FILE):
+            raise ValueError(f'object type must be empty or match {storage.ITEM_RE.pattern} (not {DEFAULT_FILE!r}), '
+                             f'got {object_type[:120]!r}')
         if object_type not in self.learners:
             path = os.path.join(self.directory, f'{object_type or DEFAULT_FILE}.json')
             self.learners[object_type] = CoactiveLearner(path, self.arm, self.layout, warn=self.warn)

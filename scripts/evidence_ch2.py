@@ -359,7 +359,8 @@ def real_data_report(out, check):
               '(run scripts/import_vmci_pnp.py with the raw files in place)')
         return
     header = ['recording', 'demos accepted', 'cycles found', 'grasp <= 3 fr', 'release <= 3 fr', 'both',
-              'median grasp / release err (fr)', 'within manual window +-3 fr', 'segments (mean)', 'J_whole (mean, m^2)',
+              'median grasp / release err (fr)', 'within manual window +-3 fr', 'segments (mean)',
+              'J_whole (mean, m^2)',
               'bridged finger gaps', 'workspace warnings', 'same structure 3 mm', 'same structure 5 mm',
               'same repetitions 3 mm', 'same repetitions 5 mm']
     rows, details, total = [], [], {'runs': 0, 'accepted': 0, 'both': []}

@@ -11,7 +11,8 @@ Licence
     BSD 3-Clause ("Copyright 2018-2022 Lisa Gutzeit (Robotics Research Group, University of Bremen)",
     LICENSE at the repository root; the data files ship in the same repository under it). Redistribution
     in source or binary form is permitted if the copyright notice, the conditions and the disclaimer are
-    retained (data/real_demonstrations/vmci_pnp/raw/LICENSE stays next to the data) and the names are not used for endorsement.
+    retained (data/real_demonstrations/vmci_pnp/raw/LICENSE stays next to the data) and the names are not
+    used for endorsement.
 Task
     One person (right hand) per file: reach forward to a box on a shelf, grasp, carry it to a table on the
     right, release, hand to the side ("move_to_rest_right"), reach for the box on the table, grasp, carry it

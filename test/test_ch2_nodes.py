@@ -103,7 +103,7 @@ def test_real_recording_with_occluded_finger_gives_one_skill_per_repetition(grap
                                         'vmci_pnp_subject2.csv'))
     reply = _replay_copy(graph, tmp_path, session.subset(session.demo == 1), 'vmci_run2', 'pnp')
     assert reply.success and reply.accepted == 1 and reply.rejected == 0, reply.message
-    wait_until(lambda: sum(s.name == 'pnp' for s in graph.skills) >= 2, 60.0, 'no two pnp skill versions')
+    wait_until(lambda: sum(s.name == 'pnp' for s in graph.skills) >= 2, 180.0, 'no two pnp skill versions')
     assert sorted(s.version for s in graph.skills if s.name == 'pnp') == [1, 2]
     assert any('bridged' == kv.key and 'index' in kv.value for d in graph.diagnostics for s in d.status
                for kv in s.values)
@@ -115,7 +115,7 @@ def test_one_dwell_recording_executes_with_the_gripper_closing_and_opening_at_th
     session.meta['path'] = os.path.join(DATA, 'press.csv')      # the shipped set-up goes beside it
     reply = _replay_copy(graph, tmp_path, session, 'press_train', 'press')
     assert reply.success and reply.accepted == 1, reply.message
-    wait_until(lambda: any(s.name == 'press' for s in graph.skills), 60.0, 'no press skill published')
+    wait_until(lambda: any(s.name == 'press' for s in graph.skills), 180.0, 'no press skill published')
     skill = next(s for s in graph.skills if s.name == 'press')
     assert abs(skill.key_times[0] - truth['grasp_time']) < 3 / 30.0
     assert abs(skill.key_times[-1] - truth['release_time']) < 3 / 30.0

@@ -175,10 +175,10 @@ def find_holds(palm, finger_gap, dt, lam_gap=0.5, gap_smoothing=DEFAULT_GAP_SMOO
     """Grasp-hold-release cycles [(grasp, end, one_dwell)] (sample indices) from the finger gap and the palm.
 
     grasp: a closing of the finger gap (an Eq. 2.7 event) within event_window seconds of a palm dwell
-    (dwell_mask), after the palm has moved (a reach, at least event_window long) since the previous hold and, after a previous
-    hold, after the hand opened again while moving (pre-shaping: an opening event while the palm moves),
-    so the hand relaxing during the withdraw is no grasp. The hold ends at the next gap event that is not
-    part of the closing itself: an opening near a dwell before the palm travelled means grasp and release
+    (dwell_mask), after the palm has moved (a reach, at least event_window long) since the previous hold
+    and, after a previous hold, after the hand opened again while moving (pre-shaping: an opening event
+    while the palm moves), so the hand relaxing during the withdraw is no grasp. The hold ends at the next
+    gap event that is not part of the closing itself: an opening near a dwell before the palm travelled means grasp and release
     share ONE dwell (squeeze, press, pick and put back) and `end` is that opening event, the release;
     otherwise the object is carried (Place) or manipulated (Chop, Saw) and the release lies before `end`:
     the first closing (the hand relaxing after letting go) or pre-shaping opening after the palm
@@ -196,7 +196,8 @@ def find_holds(palm, finger_gap, dt, lam_gap=0.5, gap_smoothing=DEFAULT_GAP_SMOO
     holds, start = [], 0
     while True:
         grasps = [i for i, is_opening in events if not is_opening and i > start and near_dwell(i)
-                  and np.sum(~slow[start:i + 1]) >= w and (not holds or np.any((preshapes > start) & (preshapes < i)))]
+                  and np.sum(~slow[start:i + 1]) >= w
+                  and (not holds or np.any((preshapes > start) & (preshapes < i)))]
         if not grasps:
             return holds
         g = grasps[0]
@@ -486,7 +487,8 @@ def split_repetitions(stamps, palm, finger_gap, lam=0.5, lam_gap=DEFAULT_LAM_GAP
     return [(a, b, (g - a, r - a, one)) for a, b, (g, r, one) in zip(starts, ends, holds)]
 
 
-SPLIT_KEYS = ('lam', 'lam_gap', 'smoothing', 'gap_smoothing', 'gap_prominence', 'dwell_window', 'dwell_speed', 'event_window')
+SPLIT_KEYS = ('lam', 'lam_gap', 'smoothing', 'gap_smoothing', 'gap_prominence', 'dwell_window', 'dwell_speed',
+              'event_window')
 
 
 def segment_repetitions(stamps, palm, finger_gap, **kwargs):

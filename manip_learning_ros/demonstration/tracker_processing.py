@@ -302,8 +302,8 @@ class ProcessingParams:
         if not (isinstance(self.smoothing_window, (int, np.integer)) and self.smoothing_window >= 1
                 and self.smoothing_window % 2 == 1):
             raise ValueError(f'smoothing_window must be a positive odd integer, got {self.smoothing_window}')
-        positive = ('rate', 'max_gap', 'max_finger_gap', 'split_gap', 'min_duration', 'outlier_jump', 'min_camera_range',
-                    'rest_speed', 'min_travel') + (('rest_split',) if self.rest_split is not None else ())
+        positive = ('rate', 'max_gap', 'max_finger_gap', 'split_gap', 'min_duration', 'outlier_jump',
+                    'min_camera_range', 'rest_speed', 'min_travel') + (('rest_split',) if self.rest_split is not None else ())
         for name in positive:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):

@@ -26,8 +26,9 @@ def duration_to_sec(d):
 
 
 def sec_to_duration(t):
-    sec = int(np.floor(t))
-    return Duration(sec=sec, nanosec=int(round((t - sec) * 1e9)) % 1_000_000_000)
+    """Duration of t seconds, rounded to the nanosecond (t = 23.9999999997 is 24 s, not 23 s)."""
+    sec, nanosec = divmod(int(round(float(t) * 1e9)), 1_000_000_000)
+    return Duration(sec=sec, nanosec=nanosec)
 
 
 def time_to_sec(t):

@@ -28,17 +28,20 @@
   avoidance tends to go above; duck 10-35 %, shortest avoidance tends to go around; imitation penetration >= 1 cm): the imitation penetrates the sphere.
   The obstacles stand in the air (as on a stand) because on the table top their spheres (tops at
   0.05 / 0.07 m in the base frame) lie below the demonstrated transfer paths (gripper z 0.0-0.17 m).
-  The MPC obstacle is that sphere inflated by the gripper's size (GRIPPER_SIZE = 3 cm: E(y) is the
-  finger-tip frame and the fingers reach 4.4 cm sideways; without it the fingers touch the bowl while
-  the frame keeps 1 mm from the sphere).  Imitation penetration is reported against the perceived
-  (uninflated) sphere, clearances of the adaptation against the inflated one.
+  The MPC gets the perceived sphere; it keeps every sphere of the arm's body model out of it
+  (kinematics.BODY_SPHERES: elbow, forearm, wrist, hand, fingers, the finger tip with the open fingers'
+  3 cm reach).  A situation is drawn again until the whole arm is END_CLEARANCE outside the sphere at
+  the start and the target.  Clearances are those of the body spheres.
 * Execution: sim reset at y(0), obstacle placed, the adapted 201-step trajectory sent with equal time
   steps over arm_motion.execution_timing (6 s, stretched if a step needs more than 50 % of a URDF
   velocity limit) with finite-difference velocities (cubic Hermite interpolation in the simulator stays
   below 1.5x the step's mean velocity, so below the limit); reported: contact events with the obstacle, gripper RMS tracking error, duration.
-* Side rule: at the step c where the imitation passes closest to the obstacle centre,
-  u = (E(y(c)) - O) / ||E(y(c)) - O||: "above" if u_z >= ||u_xy|| (elevation >= 45 deg), "below" if
-  -u_z >= ||u_xy||, otherwise "around".
+* Path quality on the whole adapted path (adaptation.path_quality): length over the imitation's, loops
+  (stretches where the progress along the imitation goes back by more than 1 cm), largest deviation from
+  the imitation, and the largest deviation where nothing requires one (points whose nearest imitation
+  point is more than 5 cm from the obstacle's surface).  The side taken is judged from the whole passage
+  (path_quality.passage_side): 'above' if every point over the obstacle's footprint is above its top,
+  'around' if no point is over the footprint, 'through' otherwise.
 e(i) is measured in joint space against the fixed feedback, which the MPC cannot reproduce exactly
 (other posture / timing), so it converges to a plateau above 0.
 Exit status 1 if any check fails (the failed checks are printed).
@@ -59,6 +62,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from manip_learning_ros import storage  # noqa: E402
 from manip_learning_ros.robot.baxter_simulation import BaxterSimulation  # noqa: E402
 from manip_learning_ros.adaptation.coactive_learning import CoactiveLearner, learning_error  # noqa: E402
+from manip_learning_ros.adaptation import path_quality  # noqa: E402
 from manip_learning_ros.adaptation.feedback_trajectories import nudge  # noqa: E402
 from manip_learning_ros.robot.kinematics import BaxterArm  # noqa: E402
 from manip_learning_ros.robot.arm_motion import execution_timing  # noqa: E402
@@ -75,20 +79,13 @@ FEEDBACK_MARGIN = 0.04
 MIN_TRANSFER = 0.38   # m between start and target (the obstacle sphere is 0.2-0.3 m wide)
 END_CLEARANCE = 0.05  # m of start / target outside the (inflated) obstacle sphere
 GRIPPER_SIZE = 0.03   # E(y) is the finger-tip frame; the fingers reach 4.4 cm sideways of it
-FIG_3_6B = 'leaking_bottle'   # the scenario of the thesis' learning curve
+MEDIAN_RATIO, MAX_RATIO = 1.3, 1.6   # path length over the imitation's an operator accepts (issue 18)
+BACK_ON_PATH = 0.03   # m: largest deviation from the imitation where no obstacle requires one
 
 
-def classify_side(P, P_D, obstacle):
-    """'above' / 'below' / 'around' by the rule of the module docstring."""
-    c = int(np.argmin(np.linalg.norm(P_D - obstacle[:3], axis=1)))
-    u = P[c] - obstacle[:3]
-    u = u / np.linalg.norm(u)
-    horiz = np.linalg.norm(u[:2])
-    if u[2] >= horiz:
-        return 'above'
-    if -u[2] >= horiz:
-        return 'below'
-    return 'around'
+def quality(arm, y, P_D, obstacle):
+    """Whole-path measures (path_quality.summary) of the joint trajectory y, gripper path."""
+    return path_quality.summary(arm.fk_positions(y), P_D, obstacle[None])
 
 
 def clearance(P, obstacle):
@@ -125,11 +122,13 @@ class World:
 def make_situation(rng, promp, arm, world, depth):
     """Random start/target and obstacle on the imitation path (module docstring); the obstacle body is
     placed where the situation wants its sphere."""
-    _, _, y_D, sigma_D, centre = obstacle_situation(rng, promp, arm, world.radius, depth, GRIPPER_SIZE,
-                                                    MIN_TRANSFER, END_CLEARANCE)
-    world.sim.reset({'left': y_D[0]})
-    obstacle = world.place(centre)
-    return y_D, sigma_D, obstacle, obstacle + np.r_[0.0, 0.0, 0.0, GRIPPER_SIZE]
+    while True:
+        _, _, y_D, sigma_D, centre = obstacle_situation(rng, promp, arm, world.radius, depth, GRIPPER_SIZE,
+                                                        MIN_TRANSFER, END_CLEARANCE)
+        world.sim.reset({'left': y_D[0]})
+        obstacle = world.place(centre)
+        if min(np.min(arm.body_clearance(q, obstacle)) for q in (y_D[0], y_D[-1])) >= END_CLEARANCE:
+            return y_D, sigma_D, obstacle, obstacle
 
 
 def fig_3_4(promp, arm, held, out):
@@ -197,7 +196,7 @@ def scenario(name, scene, body, mode, depth, promp, arm, adapter, out, iteration
         y_D, sigma_D, perceived, obstacle = make_situation(rng, promp, arm, world, depth)
         P_D = arm.fk_positions(y_D)
         first = adapter.adapt(y_D, sigma_D, obstacle[None], w0)
-        if first.success and classify_side(arm.fk_positions(first.y), P_D, obstacle) != mode:
+        if first.success and path_quality.passage_side(arm.fk_positions(first.y), obstacle) != mode:
             break
     else:
         raise RuntimeError(f'{name}: no learning situation where the initial adaptation avoids differently')
@@ -216,18 +215,18 @@ def scenario(name, scene, body, mode, depth, promp, arm, adapter, out, iteration
     for _ in range(practice_situations):
         yp, sp, _, op = make_situation(rng, promp, arm, world, depth)
         res = adapter.adapt(yp, sp, op[None], learner.weights)
-        side = classify_side(arm.fk_positions(res.y), arm.fk_positions(yp), op) if res.success else 'failed'
+        side = path_quality.passage_side(arm.fk_positions(res.y), op) if res.success else 'failed'
         practice.append({'side': side, 'feedback': res.success and side != mode})
         if practice[-1]['feedback']:
             learner.set_adapted(res.y, yp, sp, op[None])
             learner.feedback(nudge(arm, res.y, op[None], mode, margin=FEEDBACK_MARGIN))
             w_hist.append(learner.weights.copy())
     learn = {'imitation_clearance_m': clearance(P_D, perceived), 'obstacle': perceived.tolist(),
-             'initial_side': classify_side(arm.fk_positions(first.y), P_D, obstacle),
+             'initial_side': path_quality.passage_side(arm.fk_positions(first.y), obstacle),
              'initial_min_clearance_m': float(np.min(first.step_clearance)),
-             'feedback_side': classify_side(P_bar, P_D, obstacle),
+             'feedback_side': path_quality.passage_side(P_bar, obstacle),
              'feedback_min_clearance_m': clearance(P_bar, obstacle),
-             'learned_side': classify_side(arm.fk_positions(adapted.y), P_D, obstacle),
+             'learned_side': path_quality.passage_side(arm.fk_positions(adapted.y), obstacle),
              'learning_curve_e': curve, 'practice': practice, 'weight_names': learner.layout.names(),
              'weights': [w.tolist() for w in w_hist]}
     fig, axes = plt.subplots(2, 2, figsize=(11, 8))
@@ -246,20 +245,25 @@ def scenario(name, scene, body, mode, depth, promp, arm, adapter, out, iteration
         row['imitation_sim'] = {'state': status.state, 'contact': bool(contacts)}
         init = adapter.adapt(yn, sn, on[None], w0)
         row['initial'] = {'success': init.success, 'reason': init.reason,
-                          'side': classify_side(arm.fk_positions(init.y), PnD, on) if init.success else 'failed',
-                          'min_clearance_m': float(np.min(init.step_clearance))}
+                          'side': path_quality.passage_side(arm.fk_positions(init.y), on) if init.success else 'failed',
+                          'min_clearance_m': float(np.min(init.step_clearance)),
+                          'quality': quality(arm, init.y, PnD, on) if init.success else {}}
         res = adapter.adapt(yn, sn, on[None], learner.weights)
         row['learned'] = {'success': res.success, 'reason': res.reason,
-                          'side': classify_side(arm.fk_positions(res.y), PnD, on) if res.success else 'failed',
+                          'side': path_quality.passage_side(arm.fk_positions(res.y), on) if res.success else 'failed',
                           'min_clearance_m': float(np.min(res.step_clearance)),
-                          'mpc_ms_per_step': 1e3 * float(np.mean(res.solve_times))}
+                          'quality': quality(arm, res.y, PnD, on) if res.success else {},
+                          'mpc_ms_per_step': 1e3 * float(np.mean(res.solve_times)),
+                          'mpc_ms_p99': 1e3 * float(np.percentile(res.solve_times, 99))}
         if res.success:
             status, contacts, tracking, duration = world.execute(arm, res.y, on[:3])
             executed = tracking.gripper_actual
             row['learned'].update(sim_state=status.state, sim_error=status.error_string, contact=bool(contacts),
                                   contact_links=sorted({c.robot_link for c in contacts}),
                                   rms_tracking_m=tracking.gripper_rms_error, duration_s=duration,
-                                  executed_min_clearance_m=clearance(executed, on))
+                                  executed_min_clearance_m=clearance(executed, on),
+                                  executed_quality=path_quality.summary(executed, PnD, on[None]),
+                                  executed_side=path_quality.passage_side(executed, on))
         if k == 0:
             plot_paths(axes[0, 1], axes[1, 1], [('imitation', PnD, 'k:'),
                                                 ('initial w', arm.fk_positions(init.y), 'b-'),
@@ -280,8 +284,9 @@ def checks_for(name, mode, res):
     rows = res['new_situations']
     ok_rows = [r for r in rows if r['learned']['success'] and r['learned'].get('sim_state') == 'succeeded']
     preferred = sum(r['learned']['side'] == mode for r in rows)
+    ratios = [r['learned']['quality']['length_ratio'] for r in rows if r['learned']['success']]
     e = np.asarray(res['learning_curve_e'])
-    checks = {
+    return {
         f'{name}: imitation penetrates the obstacle (learning + all new situations)':
             res['imitation_clearance_m'] < 0 and all(r['imitation_clearance_m'] < 0 for r in rows),
         f'{name}: initial-weight adaptation avoids the obstacle':
@@ -291,15 +296,18 @@ def checks_for(name, mode, res):
             res['feedback_side'] == mode and res['feedback_min_clearance_m'] > 0,
         f'{name}: learned adaptation succeeds and executes in sim (all new situations)': len(ok_rows) == len(rows),
         f'{name}: no sim contact with the obstacle': all(not r['learned'].get('contact', True) for r in rows),
-        f'{name}: preferred side {mode} in >= 80 % of new situations': preferred >= 0.8 * len(rows),
+        f'{name}: preferred side {mode} over the whole passage in >= 9 of {len(rows)} new situations':
+            preferred >= 0.9 * len(rows),
+        f'{name}: learned path length <= {MEDIAN_RATIO}x the imitation (median), never > {MAX_RATIO}x':
+            bool(ratios) and np.median(ratios) <= MEDIAN_RATIO and max(ratios) <= MAX_RATIO,
+        f'{name}: no loops or backtracking (progress along the imitation monotone within 1 cm)':
+            all(r['learned']['quality'].get('backtracks', 1) == 0 for r in rows),
+        f'{name}: back on the imitation within {100 * BACK_ON_PATH:.0f} cm away from the obstacle':
+            all(r['learned']['quality'].get('excess_deviation_m', 1.0) <= BACK_ON_PATH for r in rows),
+        f'Fig 3.6b ({name}): e(i) decreases and converges (e_last <= 0.9 e_1, no rise > 0.02 e_1, '
+        f'|e_last - e_prev| <= 0.02 e_1)': bool(e[-1] <= 0.9 * e[0] and np.all(np.diff(e) <= 0.02 * e[0])
+                                                and abs(e[-1] - e[-2]) <= 0.02 * e[0]),
     }
-    if name == FIG_3_6B:
-        checks[f'Fig 3.6b ({name}): e(i) decreases and converges (e_last <= 0.9 e_1, no rise > 0.02 e_1, '
-               f'|e_last - e_prev| <= 0.02 e_1)'] = bool(e[-1] <= 0.9 * e[0] and np.all(np.diff(e) <= 0.02 * e[0])
-                                                         and abs(e[-1] - e[-2]) <= 0.02 * e[0])
-    else:   # reported with its rises (see the closing print), required to end below where it started
-        checks[f'{name}: e(i) ends below e_1'] = bool(e[-1] < e[0])
-    return checks
 
 
 def main():
@@ -344,15 +352,24 @@ def main():
         changed = [j for j in range(len(names)) if abs(w[-1, j] - w[0, j]) > 0.05]
         print('  weights initial -> final: ' + ', '.join(f'{names[j]} {w[0, j]:.1f}->{w[-1, j]:.1f}'
                                                          for j in changed))
-        print('  sit | imit clear | imit contact | initial side | learned side | min clear | contact | '
-              'RMS track | duration')
+        print('  sit | imit clear | initial side | learned side | length ratio | loops | max dev | excess dev | '
+              'arm clear | contact | executed side | RMS track | MPC p99')
         for r in res['new_situations']:
             L = r['learned']
-            print(f'  {r["situation"]:3d} | {r["imitation_clearance_m"]:+9.3f}m | {str(r["imitation_sim"]["contact"]):12s} | '
-                  f'{r["initial"]["side"]:12s} | {L["side"]:12s} | {L["min_clearance_m"]:+8.4f}m | '
-                  f'{str(L.get("contact", "-")):7s} | {1e3 * L.get("rms_tracking_m", np.nan):6.2f}mm | '
-                  f'{L.get("duration_s", np.nan):.2f}s' + ('' if L.get('sim_state', 'succeeded') == 'succeeded'
-                                                            else f' sim {L.get("sim_state")}: {L.get("sim_error")}'))
+            Q = L.get('quality') or {}
+            print(f'  {r["situation"]:3d} | {r["imitation_clearance_m"]:+9.3f}m | {r["initial"]["side"]:12s} | '
+                  f'{L["side"]:12s} | {Q.get("length_ratio", np.nan):12.2f} | {Q.get("backtracks", -1):5d} | '
+                  f'{Q.get("max_deviation_m", np.nan):6.3f}m | {Q.get("excess_deviation_m", np.nan):9.3f}m | '
+                  f'{L["min_clearance_m"]:+8.4f}m | {str(L.get("contact", "-")):7s} | '
+                  f'{L.get("executed_side", "-"):13s} | {1e3 * L.get("rms_tracking_m", np.nan):6.2f}mm | '
+                  f'{L.get("mpc_ms_p99", np.nan):5.1f}ms' + ('' if L.get('sim_state', 'succeeded') == 'succeeded'
+                                                         else f' sim {L.get("sim_state")}: {L.get("sim_error")}')
+                  + ('' if L['success'] else f' FAILED: {L["reason"]}'))
+        ratios = [r['learned']['quality']['length_ratio'] for r in res['new_situations'] if r['learned']['success']]
+        if ratios:
+            print(f'  learned path length ratio: median {np.median(ratios):.2f}, max {max(ratios):.2f}; '
+                  f'loops in {sum(r["learned"]["quality"].get("backtracks", 0) > 0 for r in res["new_situations"])}'
+                  f' of {len(res["new_situations"])} paths')
         checks.update(checks_for(name, mode, res))
     results['checks'] = checks
     results['wall_time_s'] = time.time() - t0

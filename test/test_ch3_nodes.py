@@ -65,7 +65,7 @@ def test_imitation_adaptation_feedback_and_restart(graph):
 
     tool = subprocess.run(['feedback_tool', 'nudge', 'around'], capture_output=True, text=True, timeout=120)
     assert tool.returncode == 0, tool.stdout + tool.stderr
-    assert 'learning error e(i)' in tool.stdout and 'w_O0_dev_y' in tool.stdout
+    assert 'learning error e(i)' in tool.stdout and 'w_O0_beside' in tool.stdout
     wait_until(lambda: any(w.object_type == 'bottle' and w.iteration == 1 for w in graph.weights), 10.0,
                'no updated weights for the bottle')
     learned = next(w for w in graph.weights if w.object_type == 'bottle' and w.iteration == 1)

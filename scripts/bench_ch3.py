@@ -85,15 +85,16 @@ def main():
     args = ap.parse_args()
     arm = BaxterArm()
     promp = ProMP().fit(load_demos(share_path('data', 'transfer_demos', 'train.json')))
-    held = load_demos(share_path('data', 'transfer_demos', 'held_out.json'))[0]['positions']
+    demos = load_demos(share_path('data', 'transfer_demos', 'train.json'))
+    longest = max(demos, key=lambda demo: np.linalg.norm(demo['start'][:2] - demo['target'][:2]))['positions']
     cond = []
-    for _ in range(1000):
+    for _ in range(1000):   # the longest training transfer: 3 obstacles on it leave the arm free at both ends
         t0 = time.perf_counter()
-        y_D, sigma_D = promp.condition(held[0], held[-1])
+        y_D, sigma_D = promp.condition(longest[0], longest[-1])
         cond.append(time.perf_counter() - t0)
     print(f'ProMP conditioning: median {1e3 * np.median(cond):.3f} ms, max {1e3 * np.max(cond):.3f} ms')
     P_D = arm.fk_positions(y_D)
-    centres = [P_D[100], P_D[60] + [0.0, 0.0, 0.02], P_D[140] + [0.02, 0.0, 0.0]]
+    centres = [P_D[100], P_D[75] + [0.0, 0.0, 0.02], P_D[125] + [0.02, 0.0, 0.0]]
     radii = [0.06, 0.05, 0.05]
     results = {'promp_condition_ms_median': 1e3 * float(np.median(cond)), 'cases': []}
     t0 = time.perf_counter()
@@ -109,6 +110,8 @@ def main():
         row = {'n_obstacles': n}
         for name, adapter in (('vm', vm), ('compiled', compiled)):
             res = adapter.adapt(y_D, sigma_D, obstacles, w)
+            if not res.success:
+                raise RuntimeError(f'{n} obstacle(s), MPCAdapter[{name}]: {res.reason}')
             row[name] = {'success': res.success, 'total_s': res.total_time,
                          'mean_ms': 1e3 * float(np.mean(res.solve_times)),
                          'median_ms': 1e3 * float(np.median(res.solve_times)),

@@ -13,3 +13,4 @@ hand_tracker_ingest:
     workspace_max: [0.9, 1.1, 0.6]
     task: ''
     end_of_demo_timeout: 1.0
+    max_demo_frames: 36000         # a live demonstration is ended after this many frames (bounded buffer)

@@ -16,6 +16,7 @@ import hashlib
 import json
 import os
 import re
+import stat
 import tempfile
 import time
 
@@ -232,3 +233,26 @@ def list_items(directory, warn=None):
             set_aside(os.path.join(directory, fname), f'not a stored item (names match {ITEM_RE.pattern})',
                       warn, kind='stray')
     return sorted(names)
+
+
+def read_input_file(path, max_bytes, what='file'):
+    """Bytes of a file given as input (a recording, a scene, a model): ValueError unless it is a regular file
+    of at most max_bytes. Opened without blocking and checked on the open descriptor, so a FIFO, a device or
+    a directory under the expected name is refused instead of blocking or being read without end."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    except OSError as exc:
+        raise ValueError(f'cannot open {what} {path}: {exc.strerror}') from exc
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            raise ValueError(f'{what} {path} is not a regular file')
+        if info.st_size > max_bytes:
+            raise ValueError(f'{what} {path} has {info.st_size} bytes, at most {max_bytes}')
+        with os.fdopen(fd, 'rb', closefd=False) as fh:
+            data = fh.read(max_bytes + 1)
+    finally:
+        os.close(fd)
+    if len(data) > max_bytes:
+        raise ValueError(f'{what} {path} grew beyond {max_bytes} bytes')
+    return data

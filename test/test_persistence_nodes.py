@@ -104,7 +104,8 @@ def test_skill_learner_starts_on_damaged_files_republishes_and_learns_each_demon
     assert library.versions('chop') == [1, 2, 3]       # chop_a was not learned a second time
     assert library.entry('chop', 3)[2]['task'] == 'chop'
     pub.publish(hand_demo('long', 'c' * 240, 4))       # its files' names would be too long (was a crash loop)
-    wait_until(lambda: 'cannot learn ccc' in learner.output(), 60.0, 'over-long task not refused')
+    wait_until(lambda: 'Demonstration.task: 240 characters, at most 100' in learner.output(), 60.0,
+               'over-long task not refused')
     assert learner.alive()
 
 
@@ -208,7 +209,7 @@ def test_coactive_starts_on_damaged_files_keeps_default_weights_and_applies_a_re
     assert again.success and again.iteration == 2, again.message
     msg.context.object_type = 'b' * 250                # its file's name would be too long (was a crash loop)
     adapted_pub.publish(msg)
-    wait_until(lambda: 'adapted trajectory ignored: object type must be' in node.output(), 20.0,
+    wait_until(lambda: 'AdaptedTrajectory.context.object_type: 250 characters, at most 100' in node.output(), 20.0,
                'over-long object type not refused')
     assert node.alive()
 

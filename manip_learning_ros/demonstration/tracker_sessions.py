@@ -33,11 +33,14 @@ or ``matrix`` 4x4) and ``body_frame`` (demonstrator_centre, robot_centre, mappin
 """
 import csv
 import io
+import json
 import math
 import os
+import struct
 
 import numpy as np
 import yaml
+from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from mcap_ros2.writer import Writer
@@ -53,6 +56,10 @@ JSON_FORMAT = 'manip_learning_ros/hand_tracker_session'
 TOPIC = '/hand_tracker/frames'
 MSG_TYPE = 'manip_learning_msgs/msg/HandTrackerFrame'
 NO_DEMO_INDEX = 2 ** 32 - 1
+MAX_SESSION_BYTES = 64 * 2 ** 20  # a recording file (a 20-minute 30 Hz CSV session has about 4 MB)
+# what a malformed recording raises in the csv, json and mcap readers besides ValueError
+_MALFORMED = (csv.Error, RecursionError, TypeError, KeyError, IndexError, AttributeError, struct.error, EOFError,
+              McapError)
 _SEP = '=' * 80
 HAND_TRACKER_FRAME_SCHEMA = f"""\
 # manip_learning_msgs/msg/HandTrackerFrame: one frame of a markerless hand tracker (camera frame, metres)
@@ -106,8 +113,7 @@ def write_session_csv(path, session):
 
 def read_session_csv(path, name=None):
     """Read a CSV session (format in the module docstring)."""
-    with open(path, newline='') as fh:
-        lines = fh.read().splitlines()
+    lines = storage.read_input_file(path, MAX_SESSION_BYTES, 'session').decode().splitlines()
     meta = {}
     k = 0
     while k < len(lines) and (lines[k].startswith('#') or not lines[k].strip()):
@@ -194,7 +200,7 @@ def write_session_json(path, session):
 
 
 def read_session_json(path):
-    session = session_from_dict(storage.read_json(path))
+    session = session_from_dict(json.loads(storage.read_input_file(path, MAX_SESSION_BYTES, 'session').decode()))
     session.meta['path'] = os.path.abspath(path)
     return session
 
@@ -259,7 +265,7 @@ def write_session_mcap(path, session, topic=TOPIC):
 
 def read_session_mcap(path, topic=TOPIC, name=None):
     """Read the HandTrackerFrame messages of `topic` from an MCAP file, in recording order."""
-    with open(path, 'rb') as fh:
+    with io.BytesIO(storage.read_input_file(path, MAX_SESSION_BYTES, 'session')) as fh:
         reader = make_reader(fh, decoder_factories=[DecoderFactory()])
         summary = reader.get_summary()
         if summary is None or not any(c.topic == topic for c in summary.channels.values()):
@@ -283,12 +289,16 @@ def read_session_mcap(path, topic=TOPIC, name=None):
 # ---------------------------------------------------------------- any format, set-up
 
 def read_session(path):
-    """Read a session by file extension (.csv, .json, .mcap)."""
+    """Read a session by file extension (.csv, .json, .mcap): a regular file of at most MAX_SESSION_BYTES.
+    Raises ValueError with the reason for anything else, whatever the parser found wrong."""
     ext = os.path.splitext(path)[1].lower()
     readers = {'.csv': read_session_csv, '.json': read_session_json, '.mcap': read_session_mcap}
     if ext not in readers:
         raise ValueError(f'{path}: unknown session format {ext!r}; use .csv, .json or .mcap')
-    return readers[ext](path)
+    try:
+        return readers[ext](path)
+    except _MALFORMED as exc:
+        raise ValueError(f'{path}: malformed {ext[1:]} session ({type(exc).__name__}: {exc})') from exc
 
 
 def write_session(path, session):

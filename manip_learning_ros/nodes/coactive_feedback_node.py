@@ -20,7 +20,8 @@ from manip_learning_ros import storage
 from manip_learning_ros.ros import conversions as cv
 from manip_learning_ros.adaptation.coactive_learning import CoactiveLearner
 from manip_learning_ros.robot.kinematics import BaxterArm
-from manip_learning_ros.ros.node_tools import LATCHED, WEIGHTS_QOS, Status, declare, spin
+from manip_learning_ros.ros.validation import MAX_OBJECT_TYPES
+from manip_learning_ros.ros.node_tools import LATCHED, WEIGHTS_QOS, Status, declare, serve, spin, subscribe
 from manip_learning_ros.paths import data_home
 from manip_learning_ros.adaptation.reward_features import WeightLayout
 
@@ -39,8 +40,8 @@ class CoactiveFeedbackNode(Node):
         self.lock = threading.Lock()
         self.learners = {}
         self.pub = self.create_publisher(RewardWeights, '/reward_weights', WEIGHTS_QOS)
-        self.create_subscription(AdaptedTrajectory, '/adapted_trajectory', self.on_adapted, LATCHED)
-        self.create_service(SubmitFeedback, '~/submit', self.on_submit)
+        subscribe(self, AdaptedTrajectory, '/adapted_trajectory', self.on_adapted, LATCHED)
+        serve(self, SubmitFeedback, '~/submit', self.on_submit)
         os.makedirs(self.directory, exist_ok=True)
         for name in storage.list_items(self.directory, self.warn):
             object_type = '' if name == DEFAULT_FILE else name
@@ -52,6 +53,8 @@ class CoactiveFeedbackNode(Node):
             raise ValueError(f'object type must be empty or match {storage.ITEM_RE.pattern} (not {DEFAULT_FILE!r}), '
                              f'got {object_type[:120]!r}')
         if object_type not in self.learners:
+            if len(self.learners) >= MAX_OBJECT_TYPES:
+                raise ValueError(f'already {MAX_OBJECT_TYPES} object types; {object_type!r} is not added')
             path = os.path.join(self.directory, f'{object_type or DEFAULT_FILE}.json')
             self.learners[object_type] = CoactiveLearner(path, self.arm, self.layout, warn=self.warn)
         return self.learners[object_type]
@@ -63,28 +66,19 @@ class CoactiveFeedbackNode(Node):
         self.pub.publish(cv.weights_to_msg(self.layout, learner.weights, object_type, learner.iteration))
 
     def on_adapted(self, msg):
-        try:
-            _, _, y_D, sigma_D = cv.trajectory_with_variance_to_arrays(msg.imitation, self.arm.joint_names)
-            _, _, y, _ = cv.joint_trajectory_to_arrays(msg.adapted, self.arm.joint_names)
-            obstacles = cv.obstacle_array(msg.context)
-            with self.lock:
-                self.learner(msg.context.object_type).set_adapted(
-                    y, y_D, np.zeros_like(y_D) if sigma_D is None else sigma_D, obstacles,
-                    source=[msg.header.stamp.sec, msg.header.stamp.nanosec])
-        except ValueError as exc:
-            self.status.report('warn', f'adapted trajectory ignored: {exc}')
+        _, _, y_D, sigma_D = cv.trajectory_with_variance_to_arrays(msg.imitation, self.arm.joint_names)
+        _, _, y, _ = cv.joint_trajectory_to_arrays(msg.adapted, self.arm.joint_names)
+        obstacles = cv.obstacle_array(msg.context)
+        with self.lock:
+            self.learner(msg.context.object_type).set_adapted(
+                y, y_D, np.zeros_like(y_D) if sigma_D is None else sigma_D, obstacles,
+                source=[msg.header.stamp.sec, msg.header.stamp.nanosec])
 
     def on_submit(self, request, response):
         object_type = request.context.object_type
-        try:
-            _, _, y_bar, _ = cv.joint_trajectory_to_arrays(request.feedback, self.arm.joint_names)
-            with self.lock:
-                learner = self.learner(object_type)
-                record = learner.feedback(y_bar, idempotent=True)
-        except ValueError as exc:
-            response.success, response.message = False, f'feedback rejected: {exc}'
-            self.status.report('warn', response.message)
-            return response
+        _, _, y_bar, _ = cv.joint_trajectory_to_arrays(request.feedback, self.arm.joint_names)
+        with self.lock:
+            record = self.learner(object_type).feedback(y_bar, idempotent=True)
         response.success = True
         response.iteration = int(record['iteration'])
         response.learning_error = float(record['error'])

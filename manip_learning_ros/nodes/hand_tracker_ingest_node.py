@@ -19,7 +19,8 @@ from visualization_msgs.msg import MarkerArray
 from manip_learning_msgs.msg import Demonstration, HandTrackerFrame
 from manip_learning_msgs.srv import ReplaySession
 from manip_learning_ros.ros import conversions as cv
-from manip_learning_ros.ros.node_tools import DEMONSTRATIONS_QOS, LATCHED, Status, declare, spin
+from manip_learning_ros.ros.node_tools import DEMONSTRATIONS_QOS, LATCHED, Status, declare, guarded, serve, spin, \
+    subscribe
 from manip_learning_ros.demonstration.tracker_processing import ProcessingParams, process_session
 from manip_learning_ros.demonstration.tracker_sessions import NO_DEMO_INDEX, load_demonstrations, resolve_setup, \
     session_from_messages
@@ -57,17 +58,20 @@ class HandTrackerIngestNode(Node):
         self.extrinsics, self.body, used = resolve_setup(None, self.setup_file)
         self.pub = self.create_publisher(Demonstration, '/demonstrations', DEMONSTRATIONS_QOS)
         self.marker_pub = self.create_publisher(MarkerArray, '/visualization/demonstrations', LATCHED)
-        self.create_subscription(HandTrackerFrame, '/hand_tracker/frames', self.on_frame, 1000)
-        self.create_service(ReplaySession, '~/replay_session', self.on_replay)
-        self.create_timer(0.1, self.check_timeout)
+        self.max_frames = declare(self, 'max_demo_frames', 36000, 'live: a demonstration is ended after this many '
+                                  'frames (bounds the buffer: 20 min at 30 Hz)', 100, 1_000_000)
+        subscribe(self, HandTrackerFrame, '/hand_tracker/frames', self.on_frame, 1000)
+        serve(self, ReplaySession, '~/replay_session', self.on_replay)
+        self.create_timer(0.1, guarded(self, 'end_of_demo_timeout', self.check_timeout))
         self.lock = threading.Lock()
         self.buffer, self.last_frame = [], None
         self.status.report('ok', 'waiting for tracker frames', setup=used)
 
     def on_frame(self, msg):
         with self.lock:
-            if self.buffer and msg.demonstration_index != self.buffer[-1].demonstration_index \
-                    and msg.demonstration_index != NO_DEMO_INDEX:
+            if self.buffer and (len(self.buffer) >= self.max_frames or (
+                    msg.demonstration_index != self.buffer[-1].demonstration_index
+                    and msg.demonstration_index != NO_DEMO_INDEX)):
                 frames, self.buffer = self.buffer, []
             else:
                 frames = None
@@ -96,9 +100,7 @@ class HandTrackerIngestNode(Node):
         try:
             results = load_demonstrations(request.path, self.setup_file, self.params)
         except (OSError, ValueError) as exc:
-            response.success, response.message = False, f'cannot replay {request.path}: {exc}'
-            self.status.report('warn', response.message)
-            return response
+            raise ValueError(f'cannot replay {request.path}: {exc}') from exc
         response.accepted, reasons = self.publish(results, request.task)
         response.rejected, response.rejection_reasons = len(reasons), reasons
         response.success = response.accepted > 0

@@ -18,8 +18,10 @@ from manip_learning_msgs.srv import AdaptMovement
 from manip_learning_ros.ros import conversions as cv
 from manip_learning_ros.robot.kinematics import BaxterArm
 from manip_learning_ros.adaptation.mpc_adapter import MPCAdapter
-from manip_learning_ros.ros.node_tools import LATCHED, WEIGHTS_QOS, Status, declare, spin
+from manip_learning_ros.ros.validation import MAX_OBJECT_TYPES
+from manip_learning_ros.ros.node_tools import LATCHED, WEIGHTS_QOS, Status, declare, serve, spin, subscribe
 from manip_learning_ros.paths import data_home
+
 
 
 class MpcAdapterNode(Node):
@@ -40,33 +42,28 @@ class MpcAdapterNode(Node):
         self.perceived = None
         self.weights = {}
         self.version = 0
-        self.create_subscription(TrajectoryWithVariance, '/imitation', self.on_imitation, LATCHED)
-        self.create_subscription(TaskContext, '/perception/task_context', self.on_context, 10)
-        self.create_subscription(RewardWeights, '/reward_weights', self.on_weights, WEIGHTS_QOS)
+        subscribe(self, TrajectoryWithVariance, '/imitation', self.on_imitation, LATCHED)
+        subscribe(self, TaskContext, '/perception/task_context', self.on_context, 10)
+        subscribe(self, RewardWeights, '/reward_weights', self.on_weights, WEIGHTS_QOS)
         self.pub = self.create_publisher(AdaptedTrajectory, '/adapted_trajectory', LATCHED)
         self.marker_pub = self.create_publisher(MarkerArray, '/visualization/adapted', LATCHED)
-        self.create_service(AdaptMovement, '~/adapt', self.on_adapt)
+        serve(self, AdaptMovement, '~/adapt', self.on_adapt)
         self.status.report('ok', 'ready', compiled=self.adapter.compile_status, horizon=horizon)
 
     def on_imitation(self, msg):
+        cv.trajectory_with_variance_to_arrays(msg, self.arm.joint_names)  # kept only if adapt can use it
         self.imitation = msg
 
     def on_context(self, msg):
-        try:
-            obstacles = cv.obstacle_array(msg)
-        except ValueError as exc:
-            self.get_logger().warning(f'task context ignored: {exc}', throttle_duration_sec=5.0)
-            return
+        obstacles = cv.obstacle_array(msg)
         with self.lock:
             self.perceived, self.version = obstacles, self.version + 1
 
     def on_weights(self, msg):
-        try:
-            w = cv.msg_to_weights(self.layout, msg)
-        except ValueError as exc:
-            self.status.report('warn', f'reward weights ignored: {exc}')
-            return
+        w = cv.msg_to_weights(self.layout, msg)
         with self.lock:
+            if msg.object_type not in self.weights and len(self.weights) >= MAX_OBJECT_TYPES:
+                raise ValueError(f'already weights of {MAX_OBJECT_TYPES} object types; {msg.object_type!r} ignored')
             self.weights[msg.object_type] = w
             self.version += 1
         self.status.report('ok', f'reward weights for {msg.object_type or "default"} updated',
@@ -81,21 +78,16 @@ class MpcAdapterNode(Node):
 
     def on_adapt(self, request, response):
         imitation = request.imitation if request.imitation.trajectory.points else self.imitation
-        try:
-            if imitation is None:
-                raise ValueError('no imitation trajectory: call the ProMP imitator first or pass one')
-            _, times, y_D, sigma_D = cv.trajectory_with_variance_to_arrays(imitation, self.arm.joint_names)
-            if sigma_D is None:
-                sigma_D = np.zeros_like(y_D)
-            context = request.context
-            requested = cv.obstacle_array(context)
-            obstacles, weights, version = self.current(context.object_type, requested)
-            if len(obstacles) > self.adapter.n_max:
-                raise ValueError(f'{len(obstacles)} obstacles, the adapter has {self.adapter.n_max} slots')
-        except ValueError as exc:
-            response.success, response.message = False, str(exc)
-            self.status.report('warn', f'adapt rejected: {exc}')
-            return response
+        if imitation is None:
+            raise ValueError('no imitation trajectory: call the ProMP imitator first or pass one')
+        _, times, y_D, sigma_D = cv.trajectory_with_variance_to_arrays(imitation, self.arm.joint_names)
+        if sigma_D is None:
+            sigma_D = np.zeros_like(y_D)
+        context = request.context
+        requested = cv.obstacle_array(context)
+        obstacles, weights, version = self.current(context.object_type, requested)
+        if len(obstacles) > self.adapter.n_max:
+            raise ValueError(f'{len(obstacles)} obstacles, the adapter has {self.adapter.n_max} slots')
         seen = {'version': version}
 
         def update(_t, _y):

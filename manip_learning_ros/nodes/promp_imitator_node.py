@@ -18,10 +18,10 @@ from visualization_msgs.msg import MarkerArray
 from manip_learning_msgs.msg import Demonstration, TrajectoryWithVariance
 from manip_learning_msgs.srv import ImitateMovement
 from manip_learning_ros.ros import conversions as cv
-from manip_learning_ros.robot.arm_motion import PathNotExecutable, cartesian_to_joint_path
+from manip_learning_ros.robot.arm_motion import cartesian_to_joint_path
 from manip_learning_ros.robot.kinematics import BaxterArm
 from manip_learning_ros.ros.node_tools import DEMONSTRATIONS_QOS, LATCHED, Status, declare, demonstration_ids, \
-    spin
+    serve, spin, subscribe
 from manip_learning_ros.paths import data_home, share_path
 from manip_learning_ros.adaptation.promp_store import ProMPStore
 from manip_learning_ros.adaptation.transfer_demonstrations import load_demos
@@ -50,8 +50,8 @@ class PrompImitatorNode(Node):
         shipped = [(d['stamps'], d['positions']) for d in load_demos(self.demo_file)]
         self.store = ProMPStore(self.model_file, shipped, self.n_basis, self.n_steps, self.arm.lower, self.arm.upper,
                                 warn=lambda message: self.status.report('warn', message))
-        self.create_subscription(Demonstration, '/demonstrations', self.on_demonstration, DEMONSTRATIONS_QOS)
-        self.create_service(ImitateMovement, '~/imitate', self.on_imitate)
+        subscribe(self, Demonstration, '/demonstrations', self.on_demonstration, DEMONSTRATIONS_QOS)
+        serve(self, ImitateMovement, '~/imitate', self.on_imitate)
         self.status.report('ok', f'ProMP {self.skill} ready', demonstrations=len(self.store.demos),
                            learned=len(self.store.learned), model=self.model_file)
 
@@ -73,29 +73,21 @@ class PrompImitatorNode(Node):
                 positions = cartesian_to_joint_path(self.arm, palm, self.promp.prior()[0][0])
             with self.lock:
                 learned = self.store.learn(ids, times, positions)
-        except (ValueError, PathNotExecutable) as exc:
-            self.status.report('warn', f'demonstration {msg.name} not used: {exc}')
-            return
+        except ValueError as exc:  # also PathNotExecutable
+            raise ValueError(f'demonstration {msg.name} not used: {exc}') from exc
         if learned:
             self.status.report('ok', f'ProMP {self.skill} relearned', demonstrations=len(self.store.demos))
 
     def on_imitate(self, request, response):
         if request.skill_name and request.skill_name != self.skill:
-            response.success, response.message = False, f'this node imitates {self.skill!r}, not ' \
-                f'{request.skill_name!r}'
-            return response
-        try:
-            start = self.arm.check_configuration(request.start_joints)
-            goal = self.arm.check_configuration(request.goal_joints)
-            for name, q in (('start', start), ('goal', goal)):
-                if not self.arm.within_limits(q):
-                    raise ValueError(f'{name} configuration is outside the joint limits')
-            with self.lock:
-                mean, variance = self.promp.condition(start, goal, self.sigma_star)
-        except ValueError as exc:
-            response.success, response.message = False, str(exc)
-            self.status.report('warn', f'imitate failed: {exc}')
-            return response
+            raise ValueError(f'this node imitates {self.skill!r}, not {request.skill_name!r}')
+        start = self.arm.check_configuration(request.start_joints)
+        goal = self.arm.check_configuration(request.goal_joints)
+        for name, q in (('start', start), ('goal', goal)):
+            if not self.arm.within_limits(q):
+                raise ValueError(f'{name} configuration is outside the joint limits')
+        with self.lock:
+            mean, variance = self.promp.condition(start, goal, self.sigma_star)
         times = np.linspace(0.0, self.duration, mean.shape[0])
         response.imitation = cv.arrays_to_trajectory_with_variance(self.arm.joint_names, times, mean, variance,
                                                                     self.skill)

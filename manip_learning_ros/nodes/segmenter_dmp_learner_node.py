@@ -16,6 +16,7 @@ import os
 import time
 
 import numpy as np
+from rclpy.action import ActionClient
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -31,9 +32,8 @@ from manip_learning_ros.demonstration import segmentation as sg
 from manip_learning_ros.demonstration.hand_skill import SkillLibrary, generate, learn_skill, learn_skills
 from manip_learning_ros.robot.kinematics import BaxterArm
 from manip_learning_ros.ros.node_tools import DEMONSTRATIONS_QOS, LATCHED, SKILLS_QOS, Status, declare, \
-    demonstration_ids, in_thread, spin
+    demonstration_ids, in_thread, serve, spin, subscribe
 from manip_learning_ros.paths import data_home
-from manip_learning_ros.ros.trajectory_client import TrajectoryClient, feedback_clock
 from manip_learning_ros.storage import read_checked
 
 
@@ -73,11 +73,11 @@ class SegmenterDmpLearnerNode(Node):
         self.marker_pub = self.create_publisher(MarkerArray, '/visualization/hand_paths', LATCHED)
         self.gripper_pub = self.create_publisher(GripperCommand, '/robot/end_effector/left_gripper/command', 10)
         self.learned = self.library.learned_ids() | self.legacy_learned_ids()
-        self.create_subscription(Demonstration, '/demonstrations', self.on_demonstration, DEMONSTRATIONS_QOS)
-        self.create_subscription(JointState, '/robot/joint_states', self.on_joint_state, 10)
+        subscribe(self, Demonstration, '/demonstrations', self.on_demonstration, DEMONSTRATIONS_QOS)
+        subscribe(self, JointState, '/robot/joint_states', self.on_joint_state, 10)
         # its own group: while it awaits the execution, the default group's callbacks (the action client) run
-        self.create_service(GenerateMovement, '~/generate', self.on_generate, callback_group=ReentrantCallbackGroup())
-        self.trajectories = TrajectoryClient(self, 'left')
+        serve(self, GenerateMovement, '~/generate', self.on_generate, callback_group=ReentrantCallbackGroup())
+        self.action = ActionClient(self, ExecuteJointTrajectory, '/robot/limb/left/follow_joint_trajectory')
         self.joints = None
         skills = self.publish_stored_skills()
         self.status.report('ok', 'ready', skills=skills, library=self.library.directory)
@@ -108,19 +108,12 @@ class SegmenterDmpLearnerNode(Node):
         return count
 
     def on_joint_state(self, msg):
-        try:
-            self.joints = cv.joint_state_positions(msg, self.arm.joint_names)
-        except ValueError as exc:
-            self.get_logger().warning(f'joint state ignored: {exc}', throttle_duration_sec=5.0)
+        self.joints = cv.joint_state_positions(msg, self.arm.joint_names)
 
     def on_demonstration(self, msg):
         if msg.joint_trajectory.points:
             return  # joint-space demonstrations are for the ProMP imitator
-        try:
-            name, task, times, palm, gap = cv.msg_to_hand_demonstration(msg)
-        except ValueError as exc:
-            self.status.report('warn', f'demonstration {msg.name!r} rejected: {exc}')
-            return
+        name, task, times, palm, gap = cv.msg_to_hand_demonstration(msg)
         skill_name = task or name
         ids = demonstration_ids(msg)
         if self.learned.intersection(ids):
@@ -130,8 +123,7 @@ class SegmenterDmpLearnerNode(Node):
         try:
             skills = learn(times, palm, gap, lam=self.lam, n_basis=self.n_basis, name=skill_name, **self.segmentation)
         except ValueError as exc:
-            self.status.report('warn', f'cannot learn {skill_name} from {name}: {exc}')
-            return
+            raise ValueError(f'cannot learn {skill_name} from {name}: {exc}') from exc
         for k, skill in enumerate(skills):
             # each repetition is one write that records the demonstration and which part of it it is: a
             # crash between two of them leaves the demonstration incomplete, so it is learned on (part by part)
@@ -149,14 +141,9 @@ class SegmenterDmpLearnerNode(Node):
         return await in_thread(self, self.generate_movement, request, response)
 
     def generate_movement(self, request, response):
-        try:
-            skill = self.library.load(request.skill_name, request.version or None)
-            motion = generate(skill, cv.point_to_array(request.start), cv.point_to_array(request.grasp),
-                              cv.point_to_array(request.release), request.duration)
-        except ValueError as exc:
-            response.success, response.message = False, str(exc)
-            self.status.report('warn', f'generate failed: {exc}')
-            return response
+        skill = self.library.load(request.skill_name, request.version or None)
+        motion = generate(skill, cv.point_to_array(request.start), cv.point_to_array(request.grasp),
+                          cv.point_to_array(request.release), request.duration)
         response.times = motion.times.tolist()
         response.positions = cv.array_to_points(motion.positions)
         declared = tuple(self.hand_gap_range) if max(self.hand_gap_range) > 0 else None
@@ -191,17 +178,13 @@ class SegmenterDmpLearnerNode(Node):
         return response
 
     def execute(self, trajectory, gripper_plan):
-        """Run the trajectory on the arm's action; switch the gripper when the learned opening changes.
-        Reports success only for a goal the robot reports succeeded with code 0; the goal is cancelled at its
-        deadline (duration + goal time tolerance + trajectory_client.DEADLINE_MARGIN of robot time)."""
-        if not self.trajectories.wait_for_server(5.0):
+        """Run the trajectory on the arm's action; switch the gripper when the learned opening changes."""
+        if not self.action.wait_for_server(timeout_sec=5.0):
             return False, 'no trajectory action server (is baxter_sim or the robot running?)', 0.0
         self.gripper_pub.publish(GripperCommand(position=float(gripper_plan[0][1])))
         state = {'start': None, 'sent': gripper_plan[0][1]}
-        on_clock, progress = feedback_clock()
 
         def on_feedback(fb):
-            on_clock(fb)
             now = cv.time_to_sec(fb.feedback.header.stamp)
             state['start'] = now if state['start'] is None else state['start']
             elapsed = now - state['start']
@@ -211,18 +194,24 @@ class SegmenterDmpLearnerNode(Node):
                 self.gripper_pub.publish(GripperCommand(position=float(due[-1])))
 
         goal = ExecuteJointTrajectory.Goal(trajectory=trajectory)
-        handle, future = self.trajectories.send(goal, on_feedback)
-        if handle is None:
-            return False, future, 0.0
+        sent = self.action.send_goal_async(goal, feedback_callback=on_feedback)
+        if not wait(sent, 10.0) or not sent.result().accepted:
+            return False, 'trajectory goal not accepted', 0.0
+        result_future = sent.result().get_result_async()
         duration = cv.duration_to_sec(trajectory.points[-1].time_from_start)
-        out = self.trajectories.wait(handle, future, duration, 1.0, progress)
-        if not out.succeeded:
-            return False, f'execution {out.state} ({out.error_code}): {out.error_string}', out.rms_error
-        return True, f'executed, gripper RMS error {out.rms_error * 1000:.1f} mm', out.rms_error
+        if not wait(result_future, 60.0 + 5.0 * duration):
+            return False, 'trajectory did not finish in time', 0.0
+        result = result_future.result().result
+        if result.error_code != ExecuteJointTrajectory.Result.SUCCESSFUL:
+            return False, f'execution failed ({result.error_code}): {result.error_string}', result.rms_error
+        return True, f'executed, gripper RMS error {result.rms_error * 1000:.1f} mm', result.rms_error
 
-    def close(self):
-        """Cancel a trajectory goal still running (the node is shutting down)."""
-        self.trajectories.close()
+
+def wait(future, timeout):
+    deadline = time.monotonic() + timeout
+    while not future.done() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    return future.done()
 
 
 def main(args=None):

@@ -19,7 +19,7 @@ from manip_learning_msgs.msg import SubgoalPolicy as SubgoalPolicyMsg
 from manip_learning_msgs.srv import PlanSequence
 from manip_learning_ros.ros import conversions as cv
 from manip_learning_ros.robot.kinematics import BaxterArm
-from manip_learning_ros.ros.node_tools import LATCHED, Status, declare, in_thread, spin
+from manip_learning_ros.ros.node_tools import LATCHED, Status, declare, in_thread, serve, spin, subscribe
 from manip_learning_ros.ros.ros_robot import RosRobot
 from manip_learning_ros.sequential import EpisodeRunner, SpatiotemporalRoadmap, SubgoalPolicy, load_task, run_closed_loop
 
@@ -35,23 +35,19 @@ class SequentialPlannerNode(Node):
         self.status = Status(self)
         self.policy = SubgoalPolicy.fixed(self.task.name)
         self.policy_source = 'the initial subgoals'
-        self.create_subscription(SubgoalPolicyMsg, '/subgoal_policy', self.on_policy, LATCHED)
+        subscribe(self, SubgoalPolicyMsg, '/subgoal_policy', self.on_policy, LATCHED)
         self.robot = RosRobot(self)
         self.arm = BaxterArm('left')
         self.marker_pub = self.create_publisher(MarkerArray, '/visualization/roadmap', LATCHED)
         # its own group: while it awaits the closed loop, the default group's callbacks (the robot's) run
-        self.create_service(PlanSequence, '~/plan', self.on_plan, callback_group=ReentrantCallbackGroup())
+        serve(self, PlanSequence, '~/plan', self.on_plan, callback_group=ReentrantCallbackGroup())
         self.busy = threading.Lock()
         self.status.report('ok', f'ready to plan {self.task.name}')
 
     def on_policy(self, msg):
         if msg.task != self.task.name:
             return
-        try:
-            self.policy, self.policy_source = cv.msg_to_subgoal_policy(msg), 'the learned policy'
-        except ValueError as exc:
-            self.status.report('warn', f'subgoal policy ignored: {exc}')
-            return
+        self.policy, self.policy_source = cv.msg_to_subgoal_policy(msg), 'the learned policy'
         self.status.report('ok', f'using the subgoal policy learned on {msg.n_training_states} states')
 
     async def on_plan(self, request, response):
@@ -60,8 +56,7 @@ class SequentialPlannerNode(Node):
 
     def plan(self, request, response):
         if request.task and request.task != self.task.name:
-            response.success, response.message = False, f'this node plans {self.task.name!r}, not {request.task!r}'
-            return response
+            raise ValueError(f'this node plans {self.task.name!r}, not {request.task!r}')
         if not self.busy.acquire(blocking=False):
             response.success, response.message = False, 'a task is already being executed'
             return response
@@ -112,10 +107,6 @@ class SequentialPlannerNode(Node):
         response.subgoals = [float(g) for g in roadmap.chosen_subgoals(edges)]
         response.message = f'planned with {self.policy_source}: cost {cost:.3f}, {response.planning_time:.2f} s'
         return response
-
-    def close(self):
-        """Cancel a trajectory goal still running (the node is shutting down)."""
-        self.robot.shutdown()
 
     def publish_roadmap(self, configurations, path):
         """The p1 roadmap's vertices (gripper positions) and the gripper path of the plan as markers."""

@@ -19,7 +19,7 @@ from rclpy.node import Node
 from manip_learning_msgs.msg import SubgoalPolicy as SubgoalPolicyMsg
 from manip_learning_msgs.srv import LearnSubgoals
 from manip_learning_ros.ros import conversions as cv
-from manip_learning_ros.ros.node_tools import LATCHED, Status, declare, spin
+from manip_learning_ros.ros.node_tools import LATCHED, Status, declare, serve, spin
 from manip_learning_ros.paths import data_home, share_path
 from manip_learning_ros.sequential import SubgoalPolicy, learn_policy, training_states
 from manip_learning_ros.storage import read_json
@@ -56,7 +56,7 @@ class SubgoalLearnerNode(Node):
                                  'spacings wide', 0.0, 10.0)
         self.status = Status(self)
         self.pub = self.create_publisher(SubgoalPolicyMsg, '/subgoal_policy', LATCHED)
-        self.create_service(LearnSubgoals, '~/learn', self.on_learn)
+        serve(self, LearnSubgoals, '~/learn', self.on_learn)
         self.worker = None
         policy, info, source = self.load()
         self.publish(policy, info)
@@ -81,13 +81,15 @@ class SubgoalLearnerNode(Node):
     def on_learn(self, request, response):
         task = request.task or self.task
         if task != self.task:
-            response.success, response.message = False, f'this node learns {self.task!r}, not {task!r}'
-            return response
+            raise ValueError(f'this node learns {self.task!r}, not {task!r}')
         if self.worker is not None and self.worker.is_alive():
             response.success, response.message = False, 'learning is already running'
             return response
-        stride = max(1, int(request.grid_stride or 1))
+        stride = request.grid_stride  # >= 1 (validation)
         states = training_states(self.task, stride)
+        if len(states) < 2:
+            raise ValueError(f'grid stride {stride} leaves {len(states)} training state of {self.task}: too few to '
+                             'fit a policy')
         results = os.path.splitext(self.policy_file)[0] + f'.stride{stride}.states.json'
         self.worker = threading.Thread(target=self.learn, args=(states, results, request.resume), daemon=True)
         self.worker.start()

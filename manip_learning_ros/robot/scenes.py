@@ -36,15 +36,19 @@ import copy
 import glob
 import math
 import os
+import xml.etree.ElementTree as ElementTree
 
 import numpy as np
 import pybullet as pb
 import yaml
 
 from manip_learning_ros.paths import share_path
+from manip_learning_ros.storage import read_input_file
 
 ROLES = ('obstacle', 'graspable', 'articulated')
 ATTACH_MODES = ('fixed', 'point', 'none')
+MAX_SCENE_BYTES = 2 ** 20      # a scene file
+MAX_MODEL_BYTES = 16 * 2 ** 20  # an object's URDF
 TABLE_DEFAULTS = {'surface_z': -0.1, 'x_min': 0.35, 'x_max': 1.05, 'y_left': 0.75, 'y_right': -0.45,
                   'thickness': 0.04}
 
@@ -106,8 +110,12 @@ def load_scene_spec(scene, overrides=None):
             scenes_dir(), f'{scene}.yaml')
         if not os.path.isfile(path):
             raise ValueError(f'unknown scene {scene!r}: no file {path} (shipped: {scene_names()})')
-        with open(path) as fh:
-            spec = yaml.safe_load(fh) or {}
+        try:
+            spec = yaml.safe_load(read_input_file(path, MAX_SCENE_BYTES, 'scene file')) or {}
+        except yaml.YAMLError as exc:
+            raise ValueError(f'scene file {path} is not valid YAML: {exc}') from exc
+        if not isinstance(spec, dict):
+            raise ValueError(f'scene file {path} must hold a mapping, not {type(spec).__name__}')
         spec.setdefault('name', os.path.splitext(os.path.basename(path))[0])
     if not isinstance(spec, dict):
         raise ValueError('a scene spec must be a mapping')
@@ -121,7 +129,22 @@ def load_scene_spec(scene, overrides=None):
                 if name not in by_name:
                     raise ValueError(f'override for unknown object {name!r} (scene has {sorted(by_name)})')
                 by_name[name].update(copy.deepcopy(fields))
-    return _normalize(spec)
+    try:
+        return _normalize(spec)
+    except (TypeError, AttributeError, KeyError) as exc:  # a field of the wrong kind, e.g. objects: 5
+        raise ValueError(f'malformed scene: {type(exc).__name__}: {exc}') from exc
+
+
+def _check_urdf(path, what):
+    """ValueError unless path is a regular file of at most MAX_MODEL_BYTES holding a URDF (<robot> root)."""
+    if not os.path.exists(path):
+        raise ValueError(f'{what}: model file {path} not found')
+    try:
+        root = ElementTree.fromstring(read_input_file(path, MAX_MODEL_BYTES, f'{what} model'))
+    except ElementTree.ParseError as exc:
+        raise ValueError(f'{what}: model {path} is not XML: {exc}') from exc
+    if root.tag != 'robot':
+        raise ValueError(f'{what}: model {path} is not a URDF (root element <{root.tag}>, expected <robot>)')
 
 
 def _normalize(spec):
@@ -159,8 +182,7 @@ def _normalize(spec):
         if role not in ROLES:
             raise ValueError(f'object {name!r}: role must be one of {ROLES}, got {role!r}')
         model = os.path.join(models_dir(), obj['model']) if not os.path.isabs(obj['model']) else obj['model']
-        if not os.path.isfile(model):
-            raise ValueError(f'object {name!r}: model file {model} not found')
+        _check_urdf(model, f'object {name!r}')
         pos = list(obj.get('position', [0.0, 0.0]))
         if len(pos) == 2 or (len(pos) == 3 and pos[2] is None):
             if out['table'] is None:
@@ -229,7 +251,11 @@ class Scene:
         self.objects = {}
         self.static_ids = []
         self._rng = None
-        self._build()
+        try:
+            self._build()
+        except (pb.error, ValueError) as exc:  # e.g. a URDF pybullet cannot load: remove what was built
+            self.remove()
+            raise ValueError(f'scene {self.name!r} cannot be built: {exc}') from exc
 
     def _build(self):
         c = self._client

@@ -1,7 +1,8 @@
 """What every node of the graph shares: described, range-checked parameters; a diagnostics status topic;
-latched QoS; a main() that spins until Ctrl-C and shuts down cleanly; and a way for a single-threaded node
-to block in a callback."""
-import signal
+latched QoS; services and subscriptions that validate their input and never let an exception kill the
+node; a main() that spins until Ctrl-C and shuts down cleanly; and a way for a single-threaded node to
+block in a callback."""
+import inspect
 import sys
 import threading
 import time
@@ -11,9 +12,9 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
+from manip_learning_ros.ros.validation import check
 from manip_learning_ros.storage import content_id
 
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
@@ -53,13 +54,44 @@ def demonstration_ids(msg):
 
 
 class Status:
-    """Publishes the node's state on /diagnostics (diagnostic_msgs) and logs changes of it."""
+    """Publishes the node's state on /diagnostics (diagnostic_msgs) and logs changes of it.
+
+    Rejected input (`rejected`) is counted per source (topic or service): the first rejection of a source
+    in each REJECTION_PERIOD is reported at once, later ones of the period once at its end with the latest
+    reason, each report with the source's running count (key `rejected`), so a faulty publisher at 100 Hz
+    costs five diagnostics messages a second and no rejection goes unreported."""
 
     LEVELS = {'ok': DiagnosticStatus.OK, 'warn': DiagnosticStatus.WARN, 'error': DiagnosticStatus.ERROR}
+    REJECTION_PERIOD = 0.2  # s
 
     def __init__(self, node):
         self.node = node
-        self.pub = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.pub = node.create_publisher(DiagnosticArray, '/diagnostics', 50)
+        self.lock = threading.Lock()
+        self.rejections = {}  # source -> {'count', 'reported', 'pending': (level, reason) or None}
+        node.create_timer(self.REJECTION_PERIOD, self._flush_rejections)
+
+    def rejected(self, source, reason, level='warn'):
+        """Count and report one rejected message or request of `source` (see the class docstring)."""
+        now = time.monotonic()
+        with self.lock:
+            entry = self.rejections.setdefault(source, {'count': 0, 'reported': -1e9, 'pending': None})
+            entry['count'] += 1
+            if now - entry['reported'] < self.REJECTION_PERIOD:
+                entry['pending'] = (level, reason)
+                return
+            entry['reported'], entry['pending'], count = now, None, entry['count']
+        self.report(level, f'{source}: rejected: {reason}', source=source, rejected=count)
+
+    def _flush_rejections(self):
+        due = []
+        with self.lock:
+            for source, entry in self.rejections.items():
+                if entry['pending'] is not None:
+                    due.append((source, entry['pending'], entry['count']))
+                    entry['pending'], entry['reported'] = None, time.monotonic()
+        for source, (level, reason), count in due:
+            self.report(level, f'{source}: rejected: {reason}', source=source, rejected=count)
 
     def report(self, level, message, **values):
         status = DiagnosticStatus(level=self.LEVELS[level], name=self.node.get_name(), message=message,
@@ -86,6 +118,68 @@ def wait_for(predicate, timeout, poll=0.005):
             return True
         time.sleep(poll)
     return bool(predicate())
+
+
+def _failed(node, source, exc, reply=None, item=None):
+    """Report an input that failed: a ValueError is a rejection (warn), any other exception an internal
+    error; both on /diagnostics with the reason (and the input's name, if it has one), and in reply's
+    success/message for a service."""
+    if isinstance(exc, ValueError):
+        level, reason = 'warn', str(exc) or type(exc).__name__
+    else:
+        level, reason = 'error', f'internal error {type(exc).__name__}: {exc}'
+    name = getattr(item, 'name', None)
+    if isinstance(name, str) and name:
+        reason = f'{name[:64]!r}: {reason}'
+    node.status.rejected(source, reason, level)
+    if reply is not None:
+        reply.success, reply.message = False, reason
+    return reply
+
+
+def serve(node, srv_type, name, callback, **kwargs):
+    """node.create_service whose callback only sees requests that pass validation.check; a rejected
+    request or an exception in the callback is answered with success = false and the reason, and
+    reported on /diagnostics (Status.rejected). Plain and async callbacks; the node needs a `status`."""
+    source = node.resolve_service_name(name)
+    if inspect.iscoroutinefunction(callback):
+        async def wrapped(request, response):
+            try:
+                check(request)
+                return await callback(request, response)
+            except Exception as exc:  # noqa: BLE001 - one request must not stop the node
+                return _failed(node, source, exc, response, request)
+    else:
+        def wrapped(request, response):
+            try:
+                check(request)
+                return callback(request, response)
+            except Exception as exc:  # noqa: BLE001 - one request must not stop the node
+                return _failed(node, source, exc, response, request)
+    return node.create_service(srv_type, name, wrapped, **kwargs)
+
+
+def subscribe(node, msg_type, topic, callback, qos, **kwargs):
+    """node.create_subscription whose callback only sees messages that pass validation.check; a rejected
+    message or an exception in the callback is reported on /diagnostics (Status.rejected), never raised
+    into the executor."""
+    def wrapped(msg):
+        try:
+            check(msg)
+            callback(msg)
+        except Exception as exc:  # noqa: BLE001 - one message must not stop the node
+            _failed(node, topic, exc, item=msg)
+    return node.create_subscription(msg_type, topic, wrapped, qos, **kwargs)
+
+
+def guarded(node, source, function):
+    """function wrapped like a subscription callback, without input validation (for timers)."""
+    def wrapped(*args):
+        try:
+            function(*args)
+        except Exception as exc:  # noqa: BLE001 - one failure must not stop the node
+            _failed(node, source, exc)
+    return wrapped
 
 
 async def in_thread(node, function, *args):
@@ -115,21 +209,14 @@ def spin(node_class, args=None, threads=1):
     client had a goal under way, rclpy's (Jazzy) multi-threaded executor took only 10-14 of 100 joint states
     per second (30 of 300), so the clock, the joint states and the action result came late. threads > 1: a
     multi-threaded executor, for an action server whose execute callbacks block (baxter_sim).
-
-    SIGINT and SIGTERM stop the spinning (within 0.1 s) while the context still works, so the node's
-    `close()` can still talk to the graph (e.g. cancel its trajectory goals) before the node is destroyed.
     """
-    rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    rclpy.init(args=args if args is not None else sys.argv)
     node = None
     try:
         node = node_class()
         executor = SingleThreadedExecutor() if threads == 1 else MultiThreadedExecutor(num_threads=threads)
         executor.add_node(node)
-        while rclpy.ok() and not stop.is_set():
-            executor.spin_once(timeout_sec=0.1)
+        executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

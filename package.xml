@@ -18,6 +18,8 @@
   <depend>visualization_msgs</depend>
   <depend>diagnostic_msgs</depend>
   <depend>rosgraph_msgs</depend>
+  <depend>unique_identifier_msgs</depend>
+  <depend>action_msgs</depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>

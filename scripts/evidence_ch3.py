@@ -10,13 +10,13 @@
   avoids it; the operator feedback y_bar = feedback_trajectories.nudge(arm, y, obstacle, preference)
   (the code behind `feedback_tool nudge around|above`) is given for the adapted trajectory y and kept
   fixed while Algorithm 2 iterates (adapt with w(i), update): learning curve e(i) (Fig. 3.6b).
-  Then Algorithm 2 as written, over new contexts x_c(i): in each of --practice new situations the robot
-  adapts with the current w and the operator gives the same kind of nudge only where it does not take
-  the preferred side.  Feedback in one situation also teaches that situation's incidental directions
-  (e.g. "not toward the far side" when the robot went around there, a horizontal w_dev); feedback over
-  several situations keeps what they share, the preferred side.
-  Then N new random situations (new start/target, new obstacle position): imitation, adaptation with
-  the initial weights and with the learned weights; the learned one is EXECUTED in the simulator.
+  Then the operator's corrections (Algorithm 2 over new contexts x_c(i)), from the initial weights: in
+  a new situation where the robot does not pass as preferred, the operator gives the feedback_tool's
+  nudge, seeing the executed path and the obstacle where it looks to be (OPERATOR_NOISE = 1 cm per axis
+  off the true centre), never the sphere itself; after 0, 1, 2, 3 corrections the robot adapts the same
+  --situations new random situations (new start/target, new obstacle position), and the last ones are
+  EXECUTED in the simulator.  The MPC gets the obstacle with PERCEPTION_NOISE = 1 cm per axis; sides,
+  clearances and contacts are those of the true obstacle.
 * Situations: start/target gripper positions drawn from the demo boxes (transfer_demonstrations),
   joint start/target by IK with the gripper pointing down (seeded with the ProMP prior's ends), the
   imitation y_D by ProMP conditioning; start and target at least MIN_TRANSFER = 0.38 m apart, so
@@ -28,17 +28,20 @@
   avoidance tends to go above; duck 10-35 %, shortest avoidance tends to go around; imitation penetration >= 1 cm): the imitation penetrates the sphere.
   The obstacles stand in the air (as on a stand) because on the table top their spheres (tops at
   0.05 / 0.07 m in the base frame) lie below the demonstrated transfer paths (gripper z 0.0-0.17 m).
-  The MPC obstacle is that sphere inflated by the gripper's size (GRIPPER_SIZE = 3 cm: E(y) is the
-  finger-tip frame and the fingers reach 4.4 cm sideways; without it the fingers touch the bowl while
-  the frame keeps 1 mm from the sphere).  Imitation penetration is reported against the perceived
-  (uninflated) sphere, clearances of the adaptation against the inflated one.
+  The MPC gets the perceived sphere; it keeps every sphere of the arm's body model out of it
+  (kinematics.BODY_SPHERES: elbow, forearm, wrist, hand, fingers, the finger tip with the open fingers'
+  3 cm reach).  A situation is drawn again until the whole arm is END_CLEARANCE outside the sphere at
+  the start and the target.  Clearances are those of the body spheres.
 * Execution: sim reset at y(0), obstacle placed, the adapted 201-step trajectory sent with equal time
   steps over arm_motion.execution_timing (6 s, stretched if a step needs more than 50 % of a URDF
   velocity limit) with finite-difference velocities (cubic Hermite interpolation in the simulator stays
   below 1.5x the step's mean velocity, so below the limit); reported: contact events with the obstacle, gripper RMS tracking error, duration.
-* Side rule: at the step c where the imitation passes closest to the obstacle centre,
-  u = (E(y(c)) - O) / ||E(y(c)) - O||: "above" if u_z >= ||u_xy|| (elevation >= 45 deg), "below" if
-  -u_z >= ||u_xy||, otherwise "around".
+* Path quality on the whole adapted path (adaptation.path_quality): length over the imitation's, loops
+  (stretches where the progress along the imitation goes back by more than 1 cm), largest deviation from
+  the imitation, and the largest deviation where nothing requires one (points whose nearest imitation
+  point is more than 5 cm from the obstacle's surface).  The side taken is judged from the whole passage
+  (path_quality.passage_side): 'above' if every point over the obstacle's footprint is above its top,
+  'around' if no point is over the footprint, 'through' otherwise.
 e(i) is measured in joint space against the fixed feedback, which the MPC cannot reproduce exactly
 (other posture / timing), so it converges to a plateau above 0.
 Exit status 1 if any check fails (the failed checks are printed).
@@ -59,7 +62,8 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from manip_learning_ros import storage  # noqa: E402
 from manip_learning_ros.robot.baxter_simulation import BaxterSimulation  # noqa: E402
 from manip_learning_ros.adaptation.coactive_learning import CoactiveLearner, learning_error  # noqa: E402
-from manip_learning_ros.adaptation.feedback_trajectories import nudge  # noqa: E402
+from manip_learning_ros.adaptation import path_quality  # noqa: E402
+from manip_learning_ros.adaptation.feedback_trajectories import displace, nudge  # noqa: E402
 from manip_learning_ros.robot.kinematics import BaxterArm  # noqa: E402
 from manip_learning_ros.robot.arm_motion import execution_timing  # noqa: E402
 from manip_learning_ros.adaptation.mpc_adapter import MPCAdapter  # noqa: E402
@@ -72,23 +76,18 @@ SCENARIOS = (('leaking_bottle', 'table_bowl', 'bowl', 'around', (0.7, 0.85)),
              ('knife_fragile', 'knife_fragile', 'duck', 'above', (0.1, 0.35)))
 NOMINAL_DURATION = 6.0
 FEEDBACK_MARGIN = 0.04
+PERCEPTION_NOISE = 0.01   # m per axis on the obstacle centre the MPC is given
+OPERATOR_NOISE = 0.01     # m per axis on where the operator sees the obstacle when correcting
 MIN_TRANSFER = 0.38   # m between start and target (the obstacle sphere is 0.2-0.3 m wide)
 END_CLEARANCE = 0.05  # m of start / target outside the (inflated) obstacle sphere
 GRIPPER_SIZE = 0.03   # E(y) is the finger-tip frame; the fingers reach 4.4 cm sideways of it
-FIG_3_6B = 'leaking_bottle'   # the scenario of the thesis' learning curve
+MEDIAN_RATIO, MAX_RATIO = 1.3, 1.6   # path length over the imitation's an operator accepts (issue 18)
+BACK_ON_PATH = 0.03   # m: largest deviation from the imitation where no obstacle requires one
 
 
-def classify_side(P, P_D, obstacle):
-    """'above' / 'below' / 'around' by the rule of the module docstring."""
-    c = int(np.argmin(np.linalg.norm(P_D - obstacle[:3], axis=1)))
-    u = P[c] - obstacle[:3]
-    u = u / np.linalg.norm(u)
-    horiz = np.linalg.norm(u[:2])
-    if u[2] >= horiz:
-        return 'above'
-    if -u[2] >= horiz:
-        return 'below'
-    return 'around'
+def quality(arm, y, P_D, obstacle):
+    """Whole-path measures (path_quality.summary) of the joint trajectory y, gripper path."""
+    return path_quality.summary(arm.fk_positions(y), P_D, obstacle[None])
 
 
 def clearance(P, obstacle):
@@ -125,11 +124,13 @@ class World:
 def make_situation(rng, promp, arm, world, depth):
     """Random start/target and obstacle on the imitation path (module docstring); the obstacle body is
     placed where the situation wants its sphere."""
-    _, _, y_D, sigma_D, centre = obstacle_situation(rng, promp, arm, world.radius, depth, GRIPPER_SIZE,
-                                                    MIN_TRANSFER, END_CLEARANCE)
-    world.sim.reset({'left': y_D[0]})
-    obstacle = world.place(centre)
-    return y_D, sigma_D, obstacle, obstacle + np.r_[0.0, 0.0, 0.0, GRIPPER_SIZE]
+    while True:
+        _, _, y_D, sigma_D, centre = obstacle_situation(rng, promp, arm, world.radius, depth, GRIPPER_SIZE,
+                                                        MIN_TRANSFER, END_CLEARANCE)
+        world.sim.reset({'left': y_D[0]})
+        obstacle = world.place(centre)
+        if min(np.min(arm.body_clearance(q, obstacle)) for q in (y_D[0], y_D[-1])) >= END_CLEARANCE:
+            return y_D, sigma_D, obstacle, obstacle
 
 
 def fig_3_4(promp, arm, held, out):
@@ -186,85 +187,163 @@ def plot_paths(ax_top, ax_side, curves, obstacle):
     ax_side.set_ylabel('z [m]')
 
 
-def scenario(name, scene, body, mode, depth, promp, arm, adapter, out, iterations, practice_situations, n_new, seed):
+def load_peer():
+    """movement_primitives' DMP and its obstacle-avoidance coupling term (benchmark-only extra,
+    requirements-bench.txt), or None."""
+    try:
+        from movement_primitives.dmp import DMP, CouplingTermObstacleAvoidance3D
+    except ImportError:
+        return None
+    return DMP, CouplingTermObstacleAvoidance3D
+
+
+def peer_adapt(peer, arm, y_D, perceived):
+    """The peer on the same situation: a 3-D DMP of the imitation's gripper path E(y_D) rolled out with
+    the obstacle-avoidance coupling term (Ijspeert et al. 2013; point obstacle at the perceived centre,
+    the library's default gamma and beta), then IK along it (feedback_trajectories.displace: orientation
+    of y_D, seeded with y_D).  (joint path or None, seconds, reason)."""
+    DMP, Coupling = peer
+    P_D = arm.fk_positions(y_D)
+    start = time.perf_counter()
+    dmp = DMP(3, execution_time=NOMINAL_DURATION, dt=NOMINAL_DURATION / (len(y_D) - 1), n_weights_per_dim=20)
+    dmp.imitate(np.linspace(0.0, NOMINAL_DURATION, len(y_D)), P_D)
+    dmp.configure(start_y=P_D[0], goal_y=P_D[-1])
+    _, P = dmp.open_loop(coupling_term=Coupling(perceived[:3]))
+    P = P[:len(y_D)]
+    try:
+        y = displace(arm, y_D, P - P_D)
+    except ValueError as exc:
+        return None, time.perf_counter() - start, str(exc)
+    return y, time.perf_counter() - start, ''
+
+
+def seen(rng, obstacle, std):
+    """The obstacle as perception (or the operator's eye) has it: centre off by N(0, std) per axis."""
+    return obstacle + np.r_[rng.normal(0.0, std, 3), 0.0]
+
+
+def evaluate(arm, adapter, situations, w, mode):
+    """Adapt every situation (imitation, sigma, true sphere, perceived sphere) with w; side and quality
+    against the true sphere."""
+    rows = []
+    for y_D, sigma_D, true, perceived in situations:
+        res = adapter.adapt(y_D, sigma_D, perceived[None], w)
+        P_D = arm.fk_positions(y_D)
+        row = {'success': res.success, 'reason': res.reason, 'y': res.y,
+               'side': path_quality.passage_side(arm.fk_positions(res.y), true) if res.success else 'failed',
+               'min_clearance_m': float(min(np.min(arm.body_clearance(q, true)) for q in res.y)),
+               'quality': quality(arm, res.y, P_D, true) if res.success else {},
+               'mpc_ms_p99': 1e3 * float(np.percentile(res.solve_times, 99)) if len(res.solve_times) else 0.0,
+               'adapt_s': res.total_time}
+        row['preferred'] = row['side'] == mode
+        rows.append(row)
+    return rows
+
+
+def scenario(name, scene, body, mode, depth, promp, arm, adapter, out, iterations, corrections, n_new, seed, peer):
+    """Fig. 3.6b (fixed feedback in one situation) and the operator's corrections over new situations."""
     world = World(scene, body)
     rng = np.random.default_rng(seed)
-    path = os.path.join(out, f'{name}_learner.json')
-    storage.discard(path)                       # every scenario starts from the initial weights
-    learner = CoactiveLearner(path, arm=arm)
-    w0 = learner.weights.copy()
-    for _ in range(20):   # learning situation: the robot does not already take the preferred side
-        y_D, sigma_D, perceived, obstacle = make_situation(rng, promp, arm, world, depth)
-        P_D = arm.fk_positions(y_D)
-        first = adapter.adapt(y_D, sigma_D, obstacle[None], w0)
-        if first.success and classify_side(arm.fk_positions(first.y), P_D, obstacle) != mode:
+
+    def situation():
+        y_D, sigma_D, true, _ = make_situation(rng, promp, arm, world, depth)
+        return y_D, sigma_D, true, seen(rng, true, PERCEPTION_NOISE)
+
+    # Fig. 3.6b: Algorithm 2 with one fixed feedback in one situation where the robot is not as preferred
+    fixed = CoactiveLearner(None, arm=arm)
+    w0 = fixed.weights.copy()
+    for _ in range(20):
+        y_D, sigma_D, true, perceived = situation()
+        first = adapter.adapt(y_D, sigma_D, perceived[None], w0)
+        if first.success and path_quality.passage_side(arm.fk_positions(first.y), true) != mode:
             break
     else:
         raise RuntimeError(f'{name}: no learning situation where the initial adaptation avoids differently')
-    y_bar = nudge(arm, first.y, obstacle[None], mode, margin=FEEDBACK_MARGIN)
+    P_D = arm.fk_positions(y_D)
+    y_bar = nudge(arm, first.y, seen(rng, true, OPERATOR_NOISE)[None], mode, margin=FEEDBACK_MARGIN)
     P_bar = arm.fk_positions(y_bar)
-    curve, adapted, w_hist = [], first, [w0]
+    curve, adapted = [], first
     for i in range(iterations):
-        learner.set_adapted(adapted.y, y_D, sigma_D, obstacle[None])
-        curve.append(learner.feedback(y_bar)['error'])
-        w_hist.append(learner.weights.copy())
-        adapted = adapter.adapt(y_D, sigma_D, obstacle[None], learner.weights)
+        fixed.set_adapted(adapted.y, y_D, sigma_D, perceived[None])
+        curve.append(fixed.feedback(y_bar)['error'])
+        adapted = adapter.adapt(y_D, sigma_D, perceived[None], fixed.weights)
         if not adapted.success:
             raise RuntimeError(f'{name}: adaptation at iteration {i + 1} failed: {adapted.reason}')
     curve.append(learning_error(y_bar, adapted.y))
-    practice = []   # Algorithm 2 over new contexts x_c(i): feedback only where the robot is not yet as preferred
-    for _ in range(practice_situations):
-        yp, sp, _, op = make_situation(rng, promp, arm, world, depth)
-        res = adapter.adapt(yp, sp, op[None], learner.weights)
-        side = classify_side(arm.fk_positions(res.y), arm.fk_positions(yp), op) if res.success else 'failed'
-        practice.append({'side': side, 'feedback': res.success and side != mode})
-        if practice[-1]['feedback']:
-            learner.set_adapted(res.y, yp, sp, op[None])
-            learner.feedback(nudge(arm, res.y, op[None], mode, margin=FEEDBACK_MARGIN))
-            w_hist.append(learner.weights.copy())
-    learn = {'imitation_clearance_m': clearance(P_D, perceived), 'obstacle': perceived.tolist(),
-             'initial_side': classify_side(arm.fk_positions(first.y), P_D, obstacle),
+    learn = {'imitation_clearance_m': clearance(P_D, true), 'obstacle': true.tolist(),
+             'initial_side': path_quality.passage_side(arm.fk_positions(first.y), true),
              'initial_min_clearance_m': float(np.min(first.step_clearance)),
-             'feedback_side': classify_side(P_bar, P_D, obstacle),
-             'feedback_min_clearance_m': clearance(P_bar, obstacle),
-             'learned_side': classify_side(arm.fk_positions(adapted.y), P_D, obstacle),
-             'learning_curve_e': curve, 'practice': practice, 'weight_names': learner.layout.names(),
-             'weights': [w.tolist() for w in w_hist]}
+             'feedback_side': path_quality.passage_side(P_bar, true),
+             'feedback_min_clearance_m': clearance(P_bar, true),
+             'feedback_quality': path_quality.summary(P_bar, P_D, true[None]),
+             'learned_side': path_quality.passage_side(arm.fk_positions(adapted.y), true),
+             'learning_curve_e': curve}
     fig, axes = plt.subplots(2, 2, figsize=(11, 8))
     plot_paths(axes[0, 0], axes[1, 0], [('imitation', P_D, 'k:'), ('adapted, initial w', arm.fk_positions(first.y), 'b-'),
                                         (f'feedback nudge {mode}', P_bar, 'g--'),
                                         (f'adapted after {iterations} updates', arm.fk_positions(adapted.y), 'm-')],
-               obstacle)
-    axes[0, 0].set_title(f'{name}: learning situation')
+               true)
+    axes[0, 0].set_title(f'{name}: learning curve situation (Fig. 3.6b)')
     axes[0, 0].legend(fontsize=7)
+
+    # the operator's corrections (Algorithm 2 over new contexts): the robot starts from the initial weights;
+    # a correction (feedback_tool nudge, given from the executed path and a noisy obstacle position) is given
+    # in a new situation where the robot does not pass as preferred; after 0..corrections of them the
+    # robot adapts the same n_new new situations
+    path = os.path.join(out, f'{name}_learner.json')
+    storage.discard(path)                       # every scenario starts from the initial weights
+    learner = CoactiveLearner(path, arm=arm)
+    tests = [situation() for _ in range(n_new)]
+    stages = [evaluate(arm, adapter, tests, learner.weights, mode)]
+    given = []
+    for _ in range(corrections):
+        for _ in range(20):
+            yp, sp, tp, pp = situation()
+            res = adapter.adapt(yp, sp, pp[None], learner.weights)
+            if res.success and path_quality.passage_side(arm.fk_positions(res.y), tp) != mode:
+                break
+        else:
+            break   # the robot already passes as preferred wherever it was tried
+        learner.set_adapted(res.y, yp, sp, pp[None])
+        record = learner.feedback(nudge(arm, res.y, seen(rng, tp, OPERATOR_NOISE)[None], mode, margin=FEEDBACK_MARGIN))
+        given.append({'error': record['error'], 'side_before': path_quality.passage_side(arm.fk_positions(res.y), tp)})
+        stages.append(evaluate(arm, adapter, tests, learner.weights, mode))
+    learn.update(corrections=given, weight_names=learner.layout.names(), weights=[w0.tolist(), learner.weights.tolist()],
+                 preferred_after_corrections=[int(sum(r['preferred'] for r in st)) for st in stages])
     rows = []
-    for k in range(n_new):
-        yn, sn, perc, on = make_situation(rng, promp, arm, world, depth)
+    for k, ((yn, sn, true_n, perc_n), init, res) in enumerate(zip(tests, stages[0], stages[-1])):
         PnD = arm.fk_positions(yn)
-        row = {'situation': k + 1, 'obstacle': perc.tolist(), 'imitation_clearance_m': clearance(PnD, perc)}
-        status, contacts, _, _ = world.execute(arm, yn, on[:3])
+        row = {'situation': k + 1, 'obstacle': true_n.tolist(), 'perceived': perc_n.tolist(),
+               'imitation_clearance_m': clearance(PnD, true_n)}
+        status, contacts, _, _ = world.execute(arm, yn, true_n[:3])
         row['imitation_sim'] = {'state': status.state, 'contact': bool(contacts)}
-        init = adapter.adapt(yn, sn, on[None], w0)
-        row['initial'] = {'success': init.success, 'reason': init.reason,
-                          'side': classify_side(arm.fk_positions(init.y), PnD, on) if init.success else 'failed',
-                          'min_clearance_m': float(np.min(init.step_clearance))}
-        res = adapter.adapt(yn, sn, on[None], learner.weights)
-        row['learned'] = {'success': res.success, 'reason': res.reason,
-                          'side': classify_side(arm.fk_positions(res.y), PnD, on) if res.success else 'failed',
-                          'min_clearance_m': float(np.min(res.step_clearance)),
-                          'mpc_ms_per_step': 1e3 * float(np.mean(res.solve_times))}
-        if res.success:
-            status, contacts, tracking, duration = world.execute(arm, res.y, on[:3])
+        row['initial'] = {key: v for key, v in init.items() if key != 'y'}
+        row['learned'] = {key: v for key, v in res.items() if key != 'y'}
+        if peer is not None:
+            y_peer, seconds, reason = peer_adapt(peer, arm, yn, perc_n)
+            row['peer'] = {'success': y_peer is not None, 'reason': reason, 'seconds': seconds}
+            if y_peer is not None:
+                status, contacts, _, _ = world.execute(arm, y_peer, true_n[:3])
+                row['peer'].update(contact=bool(contacts), sim_state=status.state,
+                                   min_clearance_m=float(min(np.min(arm.body_clearance(q, true_n)) for q in y_peer)),
+                                   quality=quality(arm, y_peer, PnD, true_n),
+                                   side=path_quality.passage_side(arm.fk_positions(y_peer), true_n))
+        executed = None
+        if res['success']:
+            status, contacts, tracking, duration = world.execute(arm, res['y'], true_n[:3])
             executed = tracking.gripper_actual
             row['learned'].update(sim_state=status.state, sim_error=status.error_string, contact=bool(contacts),
                                   contact_links=sorted({c.robot_link for c in contacts}),
                                   rms_tracking_m=tracking.gripper_rms_error, duration_s=duration,
-                                  executed_min_clearance_m=clearance(executed, on))
+                                  executed_min_clearance_m=clearance(executed, true_n),
+                                  executed_quality=path_quality.summary(executed, PnD, true_n[None]),
+                                  executed_side=path_quality.passage_side(executed, true_n))
         if k == 0:
-            plot_paths(axes[0, 1], axes[1, 1], [('imitation', PnD, 'k:'),
-                                                ('initial w', arm.fk_positions(init.y), 'b-'),
-                                                ('learned w (planned)', arm.fk_positions(res.y), 'm-'),
-                                                ('learned w (executed in sim)', executed, 'c--')], on)
+            curves = [('imitation', PnD, 'k:'), ('initial w', arm.fk_positions(init['y']), 'b-'),
+                      (f'after {len(given)} corrections (planned)', arm.fk_positions(res['y']), 'm-')]
+            if executed is not None:
+                curves.append(('executed in sim', executed, 'c--'))
+            plot_paths(axes[0, 1], axes[1, 1], curves, true_n)
             axes[0, 1].set_title(f'{name}: new situation 1')
             axes[0, 1].legend(fontsize=7)
         rows.append(row)
@@ -276,12 +355,29 @@ def scenario(name, scene, body, mode, depth, promp, arm, adapter, out, iteration
     return learn
 
 
+def print_peer(rows):
+    """Side by side on the same situations: the learned MPC vs movement_primitives' DMP obstacle avoidance."""
+    print('  peer (same situations)        | success w/o contact | min arm clearance | length ratio (median/max) | '
+          'time per movement (median)')
+    for label, key, time_key in (('learned MPC (after corrections)', 'learned', 'adapt_s'),
+                                 ('DMP + obstacle coupling term', 'peer', 'seconds')):
+        got = [r[key] for r in rows if key in r]
+        ok = [g for g in got if g['success'] and not g.get('contact', True)]
+        ratios = [g['quality']['length_ratio'] for g in got if g.get('quality')]
+        clear = [g['min_clearance_m'] for g in got if 'min_clearance_m' in g]
+        print(f'  {label:30s} | {len(ok):2d} / {len(got):2d}             | '
+              f'{min(clear) if clear else np.nan:+.3f} m (worst)  | '
+              f'{np.median(ratios) if ratios else np.nan:.2f} / {max(ratios) if ratios else np.nan:.2f}'
+              f'               | {np.median([g[time_key] for g in got]) if got else np.nan:.2f} s')
+
+
 def checks_for(name, mode, res):
     rows = res['new_situations']
     ok_rows = [r for r in rows if r['learned']['success'] and r['learned'].get('sim_state') == 'succeeded']
     preferred = sum(r['learned']['side'] == mode for r in rows)
+    ratios = [r['learned']['quality']['length_ratio'] for r in rows if r['learned']['success']]
     e = np.asarray(res['learning_curve_e'])
-    checks = {
+    return {
         f'{name}: imitation penetrates the obstacle (learning + all new situations)':
             res['imitation_clearance_m'] < 0 and all(r['imitation_clearance_m'] < 0 for r in rows),
         f'{name}: initial-weight adaptation avoids the obstacle':
@@ -291,15 +387,18 @@ def checks_for(name, mode, res):
             res['feedback_side'] == mode and res['feedback_min_clearance_m'] > 0,
         f'{name}: learned adaptation succeeds and executes in sim (all new situations)': len(ok_rows) == len(rows),
         f'{name}: no sim contact with the obstacle': all(not r['learned'].get('contact', True) for r in rows),
-        f'{name}: preferred side {mode} in >= 80 % of new situations': preferred >= 0.8 * len(rows),
+        f'{name}: preferred side {mode} over the whole passage in >= 9 of {len(rows)} new situations':
+            preferred >= 0.9 * len(rows),
+        f'{name}: learned path length <= {MEDIAN_RATIO}x the imitation (median), never > {MAX_RATIO}x':
+            bool(ratios) and np.median(ratios) <= MEDIAN_RATIO and max(ratios) <= MAX_RATIO,
+        f'{name}: no loops or backtracking (progress along the imitation monotone within 1 cm)':
+            all(r['learned']['quality'].get('backtracks', 1) == 0 for r in rows),
+        f'{name}: back on the imitation within {100 * BACK_ON_PATH:.0f} cm away from the obstacle':
+            all(r['learned']['quality'].get('excess_deviation_m', 1.0) <= BACK_ON_PATH for r in rows),
+        f'Fig 3.6b ({name}): e(i) decreases and converges (e_last <= 0.9 e_1, no rise > 0.02 e_1, '
+        f'|e_last - e_prev| <= 0.02 e_1)': bool(e[-1] <= 0.9 * e[0] and np.all(np.diff(e) <= 0.02 * e[0])
+                                                and abs(e[-1] - e[-2]) <= 0.02 * e[0]),
     }
-    if name == FIG_3_6B:
-        checks[f'Fig 3.6b ({name}): e(i) decreases and converges (e_last <= 0.9 e_1, no rise > 0.02 e_1, '
-               f'|e_last - e_prev| <= 0.02 e_1)'] = bool(e[-1] <= 0.9 * e[0] and np.all(np.diff(e) <= 0.02 * e[0])
-                                                         and abs(e[-1] - e[-2]) <= 0.02 * e[0])
-    else:   # reported with its rises (see the closing print), required to end below where it started
-        checks[f'{name}: e(i) ends below e_1'] = bool(e[-1] < e[0])
-    return checks
 
 
 def main():
@@ -307,7 +406,7 @@ def main():
     ap.add_argument('--out', default=os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                                                   'report', 'ch3'))
     ap.add_argument('--iterations', type=int, default=6)
-    ap.add_argument('--practice', type=int, default=4, help='practice situations of Algorithm 2 after the fixed feedback')
+    ap.add_argument('--corrections', type=int, default=3, help='operator corrections in new situations')
     ap.add_argument('--situations', type=int, default=10)
     ap.add_argument('--only', choices=[s[0] for s in SCENARIOS])
     ap.add_argument('--no-compile', action='store_true')
@@ -318,6 +417,9 @@ def main():
     promp = ProMP().fit(load_demos(share_path('data', 'transfer_demos', 'train.json')))
     held = load_demos(share_path('data', 'transfer_demos', 'held_out.json'))
     adapter = MPCAdapter(arm, compiled=not args.no_compile)
+    peer = load_peer()
+    if peer is None:
+        print('movement_primitives is not installed (pip install -r requirements-bench.txt): no peer table')
     results = {'compile_status': adapter.compile_status, 'fig3_4': fig_3_4(promp, arm, held[0], args.out)}
     f34 = results['fig3_4']
     print('Fig 3.4: RMS conditioned {:.4f} rad vs prior {:.4f} rad, start/target error {:.1e}/{:.1e} rad, '
@@ -330,29 +432,43 @@ def main():
     for seed, (name, scene, body, mode, depth) in enumerate(SCENARIOS):
         if args.only and name != args.only:
             continue
-        res = scenario(name, scene, body, mode, depth, promp, arm, adapter, args.out, args.iterations, args.practice,
-                       args.situations, seed + 11)
+        res = scenario(name, scene, body, mode, depth, promp, arm, adapter, args.out, args.iterations, args.corrections,
+                       args.situations, seed + 11, peer)
         results[name] = res
         print(f'\n{name} (preference {mode}): learning situation: imitation clearance '
               f'{res["imitation_clearance_m"]:+.3f} m, initial adaptation {res["initial_side"]} '
               f'(clearance {res["initial_min_clearance_m"]:+.3f} m), feedback {res["feedback_side"]}, after '
               f'{args.iterations} updates {res["learned_side"]}')
         print('  e(i): ' + ' '.join(f'{e:.4f}' for e in res['learning_curve_e']))
-        print('  practice (Algorithm 2 in new situations): ' + ', '.join(
-            f'{p["side"]}{" -> feedback" if p["feedback"] else ""}' for p in res['practice']))
+        fq = res['feedback_quality']
+        print(f'  feedback path: length {fq["length_ratio"]:.2f}x, loops {fq["backtracks"]}, '
+              f'max deviation {fq["max_deviation_m"]:.3f} m, excess {fq["excess_deviation_m"]:.3f} m')
+        print(f'  preferred side ({mode}) in the {args.situations} new situations after 0..{len(res["corrections"])} '
+              f'corrections: ' + ' -> '.join(str(n) for n in res['preferred_after_corrections']))
         names, w = res['weight_names'], np.asarray(res['weights'])
         changed = [j for j in range(len(names)) if abs(w[-1, j] - w[0, j]) > 0.05]
         print('  weights initial -> final: ' + ', '.join(f'{names[j]} {w[0, j]:.1f}->{w[-1, j]:.1f}'
                                                          for j in changed))
-        print('  sit | imit clear | imit contact | initial side | learned side | min clear | contact | '
-              'RMS track | duration')
+        print('  sit | imit clear | initial side | learned side | length ratio | loops | max dev | excess dev | '
+              'arm clear | contact | executed side | RMS track | MPC p99')
         for r in res['new_situations']:
             L = r['learned']
-            print(f'  {r["situation"]:3d} | {r["imitation_clearance_m"]:+9.3f}m | {str(r["imitation_sim"]["contact"]):12s} | '
-                  f'{r["initial"]["side"]:12s} | {L["side"]:12s} | {L["min_clearance_m"]:+8.4f}m | '
-                  f'{str(L.get("contact", "-")):7s} | {1e3 * L.get("rms_tracking_m", np.nan):6.2f}mm | '
-                  f'{L.get("duration_s", np.nan):.2f}s' + ('' if L.get('sim_state', 'succeeded') == 'succeeded'
-                                                            else f' sim {L.get("sim_state")}: {L.get("sim_error")}'))
+            Q = L.get('quality') or {}
+            print(f'  {r["situation"]:3d} | {r["imitation_clearance_m"]:+9.3f}m | {r["initial"]["side"]:12s} | '
+                  f'{L["side"]:12s} | {Q.get("length_ratio", np.nan):12.2f} | {Q.get("backtracks", -1):5d} | '
+                  f'{Q.get("max_deviation_m", np.nan):6.3f}m | {Q.get("excess_deviation_m", np.nan):9.3f}m | '
+                  f'{L["min_clearance_m"]:+8.4f}m | {str(L.get("contact", "-")):7s} | '
+                  f'{L.get("executed_side", "-"):13s} | {1e3 * L.get("rms_tracking_m", np.nan):6.2f}mm | '
+                  f'{L.get("mpc_ms_p99", np.nan):5.1f}ms' + ('' if L.get('sim_state', 'succeeded') == 'succeeded'
+                                                         else f' sim {L.get("sim_state")}: {L.get("sim_error")}')
+                  + ('' if L['success'] else f' FAILED: {L["reason"]}'))
+        ratios = [r['learned']['quality']['length_ratio'] for r in res['new_situations'] if r['learned']['success']]
+        if ratios:
+            print(f'  learned path length ratio: median {np.median(ratios):.2f}, max {max(ratios):.2f}; '
+                  f'loops in {sum(r["learned"]["quality"].get("backtracks", 0) > 0 for r in res["new_situations"])}'
+                  f' of {len(res["new_situations"])} paths')
+        if peer is not None:
+            print_peer(res['new_situations'])
         checks.update(checks_for(name, mode, res))
     results['checks'] = checks
     results['wall_time_s'] = time.time() - t0

@@ -3,6 +3,7 @@ import time
 
 import numpy as np
 import pytest
+from action_msgs.msg import GoalStatus
 from rclpy.action import ActionClient
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -14,6 +15,7 @@ from manip_learning_msgs.srv import ResetScene, SetObjectPose
 from manip_learning_ros.ros import conversions as cv
 from manip_learning_ros.robot.kinematics import LEFT_ARM_JOINTS, BaxterArm
 from manip_learning_ros.ros.node_tools import LATCHED
+from manip_learning_ros.robot.joint_interface import PREEMPTED
 from ros_harness import Client, NodeProcess, stop_all, wait_until
 
 pytestmark = pytest.mark.integration
@@ -188,3 +190,83 @@ def test_scene_services(sim):
                'the task context does not show the moved microwave')
     unknown = sim.call(SetObjectPose, '/sim_under_test/set_object_pose', SetObjectPose.Request(name='nothing'))
     assert not unknown.success and 'nothing' in unknown.message
+
+
+def _long_goal(sim, duration=6.0, delta=0.8):
+    start = left_positions(sim.states[-1])
+    target = start.copy()
+    target[0] -= delta
+    return start, target, send(sim, LEFT_ARM_JOINTS, [duration], [target])
+
+
+def test_joint_command_during_a_goal_ends_it_with_a_code_and_reason(sim):
+    _, _, (handle, future) = _long_goal(sim)
+    time.sleep(0.5)
+    here = left_positions(sim.states[-1])
+    sim.commands.publish(JointCommand(mode=JointCommand.POSITION_MODE, names=LEFT_ARM_JOINTS, command=here.tolist()))
+    result = result_of(future)
+    assert result.error_code == PREEMPTED and 'joint command' in result.error_string, result.error_string
+    assert future.result().status == GoalStatus.STATUS_ABORTED
+
+
+def test_scene_reset_during_a_goal_ends_it_cleanly(sim):
+    _, _, (handle, future) = _long_goal(sim)
+    time.sleep(0.5)
+    assert sim.call(ResetScene, '/sim_under_test/reset_scene', ResetScene.Request()).success
+    result = result_of(future)
+    assert result.error_code == PREEMPTED and 'scene reset' in result.error_string, result.error_string
+    assert future.result().status == GoalStatus.STATUS_ABORTED
+    time.sleep(0.3)  # the action server still works
+    start = left_positions(sim.states[-1])
+    _, future = send(sim, LEFT_ARM_JOINTS, [1.0], [start + 0.05])
+    assert result_of(future).error_code == Result.SUCCESSFUL
+
+
+CLIENT = """
+import sys, time, rclpy, threading
+from rclpy.executors import SingleThreadedExecutor
+from manip_learning_msgs.action import ExecuteJointTrajectory
+from manip_learning_ros.ros import conversions as cv
+from manip_learning_ros.ros.trajectory_client import TrajectoryClient
+rclpy.init()
+node = rclpy.create_node('doomed_planner')
+client = TrajectoryClient(node, 'left')
+executor = SingleThreadedExecutor()
+executor.add_node(node)
+threading.Thread(target=executor.spin, daemon=True).start()
+assert client.wait_for_server(30.0)
+target = [float(v) for v in sys.argv[1:]]
+goal = ExecuteJointTrajectory.Goal(trajectory=cv.arrays_to_joint_trajectory(
+    ['left_s0', 'left_s1', 'left_e0', 'left_e1', 'left_w0', 'left_w1', 'left_w2'], [60.0], [target]))
+handle, _ = client.send(goal)
+print('sent' if handle is not None else 'rejected', flush=True)
+time.sleep(600)
+"""
+
+
+def test_goal_of_a_killed_client_is_cancelled(sim):
+    # a killed planner left its goal running (the arm moved 2 rad more); now its heartbeat stops and the sim
+    # cancels the goal within trajectory_client.HEARTBEAT_TIMEOUT (5 s) + 0.5 s
+    import subprocess
+    import sys
+    start = left_positions(sim.states[-1])
+    target = start.copy()
+    target[0] -= 1.2
+    proc = subprocess.Popen([sys.executable, '-c', CLIENT] + [str(v) for v in target], stdout=subprocess.PIPE,
+                            text=True)
+    try:
+        assert proc.stdout.readline().strip() == 'sent'
+        time.sleep(0.5)
+        proc.kill()
+        proc.wait()
+        killed = left_positions(sim.states[-1])
+        time.sleep(7.0)  # wall time (the sim runs at 3x real time: the 60 s goal would run 20 s)
+        stopped = left_positions(sim.states[-1])
+        time.sleep(1.0)
+        assert np.allclose(left_positions(sim.states[-1]), stopped, atol=0.005), 'the arm still moves'
+        assert abs(stopped[0] - target[0]) > 0.3, 'the goal ran to its end'
+        print(f'moved {abs(stopped[0] - killed[0]):.2f} rad after the client was killed (goal: '
+              f'{abs(target[0] - killed[0]):.2f} rad more)')
+    finally:
+        if proc.poll() is None:
+            proc.kill()

@@ -137,6 +137,49 @@ def test_torque_mode_with_gravity_compensation(sim):
     assert sim.joint_positions('left')[6] - q0[6] > 0.1
 
 
+@pytest.mark.parametrize('sign', [1.0, -1.0])
+def test_torque_mode_keeps_the_joints_within_their_limits(sim, sign):
+    # full URDF effort on every joint, alternating directions: before, joints ran 0.10-0.13 rad past their
+    # limits at up to 26 x their velocity limit; now the velocity motors brake them (max 1.011 x, 0 rad past)
+    sim.reset()
+    names, eff = sim.joint_names['left'], sim.effort_limits['left']
+    lo, hi, vmax = sim.lower['left'], sim.upper['left'], sim.velocity_limits['left']
+    worst_speed, worst_over = 0.0, 0.0
+    for _ in range(150):  # 2.5 s at 60 Hz
+        sim.set_joint_command('left', ji.TORQUE_MODE, names, sign * eff * np.where(np.arange(7) % 2, 1.0, -1.0))
+        for _ in range(4):
+            sim.step()
+            q, dq = sim.joint_positions('left'), sim.joint_state()['velocity'][:7]
+            worst_speed = max(worst_speed, float(np.max(np.abs(dq) / vmax)))
+            worst_over = max(worst_over, float(np.max(np.maximum(q - hi, lo - q))))
+    assert worst_speed < 1.05 and worst_over < 1e-3
+    assert np.max(np.minimum(hi - q, q - lo)) < 0.01  # every joint was driven to a limit and stopped there
+    q_stop = sim.joint_positions('left')
+    sim.run(2.0)  # the torque stream stopped: the arm holds after the timeout, no oscillation
+    assert np.max(np.abs(sim.joint_positions('left') - q_stop)) < 2e-3
+
+
+@pytest.mark.parametrize('mode', [ji.POSITION_MODE, ji.RAW_POSITION_MODE, ji.VELOCITY_MODE])
+def test_stream_stop_holds_the_position_measured_at_the_timeout(sim, mode):
+    sim.reset()
+    q0, names = sim.joint_positions('left'), sim.joint_names['left']
+    target = np.clip(q0 + np.array([1.0, 0.5, -1.0, 0.8, 1.5, -0.8, 2.0]), sim.lower['left'], sim.upper['left'])
+    command = np.array([0.8, 0.5, -0.8, 0.8, 2.0, -1.0, 3.0]) if mode == ji.VELOCITY_MODE else target
+    for _ in range(50):  # a 100 Hz stream for 0.5 s, far from its target: the arm moves at speed when it stops
+        sim.set_joint_command('left', mode, names, command)
+        sim.run(0.01)
+    last = sim.sim_time
+    samples = []
+    while sim.sim_time < last + 2.0:
+        samples.append((sim.sim_time, sim.joint_positions('left')))
+        sim.step()
+    # the command holds for its 0.2 s (the arm carries it out), then the limb holds where it was
+    q_timeout = next(q for t, q in samples if t - last > sim.command_timeout + 1e-9)
+    drift = max(np.max(np.abs(q - q_timeout)) for t, q in samples if t - last > sim.command_timeout + 1e-9)
+    assert drift < 0.02, drift
+    assert np.max(np.abs(sim.joint_state()['velocity'][:7])) < 1e-3
+
+
 @pytest.mark.parametrize('mode,names,command,match', [
     (ji.POSITION_MODE, ['left_s0'], [2.0], 'outside its limits'),
     (ji.POSITION_MODE, ['left_s0'], [float('nan')], 'NaN'),
@@ -241,6 +284,63 @@ def test_cancel_trajectory_holds(sim):
     assert 0.1 < q_stop[0] - q0[0] < 0.5
     assert abs(sim.joint_positions('left')[0] - q_stop[0]) < 2e-3
     assert not sim.cancel_trajectory('left')
+
+
+def test_joint_command_preempts_a_goal_with_a_code_and_reason(sim):
+    sim.reset()
+    q0 = sim.joint_positions('left')
+    times, pos = _smooth(q0, q0 + np.array([0.6, 0, 0, 0, 0, 0, 0]), 2.0)
+    sim.start_trajectory('left', sim.joint_names['left'], times, pos)
+    status = sim.trajectory_status('left')
+    sim.run(0.5)
+    sim.set_joint_command('left', ji.POSITION_MODE, ['left_s0'], [q0[0]])
+    assert status.done and status.state == 'aborted' and status.error_code == ji.PREEMPTED
+    assert 'joint command' in status.error_string
+
+
+def test_scene_reset_ends_a_goal_with_a_code_and_reason(sim):
+    sim.reset()
+    q0 = sim.joint_positions('left')
+    times, pos = _smooth(q0, q0 + np.array([0.6, 0, 0, 0, 0, 0, 0]), 2.0)
+    first = sim.start_trajectory('left', sim.joint_names['left'], times, pos)
+    status = sim.trajectory_status('left')
+    sim.run(0.5)
+    sim.load_scene('empty')
+    assert status.state == 'aborted' and status.error_code == ji.PREEMPTED and 'scene reset' in status.error_string
+    assert sim.trajectory_status('left') is None
+    assert sim.start_trajectory('left', sim.joint_names['left'], times, pos) != first  # ids unique over resets
+    sim.cancel_trajectory('left')
+
+
+def test_long_trajectory_is_checked_analytically(sim):
+    import time
+    sim.reset()
+    q0 = sim.joint_positions('left')
+    started = time.perf_counter()
+    sim.start_trajectory('left', sim.joint_names['left'], [1e5], [q0 + 0.1])  # 1e5 s (~4 GB to sample densely)
+    assert time.perf_counter() - started < 0.5
+    sim.run(0.05)
+    assert sim.trajectory_status('left').state == 'active'
+    sim.cancel_trajectory('left')
+    # a long goal whose last Hermite segment leaves the limits between its points (by 0.21 rad at t = 50000.33 s)
+    hi = sim.upper['left'][5]
+    with pytest.raises(TrajectoryRejected, match='interpolated position.*t=50000.33'):
+        sim.start_trajectory('left', ['left_w1'], [5e4, 5e4 + 0.5], [[hi - 0.01], [hi - 0.01]], [[0.0], [-3.0]])
+
+
+def test_segment_extrema_match_dense_sampling():
+    from scipy.interpolate import CubicHermiteSpline
+    from manip_learning_ros.robot.trajectories import segment_extrema
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        t = np.cumsum(rng.uniform(0.1, 2.0, 6))
+        spline = CubicHermiteSpline(t, rng.normal(size=(6, 7)), rng.normal(size=(6, 7)), axis=0)
+        _, qs, vs = segment_extrema(spline, t)
+        dense = np.linspace(t[0], t[-1], 200001)
+        q, v = spline(dense), spline.derivative()(dense)
+        assert np.allclose(qs.max(axis=0), q.max(axis=0), atol=1e-6)
+        assert np.allclose(qs.min(axis=0), q.min(axis=0), atol=1e-6)
+        assert np.allclose(np.abs(vs).max(axis=0), np.abs(v).max(axis=0), atol=1e-4)
 
 
 def test_reset_is_deterministic(sim):

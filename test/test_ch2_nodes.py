@@ -4,6 +4,7 @@ import json
 import math
 import os
 import shutil
+import time
 
 import numpy as np
 import pytest
@@ -11,7 +12,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Point
 
 from manip_learning_msgs.msg import ContactEvents, Demonstration, SkillModel
-from manip_learning_msgs.srv import GenerateMovement, ReplaySession
+from manip_learning_msgs.srv import GenerateMovement, ReplaySession, ResetScene
 from manip_learning_ros.ros.node_tools import DEMONSTRATIONS_QOS, SKILLS_QOS
 from manip_learning_ros.paths import share_path
 from manip_learning_ros.demonstration.synthetic_demonstrations import generate_session
@@ -39,6 +40,17 @@ def graph(tmp_path_factory):
     finally:
         client.close()
         stop_all(nodes)
+
+
+def chop_request(truth):
+    """Grasp and release 5 cm beyond the demonstrated ones, and the generate(execute=true) request for them."""
+    grasp = np.array(truth['grasp_position']) + [0.05, 0.0, 0.0]
+    release = np.array(truth['release_position']) + [0.05, 0.0, 0.0]
+    return grasp, release, GenerateMovement.Request(
+        skill_name='chop', start=Point(x=0.55, y=0.35, z=0.25), grasp=Point(x=grasp[0], y=grasp[1], z=grasp[2]),
+        release=Point(x=release[0], y=release[1], z=release[2]), duration=float(truth['duration']) * 1.5,
+        execute=True)
+
 
 def test_bad_replays_are_rejected_with_a_reason(graph):
     missing = graph.call(ReplaySession, '/ch2_ingest/replay_session', ReplaySession.Request(path='/no/such.csv'))
@@ -68,12 +80,7 @@ def test_replay_learns_the_chop_skill_and_generation_executes_it(graph):
     assert abs(skill.key_times[0] - truth['grasp_time']) < 3 / 30.0
     assert os.path.isfile(os.path.join(graph.library, 'chop.v1.json'))
 
-    grasp = np.array(truth['grasp_position']) + [0.05, 0.0, 0.0]
-    release = np.array(truth['release_position']) + [0.05, 0.0, 0.0]
-    request = GenerateMovement.Request(skill_name='chop', start=Point(x=0.55, y=0.35, z=0.25),
-                                       grasp=Point(x=grasp[0], y=grasp[1], z=grasp[2]),
-                                       release=Point(x=release[0], y=release[1], z=release[2]),
-                                       duration=float(truth['duration']) * 1.5, execute=True)
+    grasp, release, request = chop_request(truth)
     del graph.contacts[:]
     reply = graph.call(GenerateMovement, '/ch2_learner/generate', request, timeout=180.0)
     assert reply.success, reply.message
@@ -139,3 +146,32 @@ def test_one_dwell_recording_executes_with_the_gripper_closing_and_opening_at_th
     t_close, t_open = t[closed[0]], t[closed[-1] + 1] if closed[-1] + 1 < len(t) else t[-1]
     print(f'press executed: gripper closed {t_open - t_close:.2f} s (sim), learned hold {held[-1] - held[0]:.2f} s')
     assert abs((t_open - t_close) - (held[-1] - held[0])) < 0.3
+
+
+def test_generate_reports_a_preempted_execution_as_failed(graph):
+    # a JointCommand during the execution ends the goal with PREEMPTED: before, the goal ended with code 0
+    # and generate(execute=true) replied "executed" 0.74 rad short of the movement's end
+    from manip_learning_msgs.msg import JointCommand
+    from manip_learning_ros.robot.kinematics import LEFT_ARM_JOINTS
+    from sensor_msgs.msg import JointState
+    states = graph.collect(JointState, '/robot/joint_states')
+    commands = graph.node.create_publisher(JointCommand, '/robot/limb/left/joint_command', 10)
+    _, _, request = chop_request(json.load(open(os.path.join(DATA, 'chop_train.json'))))
+    # from the home posture again, as the execution above (from its end pose the generated trajectory is
+    # rejected: 'time_from_start must be strictly increasing')
+    assert graph.call(ResetScene, '/ch2_sim/reset_scene', ResetScene.Request()).success
+    client = graph.node.create_client(GenerateMovement, '/ch2_learner/generate')
+    assert client.wait_for_service(timeout_sec=20.0)
+    wait_until(lambda: commands.get_subscription_count() >= 1, 20.0, 'the sim does not take joint commands')
+    future = client.call_async(request)
+    wait_until(lambda: future.done() or (states and max(abs(v) for v in states[-1].velocity[:7]) > 0.02), 180.0,
+               'the arm never moved')
+    assert not future.done(), f'generate replied before the arm moved: {future.result().message}'
+    time.sleep(0.5)
+    index = {n: i for i, n in enumerate(states[-1].name)}
+    here = [states[-1].position[index[n]] for n in LEFT_ARM_JOINTS]
+    commands.publish(JointCommand(mode=JointCommand.POSITION_MODE, names=LEFT_ARM_JOINTS, command=here))
+    wait_until(future.done, 60.0, 'generate did not reply')
+    reply = future.result()
+    assert not reply.success and 'preempted by a joint command' in reply.message and '(-6)' in reply.message, \
+        reply.message

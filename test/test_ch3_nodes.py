@@ -35,13 +35,16 @@ def graph(tmp_path_factory):
         client.close()
         stop_all(nodes)
 
-def held_out():
-    demo = load_demos(share_path('data', 'transfer_demos', 'held_out.json'))[0]
+def transfer_ends():
+    """Start and goal of the longest training transfer (0.49 m): with an 8 cm ball midway the whole arm is
+    8-9 cm clear of it at both ends (the held-out demo's 0.2 m transfer puts the hand into such a ball)."""
+    demos = load_demos(share_path('data', 'transfer_demos', 'train.json'))
+    demo = max(demos, key=lambda demo: np.linalg.norm(demo['start'][:2] - demo['target'][:2]))
     return demo['positions'][0], demo['positions'][-1]
 
 
 def test_imitation_adaptation_feedback_and_restart(graph):
-    start, goal = held_out()
+    start, goal = transfer_ends()
     reply = graph.call(ImitateMovement, '/ch3_promp/imitate', ImitateMovement.Request(
         skill_name='transfer', start_joints=start.tolist(), goal_joints=goal.tolist()))
     assert reply.success, reply.message
@@ -65,7 +68,7 @@ def test_imitation_adaptation_feedback_and_restart(graph):
 
     tool = subprocess.run(['feedback_tool', 'nudge', 'around'], capture_output=True, text=True, timeout=120)
     assert tool.returncode == 0, tool.stdout + tool.stderr
-    assert 'learning error e(i)' in tool.stdout and 'w_O0_dev_y' in tool.stdout
+    assert 'learning error e(i)' in tool.stdout and 'w_O0_beside' in tool.stdout
     wait_until(lambda: any(w.object_type == 'bottle' and w.iteration == 1 for w in graph.weights), 10.0,
                'no updated weights for the bottle')
     learned = next(w for w in graph.weights if w.object_type == 'bottle' and w.iteration == 1)

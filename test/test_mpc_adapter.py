@@ -4,6 +4,7 @@ import pytest
 
 from manip_learning_ros.robot.kinematics import BaxterArm
 from manip_learning_ros.robot.arm_motion import execution_duration
+from manip_learning_ros.adaptation import path_quality
 from manip_learning_ros.adaptation.mpc_adapter import MPCAdapter
 from manip_learning_ros.paths import share_path
 from manip_learning_ros.adaptation.promp import ProMP
@@ -26,9 +27,15 @@ def adapter(arm):
 def imitation(arm):
     demos = load_demos(share_path('data', 'transfer_demos', 'train.json'))
     promp = ProMP(n_steps=T).fit(demos)
-    held = load_demos(share_path('data', 'transfer_demos', 'held_out.json'))[0]['positions']
-    y_D, sigma_D = promp.condition(held[0], held[-1])
+    longest = max(demos, key=lambda demo: np.linalg.norm(demo['start'][:2] - demo['target'][:2]))['positions']
+    y_D, sigma_D = promp.condition(longest[0], longest[-1])   # an obstacle midway clears the arm at both ends
     return y_D, sigma_D, arm.fk_positions(y_D)
+
+
+def body_clearance(arm, y, obstacle):
+    """Per-step clearance of the arm's body spheres (kinematics.BODY_SPHERES) to one obstacle."""
+    points = np.array([arm.body_points(q) for q in y])
+    return np.min(np.linalg.norm(points - obstacle[:3], axis=2) - obstacle[3] - arm.body_radii, axis=1)
 
 
 def test_without_obstacles_the_adapted_trajectory_follows_the_imitation(adapter, imitation):
@@ -48,7 +55,8 @@ def test_sphere_on_the_imitation_path_is_avoided(arm, adapter, imitation):
     res = adapter.adapt(y_D, sigma_D, obstacle)
     assert res.success, res.reason
     P = arm.fk_positions(res.y)
-    assert np.min(np.linalg.norm(P - obstacle[0, :3], axis=1)) >= 0.06 - 1e-6
+    assert np.min(np.linalg.norm(P - obstacle[0, :3], axis=1)) >= 0.06 + arm.body_radii[-1] - 1e-6
+    assert np.min(body_clearance(arm, res.y, obstacle[0])) >= -1e-6            # forearm, wrist, hand too
     assert res.min_clearance[0] >= -1e-6 and res.min_clearance[0] < 0.01   # touches the margin only
     assert np.all(res.y >= arm.lower) and np.all(res.y <= arm.upper)
     assert np.max(np.abs(res.y[-1] - y_D[-1])) <= 1e-9
@@ -57,26 +65,32 @@ def test_sphere_on_the_imitation_path_is_avoided(arm, adapter, imitation):
 
 def test_three_obstacles_and_joint_limits(arm, adapter, imitation):
     y_D, sigma_D, P_D = imitation
-    obstacles = np.array([[*P_D[12], 0.04], [*P_D[20] + [0, 0, 0.02], 0.05], [*P_D[30] + [0.02, 0, 0], 0.04]])
+    obstacles = np.array([[*P_D[16], 0.04], [*P_D[21] + [0, 0, 0.02], 0.05], [*P_D[26] + [0.02, 0, 0], 0.04]])
     res = adapter.adapt(y_D, sigma_D, obstacles)
     assert res.success, res.reason
     assert np.all(res.min_clearance >= -1e-6)
     assert np.all(res.y >= arm.lower - 1e-9) and np.all(res.y <= arm.upper + 1e-9)
+    assert np.min([np.min(body_clearance(arm, res.y, ob)) for ob in obstacles]) >= -1e-6   # speed: bench_ch3
 
 
-def test_preferred_deviation_direction_changes_the_way_around(arm, adapter, imitation):
+def test_learned_side_weights_choose_how_the_obstacle_is_passed(arm, adapter, imitation):
+    """w_above passes over the obstacle, w_beside beside it, with a short path back on the imitation
+    (reward_features)."""
     y_D, sigma_D, P_D = imitation
-    obstacle = np.array([[*P_D[T // 2], 0.05]])
+    obstacle = np.array([[*P_D[T // 2] - [0.0, 0.0, 0.03], 0.05]])
     lay = adapter.layout
-    ups = {}
-    for name, direction in [('up', [0, 0, 100.0]), ('down', [0, 0, -100.0])]:
+    sides = {}
+    for name, entry in (('above', 1), ('around', 2)):
         w = lay.initial()
-        w[lay.O[0].start + 1:lay.O[0].stop] = direction
+        w[lay.O[0].start + entry] = 30.0
         res = adapter.adapt(y_D, sigma_D, obstacle, w)
         assert res.success, res.reason
         P = arm.fk_positions(res.y)
-        ups[name] = np.max(P[:, 2] - P_D[:, 2])
-    assert ups['up'] > ups['down'] + 0.02
+        sides[name] = path_quality.passage_side(P, obstacle[0])
+        quality = path_quality.summary(P, P_D, obstacle)
+        assert quality['length_ratio'] <= 1.3 and quality['backtracks'] == 0, quality
+        assert quality['excess_deviation_m'] <= 0.03, quality                  # back on the imitation after it
+    assert sides == {'above': 'above', 'around': 'around'}
 
 
 def test_step_api_picks_up_new_obstacles_at_the_next_step(arm, adapter, imitation):
@@ -102,13 +116,12 @@ def test_clearance_is_checked_against_the_obstacles_in_effect_at_each_step(arm, 
     per-step check uses the obstacle of each step, so the reported clearance is that of the first
     half (about the safety margin), not the large one to the final obstacle position."""
     y_D, sigma_D, P_D = imitation
-    on_path = np.array([[*P_D[T // 4], 0.05]])
-    far = np.array([[*(P_D[T // 4] + [0.0, 0.0, 0.5]), 0.05]])
+    on_path = np.array([[*P_D[16], 0.05]])                 # the first one the start posture clears
+    far = np.array([[*(P_D[16] + [0.0, 0.0, 0.5]), 0.05]])
     res = adapter.adapt(y_D, sigma_D, on_path, update=lambda t, y: {'obstacles': far} if t == T // 2 else None)
     assert res.success, res.reason
-    P = arm.fk_positions(res.y)
-    late = np.min(np.linalg.norm(P[T // 2 + 1:] - far[0, :3], axis=1)) - 0.05
-    early = np.min(np.linalg.norm(P[:T // 2 + 1] - on_path[0, :3], axis=1)) - 0.05
+    late = np.min(body_clearance(arm, res.y[T // 2 + 1:], far[0]))
+    early = np.min(body_clearance(arm, res.y[:T // 2 + 1], on_path[0]))
     assert res.min_clearance[0] == pytest.approx(min(early, late), abs=1e-9)
     assert res.min_clearance[0] < 0.01 < late
     assert res.step_clearance.shape == (T + 1,) and np.all(res.step_clearance >= -1e-6)
@@ -131,7 +144,7 @@ def test_obstacle_on_the_target_is_reported_infeasible(adapter, imitation):
     y_D, sigma_D, P_D = imitation
     res = adapter.adapt(y_D, sigma_D, np.array([[*P_D[-1], 0.05]]))
     assert not res.success
-    assert 'step' in res.reason and res.y.shape[0] < T + 1
+    assert 'the goal posture' in res.reason and 'gripper' in res.reason and res.y.shape[0] < T + 1
 
 
 def test_bad_inputs(adapter, imitation):
@@ -143,7 +156,7 @@ def test_bad_inputs(adapter, imitation):
     with pytest.raises(ValueError, match='weight vector'):
         adapter.adapt(y_D, sigma_D, None, np.zeros(3))
     res = adapter.adapt(y_D, sigma_D, np.array([[*P_D[0], 0.05]]))
-    assert not res.success and 'initial state' in res.reason
+    assert not res.success and 'the start posture' in res.reason
 
 
 def test_compiled_nlp_matches_the_virtual_machine_and_is_cached(arm, imitation, tmp_path):

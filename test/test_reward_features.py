@@ -5,7 +5,7 @@ import pytest
 
 from manip_learning_ros.robot.kinematics import BaxterArm
 from manip_learning_ros.adaptation.reward_features import (BORDERS, D_MIN, SURFACE, WeightLayout, casadi_step_features,
-                                                casadi_step_reward, check_obstacles, path_tangents, reward,
+                                                casadi_step_reward, check_obstacles, reward,
                                                 trajectory_features)
 
 
@@ -30,13 +30,13 @@ def scene(arm):
 
 def test_layout_bounds_match_the_feasible_set_of_sec_3_5_2():
     lay = WeightLayout()
-    assert lay.size == 7 + 1 + 3 * 4 + 2
+    assert lay.size == 7 + 1 + 1 + 3 * 3 + 2
     assert np.all(lay.lower[lay.D] == 1) and lay.lower[lay.C] == 1
-    for sl in lay.O:
-        assert lay.lower[sl.start] == 0 and np.all(lay.lower[sl.start + 1:sl.stop] == -100)
+    assert all(np.all(lay.lower[sl] == 0) for sl in lay.O)
     assert lay.lower[lay.B] == 0 and lay.lower[lay.S] == 0 and np.all(lay.upper == 100)
     w = lay.initial()
-    assert np.all(w[lay.D] == 30) and w[lay.C] == 10 and np.all(w[lay.E] == 0)
+    assert np.all(w[lay.D] == 30) and w[lay.C] == 10 and w[lay.P] == 50
+    assert all(np.all(w[sl] == 0) for sl in lay.O) and w[lay.B] == 0 and w[lay.S] == 0
     assert np.allclose(lay.project(np.full(lay.size, -500.0)), lay.lower)
     with pytest.raises(ValueError):
         lay.project(np.zeros(5))
@@ -47,22 +47,18 @@ def test_numpy_features_equal_casadi_step_sums(arm, scene):
     lay = WeightLayout()
     phi = trajectory_features(y, y_D, sigma, obstacles, arm, lay)
     qs, qp, qd, ev = (ca.SX.sym(n, 7) for n in ('y', 'yp', 'yd', 'ev'))
-    pd, vd = ca.SX.sym('pd', 3), ca.SX.sym('vd', 3)
+    pd = ca.SX.sym('pd', 3)
     obs = ca.SX.sym('obs', 3, 4)
     w = ca.SX.sym('w', lay.size)
     fk = arm.casadi_fk_function()
-    feat = ca.Function('f', [qs, qp, qd, ev, pd, vd, obs],
-                       [casadi_step_features(qs, qp, qd, ev, fk(qs), pd, obs, lay, vd)])
-    rew = ca.Function('r', [qs, qp, qd, ev, pd, vd, obs, w],
-                      [casadi_step_reward(qs, qp, qd, ev, fk(qs), pd, obs, w, lay, vd)])
+    feat = ca.Function('f', [qs, qp, qd, ev, pd, obs], [casadi_step_features(qs, qp, qd, ev, fk(qs), pd, obs, lay)])
+    rew = ca.Function('r', [qs, qp, qd, ev, pd, obs, w], [casadi_step_reward(qs, qp, qd, ev, fk(qs), pd, obs, w, lay)])
     P_D = arm.fk_positions(y_D)
-    V_D = path_tangents(P_D)
     total = np.zeros(lay.size)
     wv = np.random.default_rng(2).uniform(lay.lower, lay.upper)
     for t in range(y.shape[0]):
-        step = np.array(feat(y[t], y[t - 1] if t else y[t], y_D[t], np.exp(-sigma[t]), P_D[t], V_D[t],
-                             obstacles)).ravel()
-        assert float(rew(y[t], y[t - 1] if t else y[t], y_D[t], np.exp(-sigma[t]), P_D[t], V_D[t], obstacles,
+        step = np.array(feat(y[t], y[t - 1] if t else y[t], y_D[t], np.exp(-sigma[t]), P_D[t], obstacles)).ravel()
+        assert float(rew(y[t], y[t - 1] if t else y[t], y_D[t], np.exp(-sigma[t]), P_D[t], obstacles,
                          wv)) == pytest.approx(wv @ step, rel=1e-9, abs=1e-9)
         total += step
     assert np.allclose(total, phi, rtol=1e-9, atol=1e-12)
@@ -75,42 +71,43 @@ def test_imitation_and_control_features_follow_eqs_3_22_3_23(arm, scene):
     phi = trajectory_features(y, y_D, sigma, None, arm, lay)
     assert np.allclose(phi[lay.D], -np.sum((y - y_D) ** 2 * np.exp(-sigma), axis=0))
     assert phi[lay.C] == pytest.approx(-np.sum(np.diff(y, axis=0) ** 2))
-    assert np.all(phi[lay.E][:12] == 0)          # no obstacles -> empty slots have zero features
+    assert all(np.all(phi[sl] == 0) for sl in lay.O)          # no obstacles -> empty slots have zero features
+    P, P_D = arm.fk_positions(y), arm.fk_positions(y_D)
+    assert phi[lay.P] == pytest.approx(-np.sum((P - P_D) ** 2) / 0.25 ** 2)
     same = trajectory_features(y_D, y_D, sigma, None, arm, lay)
-    assert np.allclose(same[lay.D], 0)
+    assert np.allclose(same[lay.D], 0) and same[lay.P] == 0
 
 
-def test_deviation_feature_points_from_imitation_to_adapted(arm, scene):
-    """Going above the imitation near an obstacle gives a positive z deviation feature (Eq. 3.18), in
-    units of DEVIATION_SCALE, with the decay exp(-||E(y_D) - O||^2 / d^2) evaluated on the imitation, and
-    perpendicular to the imitation path."""
-    from manip_learning_ros.adaptation.reward_features import DEVIATION_SCALE
-    _, y_D, sigma, _ = scene
-    lay = WeightLayout()
-    T = y_D.shape[0] - 1
-    P_D = np.c_[np.linspace(0.5, 0.8, T + 1), np.full(T + 1, 0.3), np.full(T + 1, 0.1)]   # straight along x
-    P = P_D + np.array([0.0, 0.0, 0.05])
-    obstacle = np.array([[*P_D[15], 0.05]])
-    phi = trajectory_features(y_D, y_D, sigma, obstacle, arm, lay, p=P, p_D=P_D)
-    dist_f, dx, dy, dz = phi[lay.O[0]]
-    assert dz > 0 and abs(dx) < 1e-12 and abs(dy) < 1e-12 and dist_f > 0
-    decay = np.exp(-np.linalg.norm(P_D - P_D[15], axis=1) ** 2 / 0.05 ** 2)
-    assert dz == pytest.approx(np.sum(0.05 / DEVIATION_SCALE * decay))
-    ahead = trajectory_features(y_D, y_D, sigma, obstacle, arm, lay, p=P_D + [0.02, 0.0, 0.0], p_D=P_D)
-    assert np.allclose(ahead[lay.O[0]][1:], 0.0, atol=1e-12)     # running ahead along the path: no deviation
-
-
-def test_deviation_decay_is_local_and_does_not_depend_on_the_adapted_point():
-    """Decay 37 % where the imitation is one radius from the obstacle, 1.8 % at two radii; moving the
-    adapted point toward the obstacle does not increase it (no pull onto the obstacle)."""
-    from manip_learning_ros.adaptation.reward_features import DEVIATION_SCALE, NUMPY_OPS, obstacle_step
+def test_side_features_are_zero_once_that_side_is_clear():
+    """Eq. 3.18 as read in reward_features: [clear, above, beside] are the soft shortfalls from CLEARANCE
+    past the sphere, its top and its vertical cylinder, windowed on the imitation's distance."""
+    from manip_learning_ros.adaptation.reward_features import CLEARANCE, FEATURE_SCALE, NUMPY_OPS, obstacle_step
     centre, r = np.zeros(3), 0.1
-    p_D = np.array([[r, 0.0, 0.0], [2 * r, 0.0, 0.0]])
-    p = p_D + [0.0, 0.05, 0.0]
-    _, _, dev, _ = obstacle_step(NUMPY_OPS, p, p_D, centre, r)
-    assert dev == pytest.approx(0.05 / DEVIATION_SCALE * np.exp([-1.0, -4.0]))
-    _, _, closer, _ = obstacle_step(NUMPY_OPS, p * [0.5, 1.0, 1.0], p_D, centre, r)
-    assert closer == pytest.approx(dev)
+    p_D = np.zeros((1, 3))                                   # imitation through the centre: window 1 / FEATURE_SCALE
+    over = np.array([[0.0, 0.0, r + CLEARANCE + 0.05]])
+    beside = np.array([[r + CLEARANCE + 0.05, 0.0, 0.0]])
+    low_beside = np.array([[0.0, r + CLEARANCE + 0.05, -0.05]])
+    c, a, b = (float(v[0]) for v in obstacle_step(NUMPY_OPS, over, p_D, centre, r))
+    assert abs(c) < 1e-3 and abs(a) < 1e-3
+    assert b == pytest.approx(-(r + CLEARANCE) / FEATURE_SCALE, abs=1e-3)   # right over the centre: not beside
+    c, a, b = (float(v[0]) for v in obstacle_step(NUMPY_OPS, beside, p_D, centre, r))
+    assert abs(c) < 1e-3 and abs(b) < 1e-3
+    assert a == pytest.approx(-(r + CLEARANCE) / FEATURE_SCALE, abs=1e-3)   # at the centre's height: not above
+    _, a, b = (float(v[0]) for v in obstacle_step(NUMPY_OPS, low_beside, p_D, centre, r))
+    assert abs(b) < 1e-3 and a == pytest.approx(-(r + CLEARANCE + 0.05) / FEATURE_SCALE, abs=1e-3)
+    farther = over + [0.0, 0.0, 0.3]                         # nothing gained by going farther than needed
+    assert np.allclose(obstacle_step(NUMPY_OPS, farther, p_D, centre, r)[1], 0.0, atol=1e-3)
+
+
+def test_side_window_is_local_on_the_imitation():
+    """Window 61 % where the imitation is one radius from the obstacle, 1.8 % at 2.8 radii."""
+    from manip_learning_ros.adaptation.reward_features import NUMPY_OPS, obstacle_step
+    centre, r = np.zeros(3), 0.1
+    p_D = np.array([[r, 0.0, 0.0], [2.83 * r, 0.0, 0.0]])
+    p = np.zeros((2, 3))                                    # deep inside: shortfall r + CLEARANCE for 'clear'
+    clear = obstacle_step(NUMPY_OPS, p, p_D, centre, r)[0]
+    window = clear / clear[0] * np.exp(-0.5)
+    assert window == pytest.approx([np.exp(-0.5), np.exp(-2.83 ** 2 / 2)], rel=1e-6)
 
 
 def test_learning_rates_scale_the_accumulating_features():
@@ -118,6 +115,7 @@ def test_learning_rates_scale_the_accumulating_features():
     eta = lay.learning_rates(201)
     assert np.allclose(eta[lay.D], 1 / 201) and eta[lay.C] == pytest.approx(1 / 200)
     assert eta[lay.B] == pytest.approx(1 / 201) and eta[lay.S] == pytest.approx(1 / 201)
+    assert eta[lay.P] == pytest.approx(1 / 201)
     assert all(np.all(eta[sl] == 1.0) for sl in lay.O)
     with pytest.raises(ValueError):
         lay.learning_rates(1)

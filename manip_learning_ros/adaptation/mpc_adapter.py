@@ -4,20 +4,39 @@ Linear "trajectory dynamics" z(t+1) = A z(t) + B a(t), y = C z with A = 0.9 I, B
 At step i the MPC maximises sum_{t=i+1}^{i+T_p} f_t(y(t)) (Eq. 3.12, f_t of Eq. 3.13 with the reward
 features of reward_features) subject to joint limits L <= y(t) <= U (Eq. 3.9), obstacle spheres
 ||E(y(t)) - O_k||^2 >= d_k^2 (Eq. 3.10, symbolic Baxter FK) and y(T) = y_D(T) (Eq. 3.11); only the first
-action is applied.
+action is applied.  Eq. 3.10 keeps the gripper point out of the spheres; here every sphere of the arm's
+body model (kinematics.BODY_SPHERES: elbow, forearm, wrist, hand, fingers and the finger-tip point with
+the open fingers' reach) keeps ||c_i(y) - O_k|| >= d_k + rho_i, so that the forearm or the elbow
+cannot pass through an obstacle either.  One constraint per predicted state and obstacle: the soft
+minimum -s log sum_i exp(-c_i / s) of the spheres' clearances c_i (s = SOFT_MIN = 4 mm) is >= 0.  It
+lies below the true minimum by at most s log 8 = 8 mm (when all spheres are equally close), so it is
+a little conservative and never lets a sphere in; one constraint per sphere made 8 times as many
+constraints and the steps 1.5 times as slow (155 vs 103 ms per step, SX virtual machine, 3 obstacles
+on a T = 40 transfer, loaded machine).
 
 Implementation choices:
 
 * Because B = C = I is invertible, the decision variables are the predicted states y(i+1..i+T_p)
   themselves (multiple-shooting form with the dynamics eliminated); the actions follow as
   a(t) = y(t+1) - A y(t) and are returned.  This is the same optimum and gives a sparser NLP.
+* Horizon nodes: the T_p = 11 predicted states are y(i+1) (the one applied) and then every STRIDE
+  steps, each node standing for the steps up to it (its reward counts that many times, its control
+  cost is that of moving there in equal steps, ||dy||^2 / stride).  STRIDE = 1 (consecutive steps, as
+  in the thesis): measured on 4 leaking-bottle situations, a stride of 5 (a look-ahead of 51 steps)
+  gave the same paths (length ratios 1.38-1.48 vs 1.44-1.52 after one correction, measured before phi_P
+  and the soft minimum below) at twice the time per step.  The stride is a parameter of the NLP, so a step that cannot be solved is retried with a
+  longer look-ahead without a rebuild (below).
 * The NLP (casadi SX, ipopt, exact Hessian) is built ONCE; per step only parameters change: current
-  state, y_D / exp(-Sigma_D) / E(y_D) / path-tangent windows, N_max = 3 obstacle slots [x, y, z, radius] (unused slots
-  sit 10 m away with zero reward weights) and the weight vector.  Warm start: the previous solution
-  shifted by one step, with its multipliers.  ipopt options for speed: print_level 0, warm start with
-  small bound pushes, mu_init 1e-3 with the adaptive barrier strategy, tol 1e-6.  A step whose solve
-  does not converge (e.g. ipopt's iteration limit after the warm start) is solved once more from rest
-  at y(t) with cold multipliers before it is reported as failed.
+  state, y_D / exp(-Sigma_D) / E(y_D) at the horizon's nodes, the steps each node stands for, N_max = 3
+  obstacle slots [x, y, z, radius] (unused slots sit 10 m away with zero reward weights) and the weight
+  vector.  Warm start: the previous solution and multipliers interpolated at the new nodes' times.  ipopt options for speed: print_level 0, warm start with
+  small bound pushes, mu_init 1e-3 with the adaptive barrier strategy, tol 1e-6.
+* Never stuck without a reason: a step whose solve does not converge or whose next state breaks a
+  constraint is solved again (ATTEMPTS) from rest at y(t) (the first node is then feasible), from the
+  imitation, then with a 2x and 4x longer look-ahead (the stride is a parameter of the NLP: no
+  rebuild); only then the adaptation fails, with a reason naming every attempt and where the arm is
+  (which body sphere, how far from which obstacle).  A start or goal posture that is itself in
+  collision is reported before the first step (y(T) = y_D(T) could not hold).
 * compiled=True generates C code of the NLP functions (objective, constraints, gradients, exact
   Hessian), compiles it once with gcc -O1 (about 20-30 s) and caches the library by content hash
   under $MANIP_LEARNING_CACHE or ~/.cache/manip_learning_ros; without a compiler it falls back to
@@ -30,8 +49,8 @@ Implementation choices:
   bounds (lbx = ubx), so Eq. 3.11 is enforced exactly as soon as the window reaches T; slots past T add
   only constant reward.  The adapted trajectory therefore has T + 1 points with y(T) = y_D(T).
 * The solver keeps the obstacle distance with a small safety margin (default 1 mm); every applied
-  state y(t+1) is checked with numpy FK against the unpadded constraints of the obstacles *in effect
-  at that step* (the update callback may change them mid-run).  This per-step check is the authority:
+  state y(t+1) is checked with numpy FK (all body spheres) against the unpadded constraints of the
+  obstacles *in effect at that step* (the update callback may change them mid-run).  This per-step check is the authority:
   min_clearance[k] is the minimum over the steps of the clearance to the k-th obstacle in effect at
   each step, step_clearance[t] the clearance of y(t) to the nearest obstacle in effect when y(t) was
   produced.  A failed or violating step ends the adaptation with success=False and the reason; no
@@ -49,9 +68,14 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from manip_learning_ros.adaptation.reward_features import WeightLayout, casadi_step_reward, check_obstacles, path_tangents
+from manip_learning_ros.adaptation.reward_features import (CASADI_OPS, WeightLayout, casadi_step_reward, check_obstacles,
+                                                            control_step)
 
 A_SYS = 0.9
+STRIDE = 1   # steps between the horizon nodes after the first (module docstring)
+SOFT_MIN = 0.004   # m: smoothing of the minimum over the body spheres in the obstacle constraints
+# (stride factor, initial point) tried in turn by a step until one gives a valid next state (module docstring)
+ATTEMPTS = (((1, 'warm'), (1, 'rest'), (1, 'imitation'), (2, 'rest'), (2, 'imitation'), (4, 'imitation')))
 FAR_CENTRE = np.array([10.0, 10.0, 10.0])
 
 
@@ -73,7 +97,6 @@ class AdaptationContext:
         self.T = y_D.shape[0] - 1
         self.exp_neg_var = np.exp(-sigma_D)
         self.p_D = arm.fk_positions(y_D) if p_D is None else np.asarray(p_D, dtype=float)
-        self.v_D = path_tangents(self.p_D)
         self.obstacles = check_obstacles(obstacles, n_max)
         self._arm, self._n_max = arm, n_max
 
@@ -146,15 +169,19 @@ class MPCAdapter:
     """MPC movement adaptation with a prebuilt parametric NLP (Sec. 3.4.2.2)."""
 
     def __init__(self, arm, horizon=11, n_obstacles=3, layout=None, margin=1e-3, tol=1e-6, max_iter=200,
-                 compiled=False, cache_dir=None):
+                 compiled=False, cache_dir=None, stride=STRIDE):
         self.arm = arm
         self.d = arm.dof
         self.Tp = int(horizon)
+        self.stride = int(stride)
+        if self.Tp < 2 or self.stride < 1:
+            raise ValueError('the horizon needs at least 2 nodes and a stride of at least 1 step')
         self.n_max = int(n_obstacles)
         self.layout = layout or WeightLayout(self.d, self.n_max)
         if self.layout.n_obstacles != self.n_max or self.layout.d != self.d:
             raise ValueError('weight layout does not match the arm dof / obstacle slots')
         self.margin = float(margin)
+        self.n_g = self.n_max   # obstacle constraints per predicted state
         self.lower, self.upper = arm.lower.copy(), arm.upper.copy()
         self.compile_status = 'not requested'
         self._build(tol, max_iter, compiled, cache_dir)
@@ -168,19 +195,25 @@ class MPCAdapter:
         yD = ca.SX.sym('yD', d, Tp)
         ev = ca.SX.sym('ev', d, Tp)
         pD = ca.SX.sym('pD', 3, Tp)
-        vD = ca.SX.sym('vD', 3, Tp)
+        dt = ca.SX.sym('dt', Tp)
         obs = ca.SX.sym('obs', K, 4)
         w = ca.SX.sym('w', self.layout.size)
-        fk = self.arm.casadi_fk_function()
+        body = self.arm.casadi_body_function()   # its last sphere is the gripper point E(y): one FK per node
         f, g = 0, []
         for j in range(Tp):
-            p = fk(Y[:, j])
+            points = body(Y[:, j])
+            p = points[:, -1]
             prev = y0 if j == 0 else Y[:, j - 1]
-            f += casadi_step_reward(Y[:, j], prev, yD[:, j], ev[:, j], p, pD[:, j], obs, w, self.layout, vD[:, j])
-            for k in range(K):
-                diff = p - obs[k, :3].T
-                g.append(ca.dot(diff, diff) - (obs[k, 3] + self.margin) ** 2)
-        params = ca.vertcat(y0, ca.vec(yD), ca.vec(ev), ca.vec(pD), ca.vec(vD), ca.vec(obs), w)
+            # node j stands for dt[j] steps: its reward counts dt[j] times, its control cost is that of moving
+            # in dt[j] equal steps (||dy||^2 / dt[j]); the reward call without y_prev has zero control term
+            f += dt[j] * casadi_step_reward(Y[:, j], Y[:, j], yD[:, j], ev[:, j], p, pD[:, j], obs, w, self.layout)
+            f += w[self.layout.C] * control_step(CASADI_OPS, Y[:, j], prev, d) / ca.fmax(dt[j], 1.0)
+            for k in range(K):   # soft minimum over the body spheres of their clearance to obstacle k
+                clear = [ca.sqrt(ca.sumsqr(points[:, i] - obs[k, :3].T) + 1e-12) - (obs[k, 3] + rho + self.margin)
+                         for i, rho in enumerate(self.arm.body_radii)]
+                nearest = ca.mmin(ca.vertcat(*clear))
+                g.append(nearest - SOFT_MIN * ca.log(sum(ca.exp(-(c - nearest) / SOFT_MIN) for c in clear)))
+        params = ca.vertcat(y0, ca.vec(yD), ca.vec(ev), ca.vec(pD), dt, ca.vec(obs), w)
         nlp = {'x': ca.vec(Y), 'p': params, 'f': -f, 'g': ca.vertcat(*g)}
         opts = {'print_time': False,
                 'ipopt': {'print_level': 0, 'sb': 'yes', 'tol': tol, 'acceptable_tol': 1e-4,
@@ -248,20 +281,19 @@ class MPCAdapter:
         """Forget the warm start (next step starts cold)."""
         self._warm = None
 
-    def _window(self, arr, t):
-        idx = np.minimum(np.arange(t + 1, t + 1 + self.Tp), arr.shape[0] - 1)
-        return arr[idx]
+    def _times(self, t, T, stride):
+        """Time steps of the horizon's nodes at step t: t + 1, then every `stride` steps, clipped at T."""
+        return np.minimum(t + 1 + stride * np.arange(self.Tp), T)
 
-    def _params(self, t, y_t, ctx, w):
+    def _params(self, t, y_t, ctx, w, times):
         obs = np.tile(np.r_[FAR_CENTRE, 1.0], (self.n_max, 1))
         w_eff = self.layout.check(w).copy()
         K = ctx.obstacles.shape[0]
         obs[:K] = ctx.obstacles
         for k in range(K, self.n_max):
             w_eff[self.layout.O[k]] = 0.0
-        return np.concatenate([y_t, self._window(ctx.y_D, t).ravel(), self._window(ctx.exp_neg_var, t).ravel(),
-                               self._window(ctx.p_D, t).ravel(), self._window(ctx.v_D, t).ravel(),
-                               obs.T.ravel(), w_eff])
+        return np.concatenate([y_t, ctx.y_D[times].ravel(), ctx.exp_neg_var[times].ravel(), ctx.p_D[times].ravel(),
+                               np.diff(np.r_[t, times]), obs.T.ravel(), w_eff])
 
     def step(self, state, context, weights):
         """One MPC step from state = (t, y(t)) toward y(t+1) (Eq. 3.12) under `weights` (layout vector).
@@ -278,42 +310,50 @@ class MPCAdapter:
         if not 0 <= t < ctx.T:
             raise ValueError(f'step index t={t} outside 0..{ctx.T - 1}')
         d, Tp = self.d, self.Tp
-        p = self._params(t, y_t, ctx, weights)
-        times = np.arange(t + 1, t + 1 + Tp)
-        lbx = np.tile(self.lower, (Tp, 1))
-        ubx = np.tile(self.upper, (Tp, 1))
-        fixed = times >= ctx.T
-        lbx[fixed] = ctx.y_D[-1]
-        ubx[fixed] = ctx.y_D[-1]
-        if self._warm is not None and self._warm[0] == t - 1:
-            _, x_prev, lam_x_prev, lam_g_prev = self._warm
-            x0 = np.vstack([x_prev[1:], x_prev[-1:]])
-            lam_x0 = np.vstack([lam_x_prev[1:], np.zeros((1, d))])
-            lam_g0 = np.vstack([lam_g_prev[1:], np.zeros((1, self.n_max))])
-        else:
-            x0 = self._window(ctx.y_D, t).copy()
-            x0[0] = 0.5 * (x0[0] + y_t)
-            lam_x0 = np.zeros((Tp, d))
-            lam_g0 = np.zeros((Tp, self.n_max))
         start = time.perf_counter()
-        X, status, converged, self.last_iterations = self._solve(t, x0, lam_x0, lam_g0, p, lbx, ubx)
-        if not converged:   # second attempt from rest at y(t) (feasible: y(t) passed the checks), cold multipliers
-            X, status, converged, more = self._solve(t, np.tile(y_t, (Tp, 1)), np.zeros((Tp, d)),
-                                                     np.zeros((Tp, self.n_max)), p, lbx, ubx)
-            self.last_iterations += more
-        elapsed = time.perf_counter() - start
-        reason = ''
-        if not converged:
-            reason = f'step {t}: ipopt failed ({status})'
-        else:
-            viol = self._violations(X[0], ctx, t + 1)
-            if viol:
-                reason = f'step {t}: {viol}'
-        y_next = X[0]
-        return StepResult(t, y_next, y_next - A_SYS * y_t, X, elapsed, not reason, reason,
-                          self.last_iterations)
+        self.last_iterations, failures = 0, []
+        for stride, seed in ATTEMPTS:
+            times = self._times(t, ctx.T, stride * self.stride)
+            p = self._params(t, y_t, ctx, weights, times)
+            lbx, ubx = np.tile(self.lower, (Tp, 1)), np.tile(self.upper, (Tp, 1))
+            fixed = times >= ctx.T
+            lbx[fixed] = ubx[fixed] = ctx.y_D[-1]
+            lam_x0, lam_g0 = np.zeros((Tp, d)), np.zeros((Tp, self.n_g))
+            if seed == 'warm':
+                if self._warm is None or self._warm[0] != t - 1:
+                    continue
+                _, prev_times, x_prev, lam_x_prev, lam_g_prev = self._warm   # moved on by one step
+                x0, lam_x0, lam_g0 = (np.stack([np.interp(times, prev_times, a[:, i]) for i in range(a.shape[1])],
+                                               axis=1) for a in (x_prev, lam_x_prev, lam_g_prev))
+            elif seed == 'rest':   # y(t) passed the checks: a feasible point of the first node
+                x0 = np.tile(y_t, (Tp, 1))
+            else:                  # the imitation, its first node halfway from y(t)
+                x0 = ctx.y_D[times].copy()
+                x0[0] = 0.5 * (x0[0] + y_t)
+            X, status, converged, iterations = self._solve(t, times, x0, lam_x0, lam_g0, p, lbx, ubx)
+            self.last_iterations += iterations
+            viol = self._violations(X[0], ctx, t + 1) if converged else f'ipopt: {status}'
+            if not viol:
+                return StepResult(t, X[0], X[0] - A_SYS * y_t, X, time.perf_counter() - start, True, '',
+                                  self.last_iterations)
+            failures.append(f'{seed} start, look-ahead {int(times[-1] - t)} steps: {viol}')
+        reason = (f'step {t} of {ctx.T}: no next state that keeps the arm out of the obstacles was found '
+                  f'({"; ".join(failures)}); {self._situation(y_t, ctx)}')
+        return StepResult(t, y_t, y_t - A_SYS * y_t, np.tile(y_t, (Tp, 1)), time.perf_counter() - start, False,
+                          reason, self.last_iterations)
 
-    def _solve(self, t, x0, lam_x0, lam_g0, p, lbx, ubx):
+    def _situation(self, q, ctx):
+        """Where the arm is at q, for a failure reason: its closest body sphere to each obstacle."""
+        if not ctx.obstacles.shape[0]:
+            return 'no obstacles'
+        clear = self.arm.body_clearance(q, ctx.obstacles)
+        parts = []
+        for k in range(clear.shape[0]):
+            i = int(np.argmin(clear[k]))
+            parts.append(f'the {self.arm.body_labels[i]} is {100 * clear[k, i]:.1f} cm from obstacle {k}')
+        return ', '.join(parts)
+
+    def _solve(self, t, times, x0, lam_x0, lam_g0, p, lbx, ubx):
         """One ipopt solve of step t's window; keeps it as the next step's warm start.
         (X (Tp, d), return status, converged, iterations)."""
         Tp, d = self.Tp, self.d
@@ -321,8 +361,8 @@ class MPCAdapter:
                           lbg=0.0, ubg=np.inf, lam_x0=lam_x0.ravel(), lam_g0=lam_g0.ravel())
         stats = self.solver.stats()
         X = np.array(sol['x']).reshape(Tp, d)
-        self._warm = (t, X, np.array(sol['lam_x']).reshape(Tp, d),
-                      np.array(sol['lam_g']).reshape(Tp, self.n_max))
+        self._warm = (t, times, X, np.array(sol['lam_x']).reshape(Tp, d),
+                      np.array(sol['lam_g']).reshape(Tp, self.n_g))
         status = stats.get('return_status', 'unknown')
         converged = bool((stats.get('success') or status == 'Solved_To_Acceptable_Level') and np.all(np.isfinite(X)))
         return X, status, converged, int(stats.get('iter_count', -1))
@@ -345,7 +385,12 @@ class MPCAdapter:
         reason = self._violations(y[0], ctx, 0)
         if reason:
             return self._result(False, y[:1], actions[:0], times, iterations, clearances, ctx.T,
-                                'initial state: ' + reason)
+                                f'the start posture is not collision-free ({reason}; {self._situation(y[0], ctx)})')
+        reason = self._violations(ctx.y_D[-1], ctx, 0)
+        if reason:   # y(T) = y_D(T) (Eq. 3.11) cannot hold
+            return self._result(False, y[:1], actions[:0], times, iterations, clearances, ctx.T,
+                                f'the goal posture y_D(T) is not collision-free ({reason}; '
+                                f'{self._situation(ctx.y_D[-1], ctx)}): move the goal or the obstacle')
         for t in range(ctx.T):
             if update is not None:
                 change = update(t, y[t]) or {}
@@ -371,19 +416,19 @@ class MPCAdapter:
             bad = [self.arm.joint_names[j] for j in np.where((q < self.lower - tol) | (q > self.upper + tol))[0]]
             msgs.append(f'joint limits violated ({", ".join(bad)})')
         if ctx.obstacles.shape[0]:
-            p = self.arm.fk_position(q)
-            clear = np.linalg.norm(ctx.obstacles[:, :3] - p, axis=1) - ctx.obstacles[:, 3]
-            for k in np.where(clear < -1e-6)[0]:
-                msgs.append(f'obstacle {k} penetrated by {-clear[k]:.4f} m')
+            clear = self.arm.body_clearance(q, ctx.obstacles)
+            for k in np.where(np.min(clear, axis=1) < -1e-6)[0]:
+                i = int(np.argmin(clear[k]))
+                msgs.append(f'obstacle {k} penetrated by {-clear[k, i]:.4f} m ({self.arm.body_labels[i]})')
         if t == ctx.T and np.max(np.abs(q - ctx.y_D[-1])) > 1e-6:
             msgs.append(f'terminal state misses y_D(T) by {np.max(np.abs(q - ctx.y_D[-1])):.2e} rad')
         return '; '.join(msgs)
 
     def _clearance(self, q, ctx):
-        """Clearance of E(q) to each obstacle of ctx (distance to the centre minus radius, m)."""
+        """Clearance of the arm (gripper and links, kinematics.BODY_SPHERES) at q to each obstacle of ctx."""
         if not ctx.obstacles.shape[0]:
             return np.zeros(0)
-        return np.linalg.norm(ctx.obstacles[:, :3] - self.arm.fk_position(q), axis=1) - ctx.obstacles[:, 3]
+        return np.min(self.arm.body_clearance(q, ctx.obstacles), axis=1)
 
     def _result(self, success, y, actions, times, iterations, clearances, T, reason, y_T=None):
         n_slots = max((len(c) for c in clearances), default=0)

@@ -8,48 +8,45 @@ namespace (NUMPY_OPS or CASADI_OPS) giving exp, sqrt and component access.
 
 Readings chosen where the thesis text (Eqs. 3.17-3.19) is garbled:
 
-* phi_O,k(t) = [-||E(y) - O_k||, (E(y_D) - E(y))_perp^T] / L * exp(-||E(y_D) - O_k||^2 / d_k^2)
-  (Eq. 3.18 with the readings below), 4 numbers: a distance feature and the 3-D deviation vector
-  between the imitation and the adapted point.  Hence w_O,k = [w_dist, w_dev_x, w_dev_y, w_dev_z].
-  Because f_E = -sum_k w_O,k^T phi_O,k, the reward of the deviation part is
-  w_dev^T (E(y) - E(y_D))_perp / L exp(.): w_dev is the *preferred direction of deviation* of the
-  adapted trajectory from the imitation near the obstacle (z > 0: above, horizontal: around).
-  The thesis' "last two parameters ... in [-100, 100]" is generalised to all three deviation entries
-  (a planar figure cannot show the third); w_dist stays in [0, 100].
-* The decay is evaluated on the imitation, exp(-||E(y_D(t)) - O_k||^2 / d_k^2), not on the adapted
-  point E(y(t)).  With E(y) the linear deviation reward is largest *at* the obstacle, so a learned
-  preference pulls the trajectory toward the obstacle surface (the adapted path lunges onto the
-  sphere within the first steps: kinks) and the MPC optimum jumps between sides as w changes.  With
-  E(y_D) the decay is a fixed time window around the imitation's passage by the obstacle: the reward
-  is linear in the deviation with fixed per-step weights, the MPC objective stays concave (quadratic
-  imitation/control terms + linear terms), and the adapted trajectory deviates smoothly, in
-  proportion to w, toward the preferred side.
-* The exponent is read as ||. - O_k||^2 / d_k^2 (dimensionless; length scale = the obstacle radius).
-  The literal "/ d_k" (d_k in metres) gives a length scale sqrt(d_k), about 0.25-0.35 m for 6-12 cm
-  obstacles: the deviation reward then acts from the first steps of the trajectory (kinks at the start)
-  and over most of it (the 0.2 m overshoot seen after learning).  With d_k^2 it falls to 2 % at twice
-  the radius, so the learned preference acts only where the imitation passes the obstacle.
+* phi_O,k(t) (Eq. 3.18): the thesis rewards the distance to the obstacle and a linear "deviation vector"
+  from the imitation with learned direction weights.  A reward linear in a distance has no optimum short
+  of the constraints: measured on the whole adapted paths (path_quality), with learned weights they
+  strayed 0.2-0.3 m from the imitation, climbed far above the obstacle and were 1.6-1.9 times as long as
+  the imitation after one correction, although the correction only asked to pass beside it.  What an
+  operator corrects is the *side* on which the obstacle is passed and how close, so the obstacle
+  features here measure how far the gripper point E(y) is from being clear of obstacle k in three ways,
+  each a smooth min(x - CLEARANCE, 0) (soft_shortfall) that is zero once the point is CLEARANCE = 5 cm
+  past the obstacle's surface and grows linearly with the shortfall before (5 cm: 2 cm more than the
+  reach of the open fingers around E(y), which the MPC keeps out of the sphere; with less, the height
+  that satisfies 'above' is inside the constraint over the obstacle's centre and the path slides off
+  sideways):
+      clear:  x = ||E(y) - O_k|| - d_k                      (any side)
+      above:  x = E_z(y) - (O_k,z + d_k)                    (over its top)
+      beside: x = ||E_xy(y) - O_k,xy|| - d_k                (outside its vertical cylinder: around it)
+  times the window exp(-||E(y_D) - O_k||^2 / (2 d_k^2)) evaluated on the imitation, divided by
+  FEATURE_SCALE.  Hence w_O,k = [w_clear, w_above, w_beside], all in [0, 100] (the thesis' signed
+  direction weights become one non-negative weight per side).  Once a side is cleared its reward is
+  flat, so the learned preference moves the path just past the obstacle on that side and the imitation
+  term brings it back after.  The hard sphere constraint (Eq. 3.10) keeps the arm out of the obstacle in
+  any case; the features only choose how it passes.
+* The window is evaluated on the imitation E(y_D), not on the adapted point: it is then a fixed time
+  window around the imitation's passage by the obstacle and cannot pull the adapted point toward the
+  obstacle.  Its width sqrt(2) d_k keeps it above 37 % wherever the imitation is within 1.4 radii of the
+  centre (the whole passage over the obstacle) and below 2 % beyond 2.8 radii (the first and last steps).
+* Feature scaling: FEATURE_SCALE = 0.25 m sets the step of Algorithm 2 for w_O (a feature scale s
+  multiplies the loop gain feedback -> w -> adapted trajectory -> next update by s^2).
+* phi_P (not in the thesis): the gripper path's imitation, -sum_t ||E(y(t)) - E(y_D(t))||^2 /
+  FEATURE_SCALE^2, weight w_P in [0, 100], initially W_P_INITIAL = 50 (a 5 cm drift costs about what
+  the joint imitation phi_D charges for it).  phi_D alone (joint space) leaves the gripper free to drift
+  where the joints are cheap to move: measured, a path lifted over an obstacle by w_above also moved
+  6-9 cm sideways (off the obstacle's footprint) and 9-12 cm away from the imitation where no obstacle
+  was near.  Its step factor in Algorithm 2 is 1/(T+1) like w_D's.
 * phi_B (Eq. 3.19): B_1 = (0, 0.8, 0) and B_2 = (0, -0.8, 0) are the leftmost/rightmost table edges;
   a point border at x = 0 would make no sense for a table edge, so the distance to a border is measured
   along y only (distance to the border plane y = B_i,y):  phi_B = sum_i exp(-(E_y(y) - B_i,y)^2 / d_min),
   d_min = 0.1.  The stray line between Eqs. 3.18 and 3.19 is a duplicate of 3.19 and is ignored.
 * phi_S (Eq. 3.20) with S = (0, 0, -0.1): the table surface is a plane, so only the height difference
   counts: phi_S = (E_z(y) - S_z)^2.
-* Deviation perpendicular to the imitation path: Fig. 3.3 defines the deviation vector as the vector
-  "from the original imitation trajectory to the adapted one".  The raw same-time difference
-  E(y(t)) - E(y_D(t)) also contains the along-path component, i.e. timing (the adapted trajectory
-  running ahead of / behind the imitation).  A linear reward on it makes the MPC speed up or slow
-  down near the obstacle, and since the adapted trajectory's timing changes with w, the learned
-  along-path weights flip sign from one update to the next (the spike in e(i)).  The deviation is
-  therefore the component perpendicular to the imitation's unit tangent v_D(t) (central differences
-  of E(y_D)): (I - v_D v_D^T)(E(y) - E(y_D)).
-* Feature scaling: distance and deviation are divided by DEVIATION_SCALE = 0.5 m, phi_O,k =
-  [-||E(y) - O_k||, (E(y_D) - E(y))_perp^T] / 0.5 m * exp(.).  This length sets the step of Algorithm 2
-  for w_O (a feature scale s multiplies the loop gain feedback -> w -> adapted trajectory -> next
-  update by s^2).  Measured on the leaking-bottle situation (decay on E(y_D)): in metres (s = 1) w_O
-  grows too slowly to switch the adapted trajectory from above to around within 6 updates; in units
-  of the obstacle radius or diameter (s = 7 / 3.6) the first update moves the path up to 1 m and the
-  weights oscillate in sign; s = 2 switches within 2-3 updates with e(i) decreasing monotonically.
 * Learning step per feature group (WeightLayout.learning_rates, used by coactive_learning): the
   features stay the sums of Eqs. 3.22-3.24, so the MPC maximises exactly f = w^T phi, but the update
   of Algorithm 2 uses alpha_i * eta_g with eta = 1/(T+1) for w_D, w_B, w_S, 1/T for w_C and 1 for
@@ -66,25 +63,29 @@ Readings chosen where the thesis text (Eqs. 3.17-3.19) is garbled:
 * Obstacle slots: weights hold a fixed number of obstacle slots (default 3); obstacle k of a context
   uses slot k and empty slots have zero features.
 * phi_E = -sum_t [...] (Eq. 3.24), so w_B > 0 rewards staying away from the borders and w_S > 0 rewards
-  staying close to the table top, w_dist > 0 rewards distance from the obstacle.
+  staying close to the table top; w_clear, w_above, w_beside > 0 reward being clear of the obstacle.
 """
 import casadi as ca
 import numpy as np
 
 N_OBSTACLES_MAX = 3
-DEVIATION_SCALE = 0.5   # m: length unit of the obstacle features (sets the Algorithm 2 step of w_O)
+FEATURE_SCALE = 0.25    # m: length unit of the obstacle features (sets the Algorithm 2 step of w_O)
+CLEARANCE = 0.05        # m past the obstacle surface where the obstacle features reach zero (module docstring)
+SOFTNESS = 0.01         # m: rounding of soft_shortfall
+W_P_INITIAL = 50.0      # initial weight of the gripper path imitation phi_P (module docstring)
 D_MIN = 0.1
 BORDERS = np.array([[0.0, 0.8, 0.0], [0.0, -0.8, 0.0]])
 SURFACE = np.array([0.0, 0.0, -0.1])
 
 
 class _Ops:
-    def __init__(self, exp, sqrt, comp):
-        self.exp, self.sqrt, self.comp = exp, sqrt, comp
+    def __init__(self, exp, sqrt, comp, logaddexp):
+        self.exp, self.sqrt, self.comp, self.logaddexp = exp, sqrt, comp, logaddexp
 
 
-NUMPY_OPS = _Ops(np.exp, np.sqrt, lambda v, j: v[..., j])
-CASADI_OPS = _Ops(ca.exp, ca.sqrt, lambda v, j: v[j])
+NUMPY_OPS = _Ops(np.exp, np.sqrt, lambda v, j: v[..., j], np.logaddexp)
+CASADI_OPS = _Ops(ca.exp, ca.sqrt, lambda v, j: v[j],
+                  lambda a, b: ca.fmax(a, b) + ca.log(1.0 + ca.exp(-ca.fabs(a - b))))   # overflow-free
 
 
 class WeightLayout:
@@ -94,31 +95,31 @@ class WeightLayout:
         self.d, self.n_obstacles = int(d), int(n_obstacles)
         self.D = slice(0, self.d)
         self.C = self.d
-        self.O = [slice(self.d + 1 + 4 * k, self.d + 5 + 4 * k) for k in range(self.n_obstacles)]
-        self.B = self.d + 1 + 4 * self.n_obstacles
+        self.P = self.d + 1
+        self.O = [slice(self.d + 2 + 3 * k, self.d + 5 + 3 * k) for k in range(self.n_obstacles)]
+        self.B = self.d + 2 + 3 * self.n_obstacles
         self.S = self.B + 1
         self.size = self.S + 1
         self.E = slice(self.d + 1, self.size)
         lo, hi = np.zeros(self.size), np.full(self.size, 100.0)
         lo[self.D], lo[self.C] = 1.0, 1.0
-        for sl in self.O:
-            lo[sl.start + 1:sl.stop] = -100.0
         self.lower, self.upper = lo, hi
 
     def learning_rates(self, n_steps):
         """Per-weight step factors eta of the Algorithm 2 update for trajectories of n_steps = T + 1
-        samples (module docstring): 1/(T+1) for w_D, w_B, w_S, 1/T for w_C, 1 for the obstacle weights."""
+        samples (module docstring): 1/(T+1) for w_D, w_P, w_B, w_S, 1/T for w_C, 1 for the obstacle weights."""
         if int(n_steps) < 2:
             raise ValueError('trajectories need at least 2 steps')
         eta = np.ones(self.size)
         eta[self.D], eta[self.C] = 1.0 / n_steps, 1.0 / (n_steps - 1)
-        eta[self.B] = eta[self.S] = 1.0 / n_steps
+        eta[self.P] = eta[self.B] = eta[self.S] = 1.0 / n_steps
         return eta
 
-    def initial(self, w_D=30.0, w_C=10.0, w_E=0.0):
-        """Initial weights of Sec. 3.5.2: w_D = 30 * 1, w_C = 10, w_E = 0."""
+    def initial(self, w_D=30.0, w_C=10.0, w_E=0.0, w_P=W_P_INITIAL):
+        """Initial weights of Sec. 3.5.2: w_D = 30 * 1, w_C = 10, w_E = 0, and the gripper path's w_P."""
         w = np.empty(self.size)
         w[self.D], w[self.C], w[self.E] = w_D, w_C, w_E
+        w[self.P] = w_P
         return self.project(w)
 
     def project(self, w):
@@ -134,9 +135,9 @@ class WeightLayout:
         return w
 
     def names(self):
-        out = [f'w_D{j}' for j in range(self.d)] + ['w_C']
+        out = [f'w_D{j}' for j in range(self.d)] + ['w_C', 'w_P']
         for k in range(self.n_obstacles):
-            out += [f'w_O{k}_dist', f'w_O{k}_dev_x', f'w_O{k}_dev_y', f'w_O{k}_dev_z']
+            out += [f'w_O{k}_clear', f'w_O{k}_above', f'w_O{k}_beside']
         return out + ['w_B', 'w_S']
 
 
@@ -165,33 +166,31 @@ def imitation_step(ops, y, y_D, exp_neg_var, d):
     return [-(ops.comp(y, i) - ops.comp(y_D, i)) ** 2 * ops.comp(exp_neg_var, i) for i in range(d)]
 
 
+def path_step(ops, p, p_D):
+    """Per-step term of phi_P (module docstring): -||E(y) - E(y_D)||^2 / FEATURE_SCALE^2."""
+    return -sum((ops.comp(p, j) - ops.comp(p_D, j)) ** 2 for j in range(3)) / FEATURE_SCALE ** 2
+
+
 def control_step(ops, y, y_prev, d):
     """Per-step term of phi_C (Eq. 3.23): -||y(t) - y(t-1)||^2."""
     return -sum((ops.comp(y, i) - ops.comp(y_prev, i)) ** 2 for i in range(d))
 
 
-def obstacle_step(ops, p, p_D, centre, radius, v_D=None):
-    """Per-step term of phi_E for one obstacle: -phi_O,k (Eqs. 3.18, 3.24), 4 entries.
+def soft_shortfall(ops, x):
+    """Smooth min(x, 0): -SOFTNESS log(1 + exp(-x / SOFTNESS)); 0 for x >> SOFTNESS, x for x << -SOFTNESS."""
+    return -SOFTNESS * ops.logaddexp(0.0 * x, -x / SOFTNESS)
 
-    v_D: unit tangent of the imitation path E(y_D) at this step; the deviation is taken perpendicular
-    to it (module docstring).  None: the full difference E(y) - E(y_D)."""
+
+def obstacle_step(ops, p, p_D, centre, radius):
+    """Per-step obstacle features [clear, above, beside] of one obstacle (Eq. 3.18 as read in the module
+    docstring): the soft shortfall of E(y) = p from CLEARANCE past the sphere, its top and its vertical
+    cylinder, in the window of the imitation point p_D's distance to the obstacle."""
     diff = [ops.comp(p, j) - centre[j] for j in range(3)]
-    dist2 = diff[0] ** 2 + diff[1] ** 2 + diff[2] ** 2
+    horizontal = ops.sqrt(diff[0] ** 2 + diff[1] ** 2 + 1e-12)
+    distance = ops.sqrt(diff[0] ** 2 + diff[1] ** 2 + diff[2] ** 2 + 1e-12)
     diff_D = [ops.comp(p_D, j) - centre[j] for j in range(3)]
-    decay = ops.exp(-(diff_D[0] ** 2 + diff_D[1] ** 2 + diff_D[2] ** 2) / radius ** 2)
-    dev = [ops.comp(p, j) - ops.comp(p_D, j) for j in range(3)]
-    if v_D is not None:
-        along = sum(dev[j] * ops.comp(v_D, j) for j in range(3))
-        dev = [dev[j] - along * ops.comp(v_D, j) for j in range(3)]
-    scale = decay / DEVIATION_SCALE
-    return [ops.sqrt(dist2) * scale] + [dev[j] * scale for j in range(3)]
-
-
-def path_tangents(p_D):
-    """Unit tangents (T+1, 3) of a gripper path by central differences (zero where it does not move)."""
-    v = np.gradient(np.asarray(p_D, dtype=float), axis=0)
-    n = np.linalg.norm(v, axis=1, keepdims=True)
-    return np.where(n > 1e-9, v / np.maximum(n, 1e-12), 0.0)
+    window = ops.exp(-(diff_D[0] ** 2 + diff_D[1] ** 2 + diff_D[2] ** 2) / (2.0 * radius ** 2)) / FEATURE_SCALE
+    return [soft_shortfall(ops, x - radius - CLEARANCE) * window for x in (distance, diff[2], horizontal)]
 
 
 def border_step(ops, p):
@@ -233,9 +232,9 @@ def trajectory_features(y, y_D, sigma_D, obstacles, arm, layout=None, p=None, p_
     phi = np.zeros(layout.size)
     phi[layout.D] = np.sum(np.stack(imitation_step(ops, y, y_D, np.exp(-sigma_D), layout.d)), axis=1)
     phi[layout.C] = np.sum(control_step(ops, y[1:], y[:-1], layout.d))
-    v_D = path_tangents(p_D)
+    phi[layout.P] = np.sum(path_step(ops, p, p_D))
     for k, ob in enumerate(obs):
-        phi[layout.O[k]] = np.sum(np.stack(obstacle_step(ops, p, p_D, ob[:3], ob[3], v_D)), axis=1)
+        phi[layout.O[k]] = np.sum(np.stack(obstacle_step(ops, p, p_D, ob[:3], ob[3])), axis=1)
     phi[layout.B] = np.sum(border_step(ops, p))
     phi[layout.S] = np.sum(surface_step(ops, p))
     return phi
@@ -247,34 +246,33 @@ def reward(w, phi):
 
 
 # ------------------------------------------------------------------ casadi step reward (MPC)
-def casadi_step_reward(y, y_prev, y_D, exp_neg_var, p, p_D, obstacles, w, layout=None, v_D=None):
+def casadi_step_reward(y, y_prev, y_D, exp_neg_var, p, p_D, obstacles, w, layout=None):
     """Symbolic f_t (Eq. 3.13) for one step: w^T phi_t with casadi y, p and parameter symbols.
 
     obstacles: casadi (K, 4) symbol/matrix of [x, y, z, radius] for the K weight slots;
-    w: casadi vector of the layout size (inactive slots must carry zero weights);
-    v_D: unit tangent of E(y_D) at this step (path_tangents).
+    w: casadi vector of the layout size (inactive slots must carry zero weights).
     """
     layout = layout or WeightLayout()
     ops = CASADI_OPS
     f = 0
     for i, term in enumerate(imitation_step(ops, y, y_D, exp_neg_var, layout.d)):
         f += w[i] * term
-    f += w[layout.C] * control_step(ops, y, y_prev, layout.d)
+    f += w[layout.C] * control_step(ops, y, y_prev, layout.d) + w[layout.P] * path_step(ops, p, p_D)
     for k in range(layout.n_obstacles):
-        terms = obstacle_step(ops, p, p_D, [obstacles[k, j] for j in range(3)], obstacles[k, 3], v_D)
+        terms = obstacle_step(ops, p, p_D, [obstacles[k, j] for j in range(3)], obstacles[k, 3])
         for j, term in enumerate(terms):
             f += w[layout.O[k].start + j] * term
     f += w[layout.B] * border_step(ops, p) + w[layout.S] * surface_step(ops, p)
     return f
 
 
-def casadi_step_features(y, y_prev, y_D, exp_neg_var, p, p_D, obstacles, layout=None, v_D=None):
+def casadi_step_features(y, y_prev, y_D, exp_neg_var, p, p_D, obstacles, layout=None):
     """Symbolic per-step feature vector phi_t (casadi column), for checking against the numpy version."""
     layout = layout or WeightLayout()
     ops = CASADI_OPS
     terms = imitation_step(ops, y, y_D, exp_neg_var, layout.d)
-    terms.append(control_step(ops, y, y_prev, layout.d))
+    terms += [control_step(ops, y, y_prev, layout.d), path_step(ops, p, p_D)]
     for k in range(layout.n_obstacles):
-        terms += obstacle_step(ops, p, p_D, [obstacles[k, j] for j in range(3)], obstacles[k, 3], v_D)
+        terms += obstacle_step(ops, p, p_D, [obstacles[k, j] for j in range(3)], obstacles[k, 3])
     terms += [border_step(ops, p), surface_step(ops, p)]
     return ca.vertcat(*terms)

@@ -4,6 +4,11 @@ Publishes /robot/joint_states (100 Hz of sim time), /clock, gripper states, cont
 perceived task context; takes JointCommand and gripper commands per limb and a joint-trajectory action
 per limb; resets or switches scenes and moves objects by service. The physics runs in its own thread at
 `real_time_factor` times real time (0: as fast as the machine allows).
+
+A trajectory goal ends with the simulator's code and reason: a JointCommand, a newer goal or a scene reset
+abort it with PREEMPTED. A goal is cancelled when its client goes away: when the heartbeat its client
+publishes (ros/trajectory_client.py) stops for HEARTBEAT_TIMEOUT s, or when no client of the action is left
+on the graph.
 """
 import threading
 import time
@@ -15,6 +20,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectoryPoint
+from unique_identifier_msgs.msg import UUID
 from visualization_msgs.msg import MarkerArray
 
 from manip_learning_msgs.action import ExecuteJointTrajectory
@@ -26,6 +32,7 @@ from manip_learning_ros.robot.baxter_simulation import BaxterSimulation
 from manip_learning_ros.robot.joint_interface import LIMBS, TrajectoryRejected
 from manip_learning_ros.robot.kinematics import BaxterArm
 from manip_learning_ros.ros.node_tools import LATCHED, Status, declare, serve, spin, subscribe
+from manip_learning_ros.ros.trajectory_client import HEARTBEAT_TIMEOUT, action_name, heartbeat_topic
 
 TOPIC_PREFIX = '/robot'
 
@@ -68,12 +75,14 @@ class BaxterSimNode(Node):
         self.gripper_pubs = {limb: self.create_publisher(
             GripperState, f'{TOPIC_PREFIX}/end_effector/{limb}_gripper/state', 10) for limb in LIMBS}
         group = ReentrantCallbackGroup()
+        self.heartbeats = {}  # UUID bytes of a running goal -> wall time of its client's last heartbeat (or None)
         for limb in LIMBS:
+            subscribe(self, UUID, heartbeat_topic(limb), self.on_heartbeat, 50)
             subscribe(self, JointCommand, f'{TOPIC_PREFIX}/limb/{limb}/joint_command',
                       lambda msg, limb=limb: self.on_joint_command(limb, msg), 10)
             subscribe(self, GripperCommand, f'{TOPIC_PREFIX}/end_effector/{limb}_gripper/command',
                       lambda msg, limb=limb: self.on_gripper_command(limb, msg), 10)
-            ActionServer(self, ExecuteJointTrajectory, f'{TOPIC_PREFIX}/limb/{limb}/follow_joint_trajectory',
+            ActionServer(self, ExecuteJointTrajectory, action_name(limb),
                          execute_callback=lambda handle, limb=limb: self.execute(limb, handle),
                          goal_callback=lambda _goal: GoalResponse.ACCEPT,
                          cancel_callback=lambda _handle: CancelResponse.ACCEPT, callback_group=group)
@@ -171,45 +180,66 @@ class BaxterSimNode(Node):
         with self.lock:
             self.sim.command_gripper(limb, msg.position, msg.force if msg.force > 0 else None)
 
+    def on_heartbeat(self, msg):
+        key = bytes(msg.uuid)
+        if key in self.heartbeats:  # only running goals: the dict stays as small as the number of goals
+            self.heartbeats[key] = time.monotonic()
+
+    def client_gone(self, limb, handle):
+        """Why the goal's client is gone (its heartbeat stopped, or no client of the action is left), or None."""
+        key = bytes(handle.goal_id.uuid)
+        beat = self.heartbeats.get(key)
+        if beat is not None and time.monotonic() - beat > HEARTBEAT_TIMEOUT:
+            return f'canceled: no heartbeat from its client for {HEARTBEAT_TIMEOUT:.0f} s'
+        if self.count_subscribers(f'{action_name(limb)}/_action/feedback') == 0:
+            return 'canceled: its client left the graph'
+        return None
+
     def execute(self, limb, handle):
-        """FollowJointTrajectory-like execution: validate, track, feed back, honour cancellation."""
+        """FollowJointTrajectory-like execution: validate, track, feed back, honour cancellation; the goal
+        ends with the simulator's status (code and reason) and is cancelled when its client goes away."""
         result = ExecuteJointTrajectory.Result()
         try:
             names, times, positions, velocities = cv.joint_trajectory_to_arrays(handle.request.trajectory)
             goal = handle.request
             with self.lock:
-                goal_id = self.sim.start_trajectory(
+                self.sim.start_trajectory(
                     limb, names, times, positions, velocities,
                     goal_tolerance=goal.goal_tolerance if goal.goal_tolerance > 0 else 0.02,
                     goal_time_tolerance=goal.goal_time_tolerance if goal.goal_time_tolerance > 0 else 1.0)
+                st = self.sim.trajectory_status(limb)  # updated in place until the goal ends, however it ends
         except TrajectoryRejected as exc:
             return self.abort(handle, result, exc.error_code, str(exc))
         except ValueError as exc:
             return self.abort(handle, result, ExecuteJointTrajectory.Result.INVALID_GOAL, str(exc))
-        arm, errors = self.arms[limb], []
-        while True:
-            with self.lock:
-                if handle.is_cancel_requested:
-                    self.sim.cancel_trajectory(limb)
-                    handle.canceled()
-                    result.error_string = 'canceled'
-                    return result
-                st = self.sim.trajectory_status(limb)
-                if st.goal_id != goal_id:
-                    return self.abort(handle, result, ExecuteJointTrajectory.Result.INVALID_GOAL,
-                                      'preempted by a newer goal or a scene reset')
-                if st.desired is not None and st.actual is not None:
-                    errors.append(np.linalg.norm(arm.fk_position(st.desired) - arm.fk_position(st.actual)))
-                    handle.publish_feedback(self.feedback(st))
-                if st.done:
-                    break
-            time.sleep(0.01)
+        arm, errors, checked = self.arms[limb], [], time.monotonic()
+        self.heartbeats.setdefault(bytes(handle.goal_id.uuid), None)
+        try:
+            while True:
+                gone = None
+                if time.monotonic() - checked > 0.5:
+                    gone, checked = self.client_gone(limb, handle), time.monotonic()
+                with self.lock:
+                    if not st.done and (handle.is_cancel_requested or gone):
+                        self.sim.cancel_trajectory(limb, gone or 'canceled')
+                    if st.desired is not None and st.actual is not None and not st.done:
+                        errors.append(np.linalg.norm(arm.fk_position(st.desired) - arm.fk_position(st.actual)))
+                        handle.publish_feedback(self.feedback(st))
+                    if st.done:
+                        break
+                time.sleep(0.01)
+        finally:
+            self.heartbeats.pop(bytes(handle.goal_id.uuid), None)
         result.error_code, result.error_string = int(st.error_code), st.error_string
         result.rms_error = float(np.sqrt(np.mean(np.square(errors)))) if errors else 0.0
         if st.state == 'succeeded':
             handle.succeed()
+        elif handle.is_cancel_requested:
+            handle.canceled()
         else:
             handle.abort()
+        if st.state != 'succeeded':
+            self.status.report('warn', f'{limb} trajectory goal ended {st.state}: {st.error_string}')
         return result
 
     def feedback(self, st):

@@ -16,7 +16,6 @@ import os
 import time
 
 import numpy as np
-from rclpy.action import ActionClient
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -34,6 +33,7 @@ from manip_learning_ros.robot.kinematics import BaxterArm
 from manip_learning_ros.ros.node_tools import DEMONSTRATIONS_QOS, LATCHED, SKILLS_QOS, Status, declare, \
     demonstration_ids, in_thread, serve, spin, subscribe
 from manip_learning_ros.paths import data_home
+from manip_learning_ros.ros.trajectory_client import TrajectoryClient, feedback_clock
 from manip_learning_ros.storage import read_checked
 
 
@@ -77,7 +77,7 @@ class SegmenterDmpLearnerNode(Node):
         subscribe(self, JointState, '/robot/joint_states', self.on_joint_state, 10)
         # its own group: while it awaits the execution, the default group's callbacks (the action client) run
         serve(self, GenerateMovement, '~/generate', self.on_generate, callback_group=ReentrantCallbackGroup())
-        self.action = ActionClient(self, ExecuteJointTrajectory, '/robot/limb/left/follow_joint_trajectory')
+        self.trajectories = TrajectoryClient(self, 'left')
         self.joints = None
         skills = self.publish_stored_skills()
         self.status.report('ok', 'ready', skills=skills, library=self.library.directory)
@@ -178,13 +178,17 @@ class SegmenterDmpLearnerNode(Node):
         return response
 
     def execute(self, trajectory, gripper_plan):
-        """Run the trajectory on the arm's action; switch the gripper when the learned opening changes."""
-        if not self.action.wait_for_server(timeout_sec=5.0):
+        """Run the trajectory on the arm's action; switch the gripper when the learned opening changes.
+        Reports success only for a goal the robot reports succeeded with code 0; the goal is cancelled at its
+        deadline (duration + goal time tolerance + trajectory_client.DEADLINE_MARGIN of robot time)."""
+        if not self.trajectories.wait_for_server(5.0):
             return False, 'no trajectory action server (is baxter_sim or the robot running?)', 0.0
         self.gripper_pub.publish(GripperCommand(position=float(gripper_plan[0][1])))
         state = {'start': None, 'sent': gripper_plan[0][1]}
+        on_clock, progress = feedback_clock()
 
         def on_feedback(fb):
+            on_clock(fb)
             now = cv.time_to_sec(fb.feedback.header.stamp)
             state['start'] = now if state['start'] is None else state['start']
             elapsed = now - state['start']
@@ -194,24 +198,18 @@ class SegmenterDmpLearnerNode(Node):
                 self.gripper_pub.publish(GripperCommand(position=float(due[-1])))
 
         goal = ExecuteJointTrajectory.Goal(trajectory=trajectory)
-        sent = self.action.send_goal_async(goal, feedback_callback=on_feedback)
-        if not wait(sent, 10.0) or not sent.result().accepted:
-            return False, 'trajectory goal not accepted', 0.0
-        result_future = sent.result().get_result_async()
+        handle, future = self.trajectories.send(goal, on_feedback)
+        if handle is None:
+            return False, future, 0.0
         duration = cv.duration_to_sec(trajectory.points[-1].time_from_start)
-        if not wait(result_future, 60.0 + 5.0 * duration):
-            return False, 'trajectory did not finish in time', 0.0
-        result = result_future.result().result
-        if result.error_code != ExecuteJointTrajectory.Result.SUCCESSFUL:
-            return False, f'execution failed ({result.error_code}): {result.error_string}', result.rms_error
-        return True, f'executed, gripper RMS error {result.rms_error * 1000:.1f} mm', result.rms_error
+        out = self.trajectories.wait(handle, future, duration, 1.0, progress)
+        if not out.succeeded:
+            return False, f'execution {out.state} ({out.error_code}): {out.error_string}', out.rms_error
+        return True, f'executed, gripper RMS error {out.rms_error * 1000:.1f} mm', out.rms_error
 
-
-def wait(future, timeout):
-    deadline = time.monotonic() + timeout
-    while not future.done() and time.monotonic() < deadline:
-        time.sleep(0.01)
-    return future.done()
+    def close(self):
+        """Cancel a trajectory goal still running (the node is shutting down)."""
+        self.trajectories.close()
 
 
 def main(args=None):

@@ -108,6 +108,10 @@ class SequentialPlannerNode(Node):
         response.message = f'planned with {self.policy_source}: cost {cost:.3f}, {response.planning_time:.2f} s'
         return response
 
+    def close(self):
+        """Cancel a trajectory goal still running (the node is shutting down)."""
+        self.robot.shutdown()
+
     def publish_roadmap(self, configurations, path):
         """The p1 roadmap's vertices (gripper positions) and the gripper path of the plan as markers."""
         vertices = self.arm.fk_positions(np.reshape(configurations, (-1, self.arm.dof))).reshape(-1, 3)

@@ -31,7 +31,7 @@ from manip_learning_ros.robot.contacts import ContactLog
 from manip_learning_ros.robot.grasping import Gripper
 from manip_learning_ros.robot.joint_control import ArmController, GravityCompensation
 from manip_learning_ros.robot.joint_interface import (ARM_JOINTS, GRIPPER_JOINTS, GRIPPER_STROKE, LIMBS,
-                                                      SUCCESSFUL, JointLimits, check_limb)
+                                                      PREEMPTED, SUCCESSFUL, JointLimits, check_limb)
 from manip_learning_ros.robot.scenes import Scene, load_scene_spec
 from manip_learning_ros.robot.trajectories import Tracking, TrajectoryStatus, plan_trajectory
 
@@ -104,6 +104,8 @@ class BaxterSimulation:
         self._contacts = ContactLog(c, self.robot, limb_of_link, self._link_name)
         self._home = {limb: HOME.copy() for limb in LIMBS}
         self._fk_arms = {}
+        self._goal_counter = 0  # goal ids stay unique over resets
+        self._traj = {limb: None for limb in LIMBS}
         self.scene = None
         self.load_scene(scene, overrides=scene_overrides)
 
@@ -127,11 +129,14 @@ class BaxterSimulation:
 
     def reset(self, arm_positions=None):
         """Reset time, robot (arms at `arm_positions` {limb: (7,) rad} or the home posture, grippers open),
-        scene objects, commands, trajectories, grasps and the contact log."""
+        scene objects, commands, trajectories, grasps and the contact log. An active goal ends aborted
+        (PREEMPTED, 'aborted by a scene reset')."""
+        for limb in LIMBS:
+            if self._traj[limb] is not None:
+                self._end_goal(limb, 'aborted', PREEMPTED, 'aborted by a scene reset')
         self._release_all()
         self.sim_time = 0.0
         self._step_count = 0
-        self._goal_counter = 0
         self._contacts.reset()
         arm_positions = arm_positions or {}
         for limb in LIMBS:
@@ -192,12 +197,13 @@ class BaxterSimulation:
 
         Joints not named keep their current target. Raises ValueError on unknown mode/names, NaN,
         length mismatch, positions outside the URDF limits, |velocity| or |torque| above the URDF limits.
-        A command cancels an active trajectory of the limb. Must be repeated within command_timeout.
+        A command ends an active trajectory of the limb (aborted, PREEMPTED, 'preempted by a joint command').
+        Must be repeated within command_timeout; then the limb holds the position measured at the timeout.
         """
         check_limb(limb)
         sel, values = self.limits[limb].check_command(mode, names, command)
         if self._traj[limb] is not None:
-            self._finish(limb, 'canceled', SUCCESSFUL, 'canceled by a joint command')
+            self._finish(limb, 'aborted', PREEMPTED, 'preempted by a joint command')
         self._arms[limb].command(mode, sel, values, self.sim_time)
 
     # ------------------------------------------------------------------ trajectories
@@ -209,7 +215,8 @@ class BaxterSimulation:
         optional velocities (n, k) rad/s. start_time: sim time (s) at which t=0 is (default now). Tolerances in
         rad (scalar or (k,)), goal_time_tolerance in s; path_tolerance None = unchecked. Joints of the limb not
         named hold their position. Raises TrajectoryRejected (a ValueError with error_code) with the reason.
-        Preempts an active goal.
+        Preempts an active goal (it ends aborted, PREEMPTED). The check of the interpolant is exact and O(number
+        of points), so any duration is accepted quickly (a 1e5 s goal as fast as a 1 s one).
         """
         check_limb(limb)
         q_now, dq_now, _ = self._arms[limb].measured()
@@ -217,7 +224,7 @@ class BaxterSimulation:
                                self.sim_time, q_now, dq_now, start_time, path_tolerance, goal_tolerance,
                                goal_time_tolerance)
         if self._traj[limb] is not None:
-            self._finish(limb, 'canceled', SUCCESSFUL, 'preempted by a new goal')
+            self._finish(limb, 'aborted', PREEMPTED, 'preempted by a new goal')
         self._goal_counter += 1
         self._traj[limb] = traj
         self._arms[limb].drop_command()
@@ -230,19 +237,25 @@ class BaxterSimulation:
         check_limb(limb)
         return self._status[limb]
 
-    def cancel_trajectory(self, limb):
-        """Cancel the limb's active goal (the arm holds where it is). Returns True if one was active."""
+    def cancel_trajectory(self, limb, reason='canceled'):
+        """Cancel the limb's active goal (canceled, PREEMPTED, `reason`; the arm holds where it is). Returns True
+        if one was active."""
         check_limb(limb)
         if self._traj[limb] is None:
             return False
-        self._finish(limb, 'canceled', SUCCESSFUL, 'canceled')
+        self._finish(limb, 'canceled', PREEMPTED, str(reason))
         return True
 
-    def _finish(self, limb, state, code, text):
+    def _end_goal(self, limb, state, code, text):
+        """Close the limb's goal status (the object trajectory_status returned is updated in place)."""
         st = self._status[limb]
         st.state, st.error_code, st.error_string = state, code, text
         final = self._traj[limb].final
         self._traj[limb] = None
+        return final
+
+    def _finish(self, limb, state, code, text):
+        final = self._end_goal(limb, state, code, text)
         if state == 'succeeded':  # keep the goal, at rest
             self._arms[limb].rest_at(final)
         else:

@@ -4,7 +4,9 @@
   like baxter_interface's joint position speed) times the URDF velocity limit; RAW_POSITION_MODE=4 at the
   full velocity limit (the real raw mode skips the smoothing; the limit keeps the arm within the URDF);
   VELOCITY_MODE=2 integrates the velocities into a position target (the arm stops at a joint limit);
-  TORQUE_MODE=3 applies the commanded torques (motors off). Position/velocity modes and trajectories use
+  TORQUE_MODE=3 applies the commanded torques within Baxter's limits, as the robot's joint safety does:
+  no joint moves faster than its velocity limit, nor towards a position limit faster than
+  LIMIT_APPROACH_RATE times its distance to it, so it stops at the limit (and is driven back from beyond). Position/velocity modes and trajectories use
   pybullet position motors with velocity feed-forward, forces capped at the URDF efforts. A limb
   without command for `command_timeout` (0.2 s sim time) holds its measured position, as the robot does.
 - Gravity compensation: the URDF efforts (50 N m at s1) cannot hold the arm (50.2 N m of gravity at
@@ -20,6 +22,7 @@ import pybullet as pb
 from manip_learning_ros.robot.joint_interface import POSITION_MODE, RAW_POSITION_MODE, TORQUE_MODE, VELOCITY_MODE
 
 GRAVITY_REUSE_TOLERANCE = 1e-2  # rad: gravity torques are recomputed when a joint moved this far
+LIMIT_APPROACH_RATE = 10.0  # 1/s: in torque mode, the speed towards a position limit is at most this x distance
 
 
 class ArmController:
@@ -110,8 +113,26 @@ class ArmController:
             self.setpoint = new
             self.track(new, vel)
         else:
-            pb.setJointMotorControlArray(self.robot, self.joint_idx, pb.TORQUE_CONTROL, forces=target.tolist(),
-                                         physicsClientId=self.client)
+            self._torque_step(target)
+
+    def _torque_step(self, tau):
+        """Commanded torques tau (7,) N m within the limits: each joint's velocity motor with force |tau| and the
+        target speed allowed in tau's direction applies exactly tau until the joint reaches that speed (the
+        motor is saturated), and no more; a joint moving towards a limit faster than allowed is braked with
+        the URDF effort. Allowed speed: min(velocity limit, LIMIT_APPROACH_RATE x distance to the limit)."""
+        q, dq, _ = self.measured()
+        lim = self.limits
+
+        def allowed(direction):  # rad/s towards the limit in `direction` (< 0: back from beyond it)
+            room = np.where(direction > 0, lim.upper - q, q - lim.lower)
+            return np.minimum(lim.velocity, LIMIT_APPROACH_RATE * room)
+
+        moving, pushed = np.sign(dq), np.sign(tau)
+        brake = (moving != 0) & (moving * dq > allowed(moving))
+        target = np.where(brake, moving * allowed(moving), pushed * allowed(pushed))
+        force = np.where(brake, lim.effort, np.abs(tau))
+        pb.setJointMotorControlArray(self.robot, self.joint_idx, pb.VELOCITY_CONTROL, targetVelocities=target.tolist(),
+                                     forces=force.tolist(), physicsClientId=self.client)
 
 
 class GravityCompensation:

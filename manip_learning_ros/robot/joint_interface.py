@@ -22,6 +22,9 @@ MODES = {POSITION_MODE: 'POSITION', VELOCITY_MODE: 'VELOCITY', TORQUE_MODE: 'TOR
 # control_msgs/FollowJointTrajectoryResult error codes
 SUCCESSFUL, INVALID_GOAL, INVALID_JOINTS, OLD_HEADER_TIMESTAMP = 0, -1, -2, -3
 PATH_TOLERANCE_VIOLATED, GOAL_TOLERANCE_VIOLATED = -4, -5
+# not in control_msgs (whose preempted goals end with SUCCESSFUL): the goal ended before its end, canceled by
+# its client, replaced by a newer goal or a JointCommand, cut by a scene reset, or its client left
+PREEMPTED = -6
 
 
 class TrajectoryRejected(ValueError):

@@ -17,6 +17,14 @@ LEFT_ARM_JOINTS = ['left_s0', 'left_s1', 'left_e0', 'left_e1', 'left_w0', 'left_
 RIGHT_ARM_JOINTS = [name.replace('left_', 'right_') for name in LEFT_ARM_JOINTS]
 GRIPPER_DOWN = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])  # gripper z axis pointing down
 STALL_WINDOW, STALL_RATIO = 20, 0.9  # IK start abandoned: error not 10 % lower after 20 iterations
+# Arm links kept out of obstacles by the MPC (thesis Eq. 3.10 extended from the gripper to the arm): spheres
+# (label, frame a, frame b, fraction along a -> b, radius m) on the elbow, forearm, wrist and hand, radii from
+# the URDF's collision cylinders (0.06 m for the arm links); the finger-tip point E(y) is the last one, with
+# the reach of the open fingers beside it (3 cm, see scripts/evidence_ch3.py).  Frame names without the limb.
+BODY_SPHERES = (('elbow', 'e1', 'e1', 0.0, 0.07), ('forearm', 'w0', 'w0', 0.0, 0.06),
+                ('forearm', 'w0', 'w1', 0.5, 0.06), ('wrist', 'w1', 'w1', 0.0, 0.06),
+                ('wrist', 'w2', 'w2', 0.0, 0.06), ('hand', 'gripper_base_link', 'gripper_base_link', 0.0, 0.05),
+                ('fingers', 'gripper_base_link', 'gripper', 0.5, 0.045), ('gripper', 'gripper', 'gripper', 0.0, 0.03))
 _AXES = {'JointModelRX': (1.0, 0.0, 0.0), 'JointModelRY': (0.0, 1.0, 0.0), 'JointModelRZ': (0.0, 0.0, 1.0)}
 
 
@@ -59,7 +67,13 @@ class BaxterArm:
         self.upper = np.array(self.model.upperPositionLimit, dtype=float)
         self.velocity_limits = np.array(self.model.velocityLimit, dtype=float)
         self.effort_limits = np.array(self.model.effortLimit, dtype=float)
+        self.body_labels = [b[0] for b in BODY_SPHERES]
+        self.body_radii = np.array([b[4] for b in BODY_SPHERES])
+        self._body = [(self.model.getFrameId(f'{limb}_{a}' if a != 'gripper' else self.frame_name),
+                       self.model.getFrameId(f'{limb}_{b}' if b != 'gripper' else self.frame_name), frac)
+                      for _, a, b, frac, _ in BODY_SPHERES]
         self._casadi_fk = None
+        self._casadi_body = None
 
     @property
     def dof(self):
@@ -92,6 +106,21 @@ class BaxterArm:
         """Gripper positions (N,3) of a joint trajectory (N,7)."""
         trajectory = np.asarray(trajectory, dtype=float)
         return np.array([self.fk_position(q) for q in trajectory])
+
+    def body_points(self, q):
+        """Centres (n, 3) of the arm's BODY_SPHERES (radii self.body_radii) in the base frame."""
+        q = self.check_configuration(q)
+        pin.framesForwardKinematics(self.model, self.data, q)
+        oMf = self.data.oMf
+        return np.array([(1.0 - f) * oMf[a].translation + f * oMf[b].translation for a, b, f in self._body])
+
+    def body_clearance(self, q, obstacles):
+        """(K, n) clearance of the BODY_SPHERES at q to obstacle spheres (K, 4) [x, y, z, radius]: distance
+        of the centres minus both radii (m)."""
+        obstacles = np.asarray(obstacles, dtype=float).reshape(-1, 4)
+        points = self.body_points(q)
+        return (np.linalg.norm(points[None, :, :] - obstacles[:, None, :3], axis=2)
+                - obstacles[:, 3:4] - self.body_radii[None, :])
 
     def jacobian(self, q):
         """6x7 Jacobian of the gripper frame (linear; angular), axes aligned with the base frame."""
@@ -186,7 +215,27 @@ class BaxterArm:
             self._casadi_fk = ca.Function('fk', [q], [self._fk_expression(q)], ['q'], ['p'])
         return self._casadi_fk
 
+    def casadi_body_function(self):
+        """casadi Function body(q[7]) -> (3, n) centres of the BODY_SPHERES, built once."""
+        if self._casadi_body is None:
+            q = ca.SX.sym('q', self.dof)
+            R_world, p_world = self._joint_placements(q)
+
+            def frame(fid):
+                fr = self.model.frames[fid]
+                return p_world[fr.parentJoint] + R_world[fr.parentJoint] @ ca.DM(fr.placement.translation)
+            points = [(1.0 - f) * frame(a) + f * frame(b) for a, b, f in self._body]
+            self._casadi_body = ca.Function('body', [q], [ca.horzcat(*points)], ['q'], ['points'])
+        return self._casadi_body
+
     def _fk_expression(self, q):
+        R_world, p_world = self._joint_placements(q)
+        frame = self.model.frames[self.frame_id]
+        joint = frame.parentJoint
+        return p_world[joint] + R_world[joint] @ ca.DM(frame.placement.translation)
+
+    def _joint_placements(self, q):
+        """World rotations and origins {joint index: casadi expression} of the model's joints for casadi q."""
         R_world = {0: ca.SX.eye(3)}
         p_world = {0: ca.SX.zeros(3)}
         for j in range(1, self.model.njoints):
@@ -198,6 +247,4 @@ class BaxterArm:
             R_parent, p_parent = R_world[parent], p_world[parent]
             p_world[j] = p_parent + R_parent @ ca.DM(placement.translation)
             R_world[j] = R_parent @ ca.DM(placement.rotation) @ _rotation_sym(_AXES[shortname], q[j - 1])
-        frame = self.model.frames[self.frame_id]
-        joint = frame.parentJoint
-        return p_world[joint] + R_world[joint] @ ca.DM(frame.placement.translation)
+        return R_world, p_world

@@ -180,18 +180,18 @@ def plan_trajectory(goal_id, limits, names, times, positions, velocities, now, q
 def _check_points(limits, sel, names, pos, vel):
     """Every point's positions (n, k) rad within the limits and velocities (n, k) rad/s within |limit|."""
     lo, hi, vmax = limits.lower[sel], limits.upper[sel], limits.velocity[sel]
-    for i in range(len(pos)):
-        bad = np.where((pos[i] < lo) | (pos[i] > hi))[0]
-        if len(bad):
-            k = bad[0]
-            raise TrajectoryRejected(INVALID_GOAL, f'point {i}: {names[k]} = {pos[i, k]:.4f} rad outside its '
-                                                   f'limits [{lo[k]:.4f}, {hi[k]:.4f}]')
-        if vel is not None:
-            bad = np.where(np.abs(vel[i]) > vmax)[0]
-            if len(bad):
-                k = bad[0]
-                raise TrajectoryRejected(INVALID_GOAL, f'point {i}: velocity of {names[k]} = {vel[i, k]:.4f} '
-                                                       f'rad/s exceeds the limit {vmax[k]:.4f}')
+    bad_q = (pos < lo) | (pos > hi)
+    bad_v = np.zeros_like(bad_q) if vel is None else np.abs(vel) > vmax
+    if not (bad_q.any() or bad_v.any()):
+        return
+    i = int(np.argmax(bad_q.any(axis=1) | bad_v.any(axis=1)))  # the first bad point, positions first
+    if bad_q[i].any():
+        k = int(np.argmax(bad_q[i]))
+        raise TrajectoryRejected(INVALID_GOAL, f'point {i}: {names[k]} = {pos[i, k]:.4f} rad outside its '
+                                               f'limits [{lo[k]:.4f}, {hi[k]:.4f}]')
+    k = int(np.argmax(bad_v[i]))
+    raise TrajectoryRejected(INVALID_GOAL, f'point {i}: velocity of {names[k]} = {vel[i, k]:.4f} '
+                                           f'rad/s exceeds the limit {vmax[k]:.4f}')
 
 
 def _expand(values, sel, fill):
@@ -202,7 +202,12 @@ def _expand(values, sel, fill):
 
 def check_interpolant(limits, t, q, v):
     """Reject (TrajectoryRejected INVALID_GOAL) knots t (m,) s, q (m, 7) rad, v (m, 7) rad/s or None whose
-    consecutive-point mean velocities or interpolant leave the velocity (rad/s) or position (rad) limits."""
+    consecutive-point mean velocities or interpolant leave the velocity (rad/s) or position (rad) limits.
+
+    The interpolant is checked exactly and in O(m): on each cubic segment the velocity peaks at an end or
+    where the acceleration is zero, the position at an end or where the velocity is zero (the roots of a
+    quadratic). A goal of 1e5 s is checked as fast as one of 1 s.
+    """
     names = limits.names
     vmax, lo, hi = limits.velocity, limits.lower, limits.upper
     mean_v = np.abs(np.diff(q, axis=0)) / np.diff(t)[:, None]
@@ -210,16 +215,33 @@ def check_interpolant(limits, t, q, v):
     if mean_v[seg, k] > vmax[k] * (1 + 1e-9):
         raise TrajectoryRejected(INVALID_GOAL, f'segment {seg}->{seg + 1}: {names[k]} needs a mean velocity '
                                                f'of {mean_v[seg, k]:.4f} rad/s > limit {vmax[k]:.4f}')
-    spline = interpolant(t, q, v)
-    ts = np.linspace(0.0, t[-1], max(200, int(t[-1] / 0.005)))
-    qs, vs = spline(ts), spline.derivative()(ts)
+    ts, qs, vs = segment_extrema(interpolant(t, q, v), t)
     over_v = np.abs(vs) - vmax * (1 + 1e-6)
     if np.any(over_v > 0):
         i, k = np.unravel_index(np.argmax(over_v), over_v.shape)
         raise TrajectoryRejected(INVALID_GOAL, f'interpolated velocity of {names[k]} reaches {abs(vs[i, k]):.4f} '
-                                               f'rad/s at t={ts[i]:.3f} s > limit {vmax[k]:.4f}')
+                                               f'rad/s at t={ts[i, k]:.3f} s > limit {vmax[k]:.4f}')
     over_q = np.maximum(qs - hi, lo - qs)
     if np.any(over_q > 1e-9):
         i, k = np.unravel_index(np.argmax(over_q), over_q.shape)
         raise TrajectoryRejected(INVALID_GOAL, f'interpolated position of {names[k]} reaches {qs[i, k]:.4f} rad '
-                                               f'at t={ts[i]:.3f} s, outside [{lo[k]:.4f}, {hi[k]:.4f}]')
+                                               f'at t={ts[i, k]:.3f} s, outside [{lo[k]:.4f}, {hi[k]:.4f}]')
+
+
+def segment_extrema(spline, t):
+    """Candidate extrema of a piecewise cubic `spline` (scipy PPoly over knots t (m,) s, values (7,)): per
+    joint the times (5 (m - 1), 7) s of each segment's start, end, zero acceleration and two zero-velocity
+    roots (the start again where one of these leaves the segment), and the positions (rad) and velocities
+    (rad/s) there, same shape. Their max / min are the interpolant's exact extrema."""
+    c3, c2, c1, c0 = spline.c  # (m - 1, 7) each: q = c3 s^3 + c2 s^2 + c1 s + c0 on s in [0, h]
+    h = np.diff(t)[:, None] * np.ones_like(c0)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        s_acc = -c2 / (3 * c3)  # dq/ds = 3 c3 s^2 + 2 c2 s + c1 peaks here
+        disc = c2 ** 2 - 3 * c3 * c1
+        root = np.sqrt(np.maximum(disc, 0.0))
+        qq = -(c2 + np.where(c2 >= 0, root, -root))
+        roots = [np.where(disc >= 0, r, np.nan) for r in (qq / (3 * c3), c1 / qq)]  # stable, also for c3 = 0
+        s = np.stack([np.where((x >= 0) & (x <= h), x, 0.0) for x in [np.zeros_like(h), h, s_acc] + roots])
+    pos = ((c3 * s + c2) * s + c1) * s + c0
+    vel = (3 * c3 * s + 2 * c2) * s + c1
+    return (s + t[:-1, None]).reshape(-1, 7), pos.reshape(-1, 7), vel.reshape(-1, 7)

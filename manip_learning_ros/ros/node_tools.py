@@ -3,6 +3,7 @@ latched QoS; services and subscriptions that validate their input and never let 
 node; a main() that spins until Ctrl-C and shuts down cleanly; and a way for a single-threaded node to
 block in a callback."""
 import inspect
+import signal
 import sys
 import threading
 import time
@@ -12,6 +13,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 from manip_learning_ros.ros.validation import check
@@ -209,14 +211,21 @@ def spin(node_class, args=None, threads=1):
     client had a goal under way, rclpy's (Jazzy) multi-threaded executor took only 10-14 of 100 joint states
     per second (30 of 300), so the clock, the joint states and the action result came late. threads > 1: a
     multi-threaded executor, for an action server whose execute callbacks block (baxter_sim).
+
+    SIGINT and SIGTERM stop the spinning (within 0.1 s) while the context still works, so the node's
+    `close()` can still talk to the graph (e.g. cancel its trajectory goals) before the node is destroyed.
     """
-    rclpy.init(args=args if args is not None else sys.argv)
+    rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
     node = None
     try:
         node = node_class()
         executor = SingleThreadedExecutor() if threads == 1 else MultiThreadedExecutor(num_threads=threads)
         executor.add_node(node)
-        executor.spin()
+        while rclpy.ok() and not stop.is_set():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

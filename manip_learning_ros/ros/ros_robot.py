@@ -4,13 +4,14 @@ of baxter_sim or the real robot (joint states, /clock, gripper command/state, co
 
 So the same planning and execution code runs in the learner's in-process simulator (fast episodes) and
 in the sequential_planner node against whatever robot is on the graph. Calls block in the caller's
-thread; the node's executor must spin in another thread.
+thread; the node's executor must spin in another thread. Trajectory goals go through
+ros/trajectory_client.py: heartbeats (the robot cancels the goal of a dead client), a deadline derived
+from the trajectory's duration (the goal is cancelled when it passes) and `shutdown()` cancelling them.
 """
 import collections
 import threading
 import time
 
-from rclpy.action import ActionClient
 from rosgraph_msgs.msg import Clock
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
@@ -21,6 +22,7 @@ from manip_learning_ros.ros import conversions as cv
 from manip_learning_ros.robot.contacts import ContactEvent
 from manip_learning_ros.robot.kinematics import BaxterArm
 from manip_learning_ros.ros.node_tools import subscribe, wait_for
+from manip_learning_ros.ros.trajectory_client import TrajectoryClient, feedback_clock
 
 MAX_CONTACT_EVENTS = 20_000  # kept (newest): resting against an object sends ~100 events a second for as long
 
@@ -54,7 +56,7 @@ class RosRobot:
         subscribe(node, GripperState, f'/robot/end_effector/{limb}_gripper/state',
                   lambda m: setattr(self, '_gripper', m), 10)
         self._gripper_pub = node.create_publisher(GripperCommand, f'/robot/end_effector/{limb}_gripper/command', 10)
-        self._action = ActionClient(node, ExecuteJointTrajectory, f'/robot/limb/{limb}/follow_joint_trajectory')
+        self._trajectories = TrajectoryClient(node, limb)
         self._gripper_command = 100.0
 
     # ------------------------------------------------------------------ subscriptions
@@ -76,7 +78,7 @@ class RosRobot:
         deadline = time.monotonic() + self.timeout
         while time.monotonic() < deadline:
             if self._joints is not None and self._context is not None and self._gripper is not None:
-                if self._action.wait_for_server(timeout_sec=1.0):
+                if self._trajectories.wait_for_server(1.0):
                     return
             time.sleep(0.05)
         raise TimeoutError('robot not ready: no joint states, task context, gripper state or trajectory action')
@@ -91,6 +93,10 @@ class RosRobot:
 
     def close(self):
         """The subscriptions belong to the node; nothing to release."""
+
+    def shutdown(self):
+        """Cancel the trajectory goals still running (the node is going away); returns how many."""
+        return self._trajectories.close()
 
     # ------------------------------------------------------------------ state
     def _check(self, limb):
@@ -158,24 +164,25 @@ class RosRobot:
     # ------------------------------------------------------------------ trajectories
     def start_trajectory(self, limb, names, times, positions, velocities=None, goal_tolerance=0.02,
                          goal_time_tolerance=1.0, **_):
-        """Send a trajectory goal; raises ValueError when the robot rejects it (like the simulator)."""
+        """Send a trajectory goal; raises ValueError when the robot rejects it (like the simulator). A thread
+        awaits the result until the deadline (trajectory_client.TrajectoryClient.wait), then cancels."""
         self._check(limb)
         goal = ExecuteJointTrajectory.Goal(
             trajectory=cv.arrays_to_joint_trajectory(names, times, positions, velocities),
             goal_tolerance=float(goal_tolerance), goal_time_tolerance=float(goal_time_tolerance))
         status = self._status = RosTrajectoryStatus()
-        sent = self._action.send_goal_async(goal)
-        if not wait_for(sent.done, self.timeout) or not sent.result().accepted:
+        on_feedback, progress = feedback_clock()
+        handle, future = self._trajectories.send(goal, on_feedback, self.timeout)
+        if handle is None:
             status.state = 'aborted'
-            raise ValueError('trajectory goal not accepted by the robot')
+            raise ValueError(f'trajectory goal not accepted by the robot: {future}')
         status.state = 'active'
 
-        def finished(future):
-            result = future.result().result
-            status.error_code, status.error_string = result.error_code, result.error_string
-            status.state = 'succeeded' if result.error_code == 0 and result.error_string != 'canceled' else \
-                ('canceled' if result.error_string == 'canceled' else 'aborted')
-        sent.result().get_result_async().add_done_callback(finished)
+        def finish():
+            out = self._trajectories.wait(handle, future, float(times[-1]), float(goal_time_tolerance), progress)
+            status.error_code, status.error_string = out.error_code, out.error_string
+            status.state = 'succeeded' if out.succeeded else ('canceled' if out.state == 'canceled' else 'aborted')
+        threading.Thread(target=finish, daemon=True).start()
         return id(status)
 
     def trajectory_status(self, limb):
@@ -183,12 +190,12 @@ class RosRobot:
         return self._status
 
     def execute_trajectory(self, limb, names, times, positions, velocities=None, **kwargs):
-        """Blocking execution; returns (status, None) (no tracking samples over ROS)."""
+        """Blocking execution; returns (status, None) (no tracking samples over ROS). Ends at the latest at the
+        goal's deadline (then cancelled) or when the robot stays silent (trajectory_client.SILENCE_LIMIT)."""
         kwargs.pop('record_every', None)
         self.start_trajectory(limb, names, times, positions, velocities, **kwargs)
-        wait_for(lambda: self._status.done, 30.0 + 3.0 * float(times[-1]))
-        if not self._status.done:
-            self._status.state, self._status.error_string = 'aborted', 'no result from the robot in time'
+        while not self._status.done:
+            time.sleep(0.005)
         if self._status.state == 'aborted' and self._status.error_code == ExecuteJointTrajectory.Result.INVALID_GOAL:
             raise ValueError(self._status.error_string)
         return self._status, None

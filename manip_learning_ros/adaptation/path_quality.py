@@ -1,0 +1,101 @@
+"""Quality of an adapted movement measured on its whole gripper path (what an operator judges, Sec. 3.5.2).
+
+All functions take gripper paths as (N, 3) arrays in the base frame (E(y) of the MPC, metres).
+
+* length_ratio: arc length of the adapted path over the imitation's.
+* progress: the arc-length coordinate along the imitation E(y_D) of each adapted point's nearest point
+  on the imitation polyline.  A path that moves on along the imitation without loops or backtracking has
+  a non-decreasing progress; backtracks counts the stretches where progress falls by more than `tol`
+  (a loop, a doubling back) between its running maximum and a later point.
+* deviation: distance of each adapted point to the imitation polyline.  Where an obstacle requires a
+  detour the deviation rises; excess_deviation reports the largest deviation at points whose nearest
+  imitation point is farther than `reach` from every obstacle surface (there nothing requires a
+  detour, the path should be back on the imitation).
+* passage_side: which side a path takes, judged from the whole passage over the obstacle's extent:
+  the points whose horizontal distance to the obstacle's centre is within its radius are "over or under
+  it"; if the path has such points and they are all above the obstacle's top, the side is 'above';
+  if it has none (it passes beside the obstacle's vertical cylinder) the side is 'around'; otherwise
+  (it crosses the cylinder at the obstacle's height or below) 'through'.
+"""
+import numpy as np
+
+
+def path_length(P):
+    """Arc length of a polyline (N, 3)."""
+    P = np.asarray(P, dtype=float)
+    return float(np.sum(np.linalg.norm(np.diff(P, axis=0), axis=1)))
+
+
+def length_ratio(P, P_D):
+    """Arc length of P over the arc length of the imitation P_D."""
+    return path_length(P) / max(path_length(P_D), 1e-12)
+
+
+def _project(P, P_D):
+    """(arc-length coordinate, distance) of each point of P to its nearest point on the polyline P_D."""
+    P, P_D = np.asarray(P, dtype=float), np.asarray(P_D, dtype=float)
+    a, seg = P_D[:-1], np.diff(P_D, axis=0)
+    seg_len = np.linalg.norm(seg, axis=1)
+    cum = np.r_[0.0, np.cumsum(seg_len)]
+    rel = P[:, None, :] - a[None, :, :]
+    u = np.clip(np.einsum('nkj,kj->nk', rel, seg) / np.maximum(seg_len ** 2, 1e-18)[None, :], 0.0, 1.0)
+    closest = a[None, :, :] + u[:, :, None] * seg[None, :, :]
+    dist = np.linalg.norm(P[:, None, :] - closest, axis=2)
+    k = np.argmin(dist, axis=1)
+    rows = np.arange(len(P))
+    return cum[k] + u[rows, k] * seg_len[k], dist[rows, k]
+
+
+def progress(P, P_D):
+    """Arc-length coordinate along the imitation of each point of P (module docstring)."""
+    return _project(P, P_D)[0]
+
+
+def deviation(P, P_D):
+    """Distance of each point of P to the imitation polyline P_D."""
+    return _project(P, P_D)[1]
+
+
+def backtracks(P, P_D, tol=0.01):
+    """Number of stretches where the progress along the imitation falls more than tol below its running max."""
+    s = progress(P, P_D)
+    count, peak, inside = 0, -np.inf, False
+    for v in s:
+        if v >= peak:
+            peak, inside = v, False
+        elif peak - v > tol and not inside:
+            count, inside = count + 1, True
+    return count
+
+
+def excess_deviation(P, P_D, obstacles, reach=0.05):
+    """Largest deviation from the imitation at points whose nearest imitation point is farther than
+    `reach` from every obstacle sphere's surface (nothing there requires a detour); 0 if there are none."""
+    s, dist = _project(P, P_D)
+    obstacles = np.asarray(obstacles, dtype=float).reshape(-1, 4)
+    cum = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(P_D, axis=0), axis=1))]
+    foot = np.stack([np.interp(s, cum, P_D[:, j]) for j in range(3)], axis=1)
+    if len(obstacles):
+        near = np.min(np.linalg.norm(foot[:, None, :] - obstacles[None, :, :3], axis=2) - obstacles[None, :, 3],
+                      axis=1) <= reach
+    else:
+        near = np.zeros(len(P), dtype=bool)
+    return float(np.max(dist[~near])) if np.any(~near) else 0.0
+
+
+def passage_side(P, obstacle):
+    """'above', 'around' or 'through' from the whole passage over the obstacle's extent (module docstring)."""
+    P, obstacle = np.asarray(P, dtype=float), np.asarray(obstacle, dtype=float)
+    over = np.linalg.norm(P[:, :2] - obstacle[:2], axis=1) < obstacle[3]
+    if not np.any(over):
+        return 'around'
+    return 'above' if np.all(P[over, 2] >= obstacle[2] + obstacle[3]) else 'through'
+
+
+def summary(P, P_D, obstacles, reach=0.05, tol=0.01):
+    """Dict of the path measures: length_ratio, backtracks, max_deviation, excess_deviation, goal_error."""
+    P, P_D = np.asarray(P, dtype=float), np.asarray(P_D, dtype=float)
+    return {'length_ratio': length_ratio(P, P_D), 'backtracks': backtracks(P, P_D, tol),
+            'max_deviation_m': float(np.max(deviation(P, P_D))),
+            'excess_deviation_m': excess_deviation(P, P_D, obstacles, reach),
+            'goal_error_m': float(np.linalg.norm(P[-1] - P_D[-1]))}

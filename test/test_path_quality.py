@@ -1,0 +1,50 @@
+"""Whole-path measures of an adapted movement (adaptation/path_quality)."""
+import numpy as np
+import pytest
+
+from manip_learning_ros.adaptation import path_quality as pq
+
+
+def line(n=101):
+    s = np.linspace(0.0, 1.0, n)
+    return np.stack([s * 0.5, np.zeros(n), np.zeros(n)], axis=1)
+
+
+def test_the_imitation_itself_is_perfect():
+    P = line()
+    s = pq.summary(P, P, np.array([[0.25, 0.0, 0.0, 0.05]]))
+    assert s['length_ratio'] == pytest.approx(1.0)
+    assert s['backtracks'] == 0 and s['max_deviation_m'] < 1e-12 and s['goal_error_m'] == 0.0
+
+
+def test_a_loop_is_a_backtrack_and_lengthens_the_path():
+    P_D = line()
+    s = np.linspace(0.0, 1.0, 101)
+    loop = 0.05 * np.exp(-((s - 0.5) / 0.1) ** 2)
+    P = np.stack([s * 0.5 - 0.06 * np.sin(np.pi * (s - 0.4) / 0.2) * (np.abs(s - 0.5) < 0.1), loop, 0 * s], 1)
+    assert pq.backtracks(P, P_D) == 1
+    assert pq.length_ratio(P, P_D) > 1.1
+    assert pq.progress(P_D, P_D) == pytest.approx(np.linspace(0.0, 0.5, 101))
+
+
+def test_deviation_far_from_the_obstacle_is_excess():
+    P_D = line()
+    s = np.linspace(0.0, 1.0, 101)
+    bump = np.stack([0 * s, 0.1 * np.exp(-((s - 0.5) / 0.05) ** 2), 0 * s], 1)
+    near = np.array([[0.25, 0.0, 0.0, 0.05]])
+    far = np.array([[0.25, 0.3, 0.0, 0.05]])
+    assert pq.excess_deviation(P_D + bump, P_D, near) < 0.01     # detour only at the obstacle
+    assert pq.excess_deviation(P_D + bump, P_D, far) == pytest.approx(0.1, abs=1e-3)
+
+
+def test_side_is_judged_over_the_whole_passage():
+    obstacle = np.array([0.25, 0.0, 0.0, 0.05])
+    s = np.linspace(0.0, 1.0, 101)
+    over = line() + np.stack([0 * s, 0 * s, 0.08 * np.sin(np.pi * s)], 1)
+    beside = line() + np.stack([0 * s, 0.08 * np.sin(np.pi * s), 0 * s], 1)
+    assert pq.passage_side(over, obstacle) == 'above'
+    assert pq.passage_side(beside, obstacle) == 'around'
+    dip = over.copy()
+    dip[52, 2] = 0.02                                            # one step of the passage at obstacle height
+    assert pq.passage_side(dip, obstacle) == 'through'
+    assert pq.passage_side(line(), obstacle) == 'through'

@@ -23,7 +23,7 @@ Perception error: the closed loop with the task's perception error (config/tasks
 task_model.PoseEstimator) on --noise-poses reachable poses, and runs in which the estimate is drawn anew
 0.8 s into the reach (the planner must re-plan for it).
 
-.venv/bin/python scripts/evidence_ch4.py [--poses 30] [--episodes 3] [--workers 2] [--out report/ch4]
+.venv/bin/python scripts/evidence_ch4.py [--poses 30] [--planner-poses 30] [--episodes 3] [--workers 2] [--out report/ch4]
 """
 import argparse
 import concurrent.futures
@@ -70,8 +70,8 @@ def policies(task, learned, constant):
             'learned': SubgoalPolicy.from_dict(learned)}
 
 
-def evaluate_pose(task, state, learned, constant, episodes, seed):
-    """--episodes rounds at one pose; in each, every distribution alone and inside the planner."""
+def evaluate_pose(task, state, learned, constant, episodes, seed, planner=True):
+    """--episodes rounds at one pose; in each, every distribution alone and (planner) inside the planner."""
     r = runner(task, False)
     pols = policies(task, learned, constant)
     out = {'state': list(state), 'alone': {b: [] for b in BASELINES}, 'planner': {b: [] for b in BASELINES}}
@@ -83,7 +83,7 @@ def evaluate_pose(task, state, learned, constant, episodes, seed):
             g = pols[b].mean(r.task.features(r.sim.task_context()))
             res = r.run(g)
             out['alone'][b].append({'success': bool(res.success), 'subgoals': g.tolist(), 'reason': res.reason[:120]})
-        for b in order:
+        for b in order if planner else ():
             t0 = time.time()
             info = run_closed_loop(r, pols[b], np.asarray(state), seed=seed + 1000 * k)
             out['planner'][b].append({'success': bool(info['success']), 'reason': info['reason'][:120],
@@ -159,6 +159,32 @@ def summarise(rows, part, rng):
     return out
 
 
+def state_dependence(records, names):
+    """Is there a state-dependent optimum to learn? In the first iteration of Algorithm 3 every training state
+    samples from the same N(mu0, Sigma_g), so differences between the states' successful subgoals come from
+    the state or from sampling alone. Per subgoal: one-way ANOVA over the states (>= 2 successes) of the
+    successful samples, the share of their variance the state explains (eta^2), the spread of the per-state
+    means, and the standard error that sampling alone gives a per-state mean (sd / sqrt(successes))."""
+    from scipy.stats import f_oneway
+    out = {}
+    groups = []
+    for r in records:
+        h = r['history'][0]
+        ok = np.array(h['success'], bool)
+        if ok.sum() >= 2:
+            groups.append(np.array(h['samples'])[ok])
+    for i, name in enumerate(names):
+        g = [x[:, i] for x in groups]
+        allv = np.concatenate(g)
+        means = np.array([x.mean() for x in g])
+        eta2 = sum(len(x) * (x.mean() - allv.mean()) ** 2 for x in g) / np.sum((allv - allv.mean()) ** 2)
+        F, p = f_oneway(*g)
+        out[name] = {'states': len(g), 'successful_samples': len(allv), 'F': float(F), 'p': float(p),
+                     'eta2': float(eta2), 'sd_of_state_means': float(means.std()),
+                     'sampling_se_of_a_state_mean': float(np.mean([x.std(ddof=1) / np.sqrt(len(x)) for x in g]))}
+    return out
+
+
 def savefig(fig, path):
     import io
     buf = io.BytesIO()
@@ -211,6 +237,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('--task', default='microwave')
     ap.add_argument('--poses', type=int, default=30, help='reachable held-out poses evaluated')
+    ap.add_argument('--planner-poses', type=int, default=30, help='of those, evaluated inside the planner too')
     ap.add_argument('--candidates', type=int, default=100, help='candidate poses drawn (reachability reported)')
     ap.add_argument('--episodes', type=int, default=3, help='episodes per pose and distribution')
     ap.add_argument('--workers', type=int, default=2)
@@ -228,7 +255,9 @@ def main():
              if any(any(h['success']) for h in r['history'])]
     constant = np.mean(tuned, axis=0).tolist()
     rng = np.random.default_rng(0)
-    results = {'policy': args.policy, 'constant_mean': constant, 'args': vars(args)}
+    results = {'policy': args.policy, 'constant_mean': constant, 'args': vars(args),
+               'state_dependence': state_dependence(read_json(args.policy + '.states.json')['states'],
+                                                    [p.subgoal for p in task.primitives])}
     t0 = time.time()
     with concurrent.futures.ProcessPoolExecutor(args.workers) as ex:
         candidates = random_states(task, args.candidates, np.random.default_rng(123))
@@ -241,8 +270,8 @@ def main():
         curve_states = grid[np.random.default_rng(7).choice(len(grid), args.curve_states, replace=False)]
         curve_jobs = [ex.submit(curve, task.name, s.tolist(), lam, args.iterations, 7 + j)
                       for j, s in enumerate(curve_states) for lam in args.lambdas]
-        pose_jobs = [ex.submit(evaluate_pose, task.name, s.tolist(), learned, constant, args.episodes, j)
-                     for j, s in enumerate(poses)]
+        pose_jobs = [ex.submit(evaluate_pose, task.name, s.tolist(), learned, constant, args.episodes, j,
+                               j < args.planner_poses) for j, s in enumerate(poses)]
         noise_poses = poses[:args.noise_poses]
         noise_jobs = [ex.submit(noisy_run, task.name, s.tolist(), learned, 100 + j, False)
                       for j, s in enumerate(noise_poses)]
@@ -254,7 +283,9 @@ def main():
         changed = [f.result() for f in change_jobs]
     results['wall_seconds'] = time.time() - t0
     results['held_out'] = {'poses': len(rows), 'episodes_per_pose': args.episodes,
-                           'alone': summarise(rows, 'alone', rng), 'planner': summarise(rows, 'planner', rng),
+                           'planner_poses': sum(bool(r['planner']['mu0']) for r in rows),
+                           'alone': summarise(rows, 'alone', rng),
+                           'planner': summarise([r for r in rows if r['planner']['mu0']], 'planner', rng),
                            'rows': rows}
     results['figs_4_4_4_5'] = figures(task, curves, args.out)
     ok = np.array([n['success'] for n in noisy], float)
@@ -272,7 +303,8 @@ def main():
 def report(results):
     r, h = results['reachability'], results['held_out']
     lines = [f"reachable: {r['reachable']} of {r['candidates']} candidate poses (unreachable fraction "
-             f"{r['unreachable_fraction']:.2f}); {h['poses']} reachable poses x {h['episodes_per_pose']} episodes"]
+             f"{r['unreachable_fraction']:.2f}); {h['poses']} reachable poses ({h['planner_poses']} in the planner) x "
+             f"{h['episodes_per_pose']} episodes"]
     for part in ('alone', 'planner'):
         s = h[part]
         cells = [f"{b} {s[b]['success']:.2f} [{s[b]['ci95'][0]:.2f}, {s[b]['ci95'][1]:.2f}]" for b in BASELINES]
@@ -289,6 +321,10 @@ def report(results):
         lines.append(f"lambda {lam}: mean J(Gamma_1) per iteration {np.round(c['mean_J1']['mean'], 2).tolist()} "
                      f"(+- {np.round(c['mean_J1']['ci95_half'], 2).tolist()}), success "
                      f"{np.round(c['success']['mean'], 2).tolist()}")
+    for name, d in results['state_dependence'].items():
+        lines.append(f"state dependence of {name} (first iteration, {d['states']} states): ANOVA F = {d['F']:.2f}, "
+                     f"p = {d['p']:.2g}, eta^2 {d['eta2']:.2f}; sd of the state means {d['sd_of_state_means']:.3f} vs "
+                     f"{d['sampling_se_of_a_state_mean']:.3f} from sampling alone")
     n = results['perception_error']
     if n['runs']:
         lines.append(f"perception error {json.dumps(n['noise'])}: closed loop {n['success']:.2f} "

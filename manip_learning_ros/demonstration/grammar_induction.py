@@ -57,6 +57,7 @@ class PCA:
 
     @classmethod
     def fit(cls, x, n_components=2):
+        """Principal components of x (m, d): the n_components leading directions and the mean (2.4.4)."""
         x = np.asarray(x, dtype=float)
         if x.ndim != 2 or x.shape[0] < 2 or not np.all(np.isfinite(x)):
             raise ValueError(f'PCA needs a finite (m >= 2, d) matrix, got shape {x.shape}')
@@ -70,6 +71,7 @@ class PCA:
         return cls(mean=mean, components=vt[:k], explained_variance_ratio=ratio[:k])
 
     def transform(self, x):
+        """Coordinates (m, n_components) of x (m, d) in the principal components."""
         return (np.asarray(x, dtype=float) - self.mean) @ self.components.T
 
 

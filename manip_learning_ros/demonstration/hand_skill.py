@@ -81,6 +81,7 @@ class HandSkill:
                          self.duration - self.key_times[-1]])
 
     def to_dict(self):
+        """JSON-able form of the skill (format, DMPs, key times and positions, gaps); see from_dict."""
         return {'format': FORMAT, 'format_version': FORMAT_VERSION, 'name': self.name,
                 'dmps': [d.to_dict() for d in self.dmps], 'key_times': self.key_times.tolist(),
                 'key_positions': self.key_positions.tolist(), 'start': self.start.tolist(),
@@ -242,6 +243,7 @@ class SkillLibrary:
         self.warn = warn
 
     def path(self, name, version):
+        """File of version `version` of skill `name` in the library."""
         return storage.version_path(os.path.join(self.directory, f'{name}.json'), version)
 
     def list(self):
@@ -251,6 +253,7 @@ class SkillLibrary:
         return {k: v for k, v in out.items() if v}
 
     def versions(self, name):
+        """Stored version numbers of skill `name`, oldest first ([] for an invalid name)."""
         return storage.versions(os.path.join(self.directory, f'{name}.json')) if _NAME_RE.match(str(name)) else []
 
     def save(self, skill, source=None):

@@ -327,6 +327,7 @@ class SegmentationResult:
 
     @property
     def j_whole(self):
+        """J_whole = J_reach + J_manipulation + J_withdraw (eq. 2.10), squared m."""
         return self.j_reach + self.j_mani + self.j_withdraw
 
     @property
@@ -336,18 +337,22 @@ class SegmentationResult:
 
     @property
     def grasp_time(self):
+        """Grasp time in s from the demonstration start."""
         return float(self.stamps[self.t_grasp] - self.stamps[0])
 
     @property
     def release_time(self):
+        """Release time in s from the demonstration start."""
         return float(self.stamps[self.t_release] - self.stamps[0])
 
     @property
     def n_manipulation_segments(self):
+        """Number of manipulation sub-movements between grasp and release."""
         return len(self.keys) + 1
 
     @property
     def stroke_count(self):
+        """Strokes (back-and-forth reversals) of the manipulation key points."""
         return count_strokes(self.key_positions)
 
 

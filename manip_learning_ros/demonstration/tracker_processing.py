@@ -194,10 +194,12 @@ class Extrinsics:
 
     @property
     def rotation(self):
+        """Rotation (3, 3) of the camera frame in the parent (robot base) frame."""
         return self.matrix[:3, :3]
 
     @property
     def translation(self):
+        """Position (3,) in m of the camera origin in the parent (robot base) frame."""
         return self.matrix[:3, 3]
 
     def quaternion(self):
@@ -205,6 +207,7 @@ class Extrinsics:
         return Rotation.from_matrix(self.rotation).as_quat()
 
     def to_dict(self):
+        """YAML-able form: frames, translation (m) and rotation quaternion [x, y, z, w]."""
         return {'parent_frame': self.parent_frame, 'child_frame': self.child_frame,
                 'translation': self.translation.tolist(), 'rotation': self.quaternion().tolist()}
 
@@ -251,17 +254,20 @@ class BodyFrame:
 
     @classmethod
     def from_dict(cls, d):
+        """BodyFrame from its YAML form (demonstrator_centre in m required); ValueError otherwise."""
         if not isinstance(d, dict) or 'demonstrator_centre' not in d:
             raise ValueError("body frame config needs 'demonstrator_centre' (robot base frame, m)")
         return cls(d['demonstrator_centre'], d.get('robot_centre'), d.get('mapping', 'mirror_facing'))
 
     def mapping_name(self):
+        """Name of the axis mapping in NAMED_MAPPINGS, or None for a custom matrix."""
         for name, m in NAMED_MAPPINGS.items():
             if np.allclose(m, self.mapping):
                 return name
         return None
 
     def to_dict(self):
+        """YAML-able form: centres in m, the mapping by name where it has one."""
         name = self.mapping_name()
         return {'demonstrator_centre': self.demonstrator_centre.tolist(),
                 'robot_centre': self.robot_centre.tolist(),
@@ -341,6 +347,7 @@ class Demonstration:
 
     @property
     def duration(self):
+        """Duration in s from the first to the last stamp."""
         return float(self.stamps[-1] - self.stamps[0])
 
 

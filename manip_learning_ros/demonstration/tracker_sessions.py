@@ -167,6 +167,7 @@ def _nan_to_none(a):
 
 
 def session_to_dict(session):
+    """JSON-able form of a TrackerSession (NaN written as null); see session_from_dict."""
     def pts(p):
         return [_nan_to_none(r) for r in p]
     return {'format': JSON_FORMAT, 'version': 1, 'name': session.name, 'units': session.units,
@@ -177,6 +178,7 @@ def session_to_dict(session):
 
 
 def session_from_dict(d):
+    """TrackerSession from its JSON form; ValueError on a document of another format or shape."""
     if not isinstance(d, dict) or d.get('format') != JSON_FORMAT:
         raise ValueError(f"not a hand-tracker session document (format must be {JSON_FORMAT!r})")
     f = d.get('frames')
@@ -196,10 +198,12 @@ def session_from_dict(d):
 
 
 def write_session_json(path, session):
+    """Write a session as JSON, atomically."""
     storage.atomic_write_json(path, session_to_dict(session))
 
 
 def read_session_json(path):
+    """Read a session written by write_session_json; ValueError if it is not one."""
     session = session_from_dict(json.loads(storage.read_input_file(path, MAX_SESSION_BYTES, 'session').decode()))
     session.meta['path'] = os.path.abspath(path)
     return session
@@ -311,6 +315,7 @@ def write_session(path, session):
 
 
 def setup_to_dict(extrinsics, body):
+    """The set-up YAML form of camera extrinsics and body frame."""
     return {'extrinsics': extrinsics.to_dict(), 'body_frame': body.to_dict()}
 
 

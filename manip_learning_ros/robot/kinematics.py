@@ -77,6 +77,7 @@ class BaxterArm:
 
     @property
     def dof(self):
+        """Number of arm joints (7)."""
         return len(self.joint_names)
 
     def check_configuration(self, q):
@@ -89,6 +90,7 @@ class BaxterArm:
         return q
 
     def within_limits(self, q, margin=0.0):
+        """True if the configuration q (dof,) in rad lies at least margin (rad) inside the joint limits."""
         q = self.check_configuration(q)
         return bool(np.all(q >= self.lower + margin) and np.all(q <= self.upper - margin))
 
@@ -100,6 +102,7 @@ class BaxterArm:
         return placement.translation.copy(), placement.rotation.copy()
 
     def fk_position(self, q):
+        """Gripper position (3,) in m, base frame, of the configuration q (dof,) in rad."""
         return self.fk(q)[0]
 
     def fk_positions(self, trajectory):
@@ -130,6 +133,7 @@ class BaxterArm:
         return pin.getFrameJacobian(self.model, self.data, self.frame_id, pin.LOCAL_WORLD_ALIGNED).copy()
 
     def random_configuration(self, rng, margin=0.05):
+        """A uniformly random configuration (dof,) in rad, margin (rad) inside the joint limits."""
         return rng.uniform(self.lower + margin, self.upper - margin)
 
     def ik(self, position, orientation=None, q0=None, tol=1e-4, rot_tol=1e-3, max_iter=200, damping=1e-2,

@@ -40,8 +40,8 @@
   (stretches where the progress along the imitation goes back by more than 1 cm), largest deviation from
   the imitation, and the largest deviation where nothing requires one (points whose nearest imitation
   point is more than 5 cm from the obstacle's surface).  The side taken is judged from the whole passage
-  (path_quality.passage_side): 'above' if every point over the obstacle's footprint is above its top,
-  'around' if no point is over the footprint, 'through' otherwise.
+  (path_quality.passage_side): 'around' if no point is over the obstacle's footprint, 'above' if every
+  point over it is higher than the obstacle's centre (over its upper half), 'through' otherwise.
 e(i) is measured in joint space against the fixed feedback, which the MPC cannot reproduce exactly
 (other posture / timing), so it converges to a plateau above 0.
 Exit status 1 if any check fails (the failed checks are printed).
@@ -229,7 +229,7 @@ def evaluate(arm, adapter, situations, w, mode):
     for y_D, sigma_D, true, perceived in situations:
         res = adapter.adapt(y_D, sigma_D, perceived[None], w)
         P_D = arm.fk_positions(y_D)
-        row = {'success': res.success, 'reason': res.reason, 'y': res.y,
+        row = {'success': bool(res.success), 'reason': res.reason, 'y': res.y,
                'side': path_quality.passage_side(arm.fk_positions(res.y), true) if res.success else 'failed',
                'min_clearance_m': float(min(np.min(arm.body_clearance(q, true)) for q in res.y)),
                'quality': quality(arm, res.y, P_D, true) if res.success else {},
@@ -470,7 +470,7 @@ def main():
         if peer is not None:
             print_peer(res['new_situations'])
         checks.update(checks_for(name, mode, res))
-    results['checks'] = checks
+    results['checks'] = checks = {k: bool(v) for k, v in checks.items()}
     results['wall_time_s'] = time.time() - t0
     storage.atomic_write_json(os.path.join(args.out, 'evidence_ch3.json'), results)
     fig, ax = plt.subplots(figsize=(5, 3.5))

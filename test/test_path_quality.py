@@ -45,6 +45,6 @@ def test_side_is_judged_over_the_whole_passage():
     assert pq.passage_side(over, obstacle) == 'above'
     assert pq.passage_side(beside, obstacle) == 'around'
     dip = over.copy()
-    dip[52, 2] = 0.02                                            # one step of the passage at obstacle height
+    dip[52, 2] = -0.01                                           # one step of the passage below the centre
     assert pq.passage_side(dip, obstacle) == 'through'
     assert pq.passage_side(line(), obstacle) == 'through'

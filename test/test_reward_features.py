@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from manip_learning_ros.robot.kinematics import BaxterArm
-from manip_learning_ros.adaptation.reward_features import (BORDERS, D_MIN, SURFACE, WeightLayout, casadi_step_features,
+from manip_learning_ros.adaptation.reward_features import (BORDERS, D_MIN, ETA_OBSTACLE, SURFACE, WeightLayout, casadi_step_features,
                                                 casadi_step_reward, check_obstacles, reward,
                                                 trajectory_features)
 
@@ -116,7 +116,7 @@ def test_learning_rates_scale_the_accumulating_features():
     assert np.allclose(eta[lay.D], 1 / 201) and eta[lay.C] == pytest.approx(1 / 200)
     assert eta[lay.B] == pytest.approx(1 / 201) and eta[lay.S] == pytest.approx(1 / 201)
     assert eta[lay.P] == pytest.approx(1 / 201)
-    assert all(np.all(eta[sl] == 1.0) for sl in lay.O)
+    assert all(np.all(eta[sl] == ETA_OBSTACLE) for sl in lay.O)
     with pytest.raises(ValueError):
         lay.learning_rates(1)
 

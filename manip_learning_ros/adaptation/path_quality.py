@@ -12,10 +12,12 @@ All functions take gripper paths as (N, 3) arrays in the base frame (E(y) of the
   imitation point is farther than `reach` from every obstacle surface (there nothing requires a
   detour, the path should be back on the imitation).
 * passage_side: which side a path takes, judged from the whole passage over the obstacle's extent:
-  the points whose horizontal distance to the obstacle's centre is within its radius are "over or under
-  it"; if the path has such points and they are all above the obstacle's top, the side is 'above';
-  if it has none (it passes beside the obstacle's vertical cylinder) the side is 'around'; otherwise
-  (it crosses the cylinder at the obstacle's height or below) 'through'.
+  the points whose horizontal distance to the obstacle's centre is within its radius cross its
+  footprint; if the path has none (it passes beside the obstacle's vertical cylinder) the side is
+  'around'; if all of them are higher than the centre (over the obstacle: a collision-free path there
+  passes over its upper half) the side is 'above'; otherwise (at the centre's height or below, i.e.
+  through or under it) 'through'.  A path hugging a sphere's upper half is 'above' although its
+  points near the footprint's rim are lower than the sphere's top.
 """
 import numpy as np
 
@@ -89,7 +91,7 @@ def passage_side(P, obstacle):
     over = np.linalg.norm(P[:, :2] - obstacle[:2], axis=1) < obstacle[3]
     if not np.any(over):
         return 'around'
-    return 'above' if np.all(P[over, 2] >= obstacle[2] + obstacle[3]) else 'through'
+    return 'above' if np.all(P[over, 2] > obstacle[2]) else 'through'
 
 
 def summary(P, P_D, obstacles, reach=0.05, tol=0.01):

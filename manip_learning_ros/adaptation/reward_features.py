@@ -34,7 +34,10 @@ Readings chosen where the thesis text (Eqs. 3.17-3.19) is garbled:
   obstacle.  Its width sqrt(2) d_k keeps it above 37 % wherever the imitation is within 1.4 radii of the
   centre (the whole passage over the obstacle) and below 2 % beyond 2.8 radii (the first and last steps).
 * Feature scaling: FEATURE_SCALE = 0.25 m sets the step of Algorithm 2 for w_O (a feature scale s
-  multiplies the loop gain feedback -> w -> adapted trajectory -> next update by s^2).
+  multiplies the loop gain feedback -> w -> adapted trajectory -> next update by s^2), and so does the
+  obstacle weights' step factor ETA_OBSTACLE (below).  With a factor of 1, three operator corrections
+  raised w_beside / w_above to 24.5 in evidence_ch3, and none of the 10 new paths passed beside the
+  bowl (or over the duck) yet: ETA_OBSTACLE = 4.
 * phi_P (not in the thesis): the gripper path's imitation, -sum_t ||E(y(t)) - E(y_D(t))||^2 /
   FEATURE_SCALE^2, weight w_P in [0, 100], initially W_P_INITIAL = 50 (a 5 cm drift costs about what
   the joint imitation phi_D charges for it).  phi_D alone (joint space) leaves the gripper free to drift
@@ -49,8 +52,8 @@ Readings chosen where the thesis text (Eqs. 3.17-3.19) is garbled:
   counts: phi_S = (E_z(y) - S_z)^2.
 * Learning step per feature group (WeightLayout.learning_rates, used by coactive_learning): the
   features stay the sums of Eqs. 3.22-3.24, so the MPC maximises exactly f = w^T phi, but the update
-  of Algorithm 2 uses alpha_i * eta_g with eta = 1/(T+1) for w_D, w_B, w_S, 1/T for w_C and 1 for
-  the obstacle weights w_O,k (a diagonal scaling of the step = the thesis update for the features
+  of Algorithm 2 uses alpha_i * eta_g with eta = 1/(T+1) for w_D, w_P, w_B, w_S, 1/T for w_C and
+  ETA_OBSTACLE for the obstacle weights w_O,k (a diagonal scaling of the step = the thesis update for the features
   that accumulate over every step rescaled to time averages; the obstacle features are local through
   their decay and keep their sums).  With eta = 1 a feedback that passes an obstacle on
   another side (joints ~0.3 rad apart over ~100 steps) changes a w_D by ~9 per update: w_D hits its
@@ -73,6 +76,7 @@ FEATURE_SCALE = 0.25    # m: length unit of the obstacle features (sets the Algo
 CLEARANCE = 0.05        # m past the obstacle surface where the obstacle features reach zero (module docstring)
 SOFTNESS = 0.01         # m: rounding of soft_shortfall
 W_P_INITIAL = 50.0      # initial weight of the gripper path imitation phi_P (module docstring)
+ETA_OBSTACLE = 4.0      # Algorithm 2 step factor of the obstacle weights (module docstring)
 D_MIN = 0.1
 BORDERS = np.array([[0.0, 0.8, 0.0], [0.0, -0.8, 0.0]])
 SURFACE = np.array([0.0, 0.0, -0.1])
@@ -107,10 +111,11 @@ class WeightLayout:
 
     def learning_rates(self, n_steps):
         """Per-weight step factors eta of the Algorithm 2 update for trajectories of n_steps = T + 1
-        samples (module docstring): 1/(T+1) for w_D, w_P, w_B, w_S, 1/T for w_C, 1 for the obstacle weights."""
+        samples (module docstring): 1/(T+1) for w_D, w_P, w_B, w_S, 1/T for w_C, ETA_OBSTACLE for the obstacle
+        weights."""
         if int(n_steps) < 2:
             raise ValueError('trajectories need at least 2 steps')
-        eta = np.ones(self.size)
+        eta = np.full(self.size, ETA_OBSTACLE)
         eta[self.D], eta[self.C] = 1.0 / n_steps, 1.0 / (n_steps - 1)
         eta[self.P] = eta[self.B] = eta[self.S] = 1.0 / n_steps
         return eta

@@ -97,3 +97,37 @@ def test_the_check_catches_an_upward_or_rclpy_import(tmp_path, unit, source, rea
     path.write_text(source)
     found = layering_violations([(str(path), f'{PACKAGE}.{unit}.added')])
     assert len(found) == 1 and reason in found[0][1], found
+
+
+CORE = ('demonstration', 'adaptation', 'sequential', 'robot')
+
+
+def undocumented_public_api():
+    """'module.name' of every public function, class, method and property of the ROS-free core without a
+    docstring (inherited ones count: an override of a documented interface method says what it does)."""
+    import importlib
+    import inspect
+    missing = []
+    for path, module in package_modules():
+        if unit_of(module) not in CORE or module.endswith('__init__') or module.count('.') < 2:
+            continue
+        mod = importlib.import_module(module)
+        for name, obj in vars(mod).items():
+            if name.startswith('_') or getattr(obj, '__module__', None) != module:
+                continue
+            if not (inspect.isfunction(obj) or inspect.isclass(obj)):
+                continue
+            if not inspect.getdoc(obj):
+                missing.append(f'{module}.{name}')
+            if inspect.isclass(obj):
+                for attr, member in vars(obj).items():
+                    if attr.startswith('_') or not (inspect.isfunction(member) or isinstance(
+                            member, (property, classmethod, staticmethod))):
+                        continue
+                    if not inspect.getdoc(getattr(obj, attr) if not isinstance(member, property) else member):
+                        missing.append(f'{module}.{name}.{attr}')
+    return missing
+
+
+def test_every_public_function_of_the_core_has_a_docstring():
+    assert undocumented_public_api() == []

@@ -55,6 +55,7 @@ class CoactiveLearner:
 
     @property
     def arm(self):
+        """The BaxterArm used for the features (created on first use)."""
         if self._arm is None:
             from manip_learning_ros.robot.kinematics import BaxterArm
             self._arm = BaxterArm()
@@ -136,6 +137,7 @@ class CoactiveLearner:
         return a.copy()
 
     def to_dict(self):
+        """JSON-able state: layout, weights, iteration, last update and history; see from_dict."""
         last = None if self.last is None else {k: v if k == 'id' else v.tolist() for k, v in self.last.items()}
         return {'format': FORMAT, 'd': self.layout.d, 'n_obstacles': self.layout.n_obstacles,
                 'weight_names': self.layout.names(), 'weights': self.weights.tolist(),

@@ -138,6 +138,7 @@ class AdaptationResult:
 
     @property
     def total_time(self):
+        """Sum of the per-step solve times in s."""
         return float(np.sum(self.solve_times))
 
 

@@ -132,6 +132,7 @@ class WeightLayout:
         return np.clip(self.check(w), self.lower, self.upper)
 
     def check(self, w):
+        """w as a finite float vector (size,); ValueError on another length or NaN/inf."""
         w = np.asarray(w, dtype=float).reshape(-1)
         if w.shape != (self.size,):
             raise ValueError(f'weight vector must have {self.size} entries, got {w.shape[0]}')
@@ -140,6 +141,7 @@ class WeightLayout:
         return w
 
     def names(self):
+        """Name of each entry of the weight vector, in order."""
         out = [f'w_D{j}' for j in range(self.d)] + ['w_C', 'w_P']
         for k in range(self.n_obstacles):
             out += [f'w_O{k}_clear', f'w_O{k}_above', f'w_O{k}_beside']

@@ -35,6 +35,7 @@ def cartesian_path(start, target, s, lift, peak, bulge):
 
 
 def min_jerk(u):
+    """Minimum-jerk profile 10u^3 - 15u^4 + 6u^5 of the normalised time u in [0, 1]."""
     return 10 * u ** 3 - 15 * u ** 4 + 6 * u ** 5
 
 
@@ -76,6 +77,7 @@ def make_demos(arm, n, seed=0):
 
 
 def save_demos(path, demos):
+    """Write demonstrations (dicts with stamps and positions) as JSON, atomically."""
     storage.atomic_write_json(path, list(demos))
 
 

@@ -79,6 +79,7 @@ class EpisodeRunner:
         self.log = []
 
     def close(self):
+        """Disconnect the collision checker and the simulator."""
         if self.checker is not None:
             self.checker.close()
         self.sim.close()
@@ -111,6 +112,7 @@ class EpisodeRunner:
         return any(scene.entry(0, dict(zip(deps, map(float, g))))[0] is not None for g in itertools.product(*grids))
 
     def planner(self, key):
+        """The PRM* planner of roadmap `key` (one per primitive motion), created on first use."""
         if key not in self.planners:
             self.planners[key] = PrimitivePlanner(self.checker, self.arm.lower, self.arm.upper, self.delta)
         return self.planners[key]
@@ -165,6 +167,7 @@ class EpisodeRunner:
         return times, np.clip(vel, -self.arm.velocity_limits, self.arm.velocity_limits)
 
     def unplanned_contacts(self, since, planned_links=()):
+        """Contacts above CONTACT_FORCE since sim time `since` other than the gripper on the planned links."""
         out = []
         for ev in self.sim.contact_events(since=since, min_force=CONTACT_FORCE):
             gripper = ev.robot_link.startswith(('l_gripper', 'left_gripper', 'left_hand'))
@@ -174,12 +177,14 @@ class EpisodeRunner:
         return out
 
     def wait(self, seconds, planned_links=(), what=''):
+        """Run the simulator for `seconds`; fails on any unplanned contact meanwhile."""
         t0 = self.sim.sim_time
         self.sim.run(seconds)
         bad = self.unplanned_contacts(t0, planned_links)
         return PrimitiveOutcome(not bad, 0.0, f'{what}: collision {bad[0]}' if bad else '')
 
     def ik(self, p, R, q0):
+        """IK configuration (7,) in rad for gripper position p (3,) m and rotation R (3, 3) from seed q0, or None."""
         res = self.arm.ik(p, R, q0=q0, restarts=3, max_iter=100, limit_margin=LIMIT_MARGIN)
         return res.q if res.success else None
 
@@ -201,6 +206,7 @@ class EpisodeRunner:
         return path, ''
 
     def plan_to(self, key, q_goal, allowed=()):
+        """Plan from the measured configuration to q_goal (7,) rad on roadmap `key`; see plan_between."""
         return self.plan_between(key, self.sim.joint_positions(LIMB), q_goal, allowed)
 
     def plan_between(self, key, q_start, q_goal, allowed=(), time_limit=None):

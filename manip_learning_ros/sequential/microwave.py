@@ -51,9 +51,11 @@ class MicrowaveGeometry:
         self.hinge = self.p + self.R @ self.HINGE
 
     def door_rot(self, angle):
+        """Rotation (3, 3) of the door frame at door angle `angle` (rad)."""
         return self.R @ rotz(-angle)
 
     def handle(self, angle, z_offset=0.0):
+        """Handle bar centre (3,) in m at door angle `angle` (rad), z_offset (m) along the bar."""
         return self.hinge + self.door_rot(angle) @ (self.HANDLE + [0, 0, z_offset])
 
     def grasp_rotation(self, angle):
@@ -63,6 +65,7 @@ class MicrowaveGeometry:
         return np.column_stack([np.cross(y, z), y, z])
 
     def wedge_point(self, phi, height=0.14):
+        """Point (3,) in m in the wedge between door and frame on the bisector phi (rad), at `height` (m)."""
         return self.hinge + self.door_rot(phi) @ np.array([0.0, -self.WEDGE_RADIUS, height])
 
     def push_rotation(self, phi, pitch):
@@ -117,6 +120,7 @@ class PullArc:
         self.failed_at, self.why = None, ''
 
     def waypoint(self, angle):
+        """Gripper position (3,) in m and rotation (3, 3) on the pull arc at door angle `angle` (rad)."""
         R = self.geo.grasp_rotation(0.5 * angle) * [self.flip, self.flip, 1.0]  # the bar may turn in the fingers
         return self.geo.handle(angle, self.g1) + 0.012 * R[:, 2], R
 
@@ -213,6 +217,7 @@ def close_on_handle(runner):
 
 
 def check_pulled(runner, g2):
+    """After the pull to g2 (rad): the grasp held and the door opened to g2 - 0.15 rad or more, then release."""
     st = runner.sim.gripper_state(LIMB)
     if not st['attached']:
         return PrimitiveOutcome(False, 0.0, 'grasp lost while pulling')
@@ -286,6 +291,7 @@ def insert_push(runner, g3, seed=None):
 
 
 def success(runner):
+    """Success of the microwave task: door angle >= success.door_open; (ok, reason)."""
     angle = runner.sim.door_angle(runner.task.object)
     need = float(runner.task.success['door_open'])
     return (angle >= need), f'door at {angle:.2f} rad (open: >= {need})'
@@ -312,6 +318,7 @@ class MicrowavePlanScene(PlanScene):
         return ()
 
     def grasp(self, g1):
+        """Planned grasp (pre-grasp and grasp configurations) for subgoal g1 (m), cached per g1."""
         if g1 not in self.grasps:
             seed = None
             if self.prev_grasps:
@@ -320,6 +327,7 @@ class MicrowavePlanScene(PlanScene):
         return self.grasps[g1]
 
     def insert(self, g2, g3):
+        """Planned insertion into the wedge for pull angle g2 (rad) and pitch g3 (rad), cached."""
         if (g2, g3) not in self.inserts:
             self.inserts[(g2, g3)], _ = plan_insert(self.runner, self.geo, g2, g3, self._above_seed(g2, g3))
         return self.inserts[(g2, g3)]

@@ -32,6 +32,7 @@ def top_grasp(yaw):
 
 
 def close_on_bottle(runner):
+    """Close the gripper and check that it holds the task object (PrimitiveOutcome)."""
     runner.sim.command_gripper(LIMB, 0.0)
     runner.sim.run(0.35)
     st = runner.sim.gripper_state(LIMB)
@@ -41,6 +42,7 @@ def close_on_bottle(runner):
 
 
 def release(runner):
+    """Open the gripper and let it settle (PrimitiveOutcome)."""
     runner.sim.command_gripper(LIMB, 100.0)
     runner.sim.run(0.3)
     return PrimitiveOutcome(True, 0.0)
@@ -120,6 +122,7 @@ class PickPlaceScene(PlanScene):
 
 
 def pick_place_success(runner):
+    """Success of pick-and-place: the object upright within place_tolerance (m) of the target; (ok, reason)."""
     pos, quat = runner.sim.object_pose(runner.task.object)
     target = np.asarray(runner.task.extra['target'], float)
     err = float(np.linalg.norm(np.asarray(pos)[:2] - target))

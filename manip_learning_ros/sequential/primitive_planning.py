@@ -135,6 +135,7 @@ class SceneCollisionChecker:
         self.checks = 0
 
     def close(self):
+        """Disconnect the checker's pybullet client."""
         if self.client is not None:
             pb.disconnect(physicsClientId=self.client)
             self.client = None
@@ -148,6 +149,7 @@ class SceneCollisionChecker:
         self.scene.set_object_pose(name, position, pb.getQuaternionFromEuler([0, 0, float(yaw)]))
 
     def set_object_joint(self, name, joint, value):
+        """Set joint `joint` of scene object `name` (e.g. the microwave door, rad) in the checker."""
         obj = self.scene._obj(name)
         if joint not in obj.joints:
             raise ValueError(f'object {name!r} has no joint {joint!r}')
@@ -189,6 +191,7 @@ class SceneCollisionChecker:
         return out
 
     def in_collision(self, q, margin=None):
+        """True if the arm at q (7,) rad is closer than margin (m) to the scene."""
         return bool(self.colliding_pairs(q, margin))
 
     def path_valid(self, path):

@@ -340,6 +340,7 @@ class SpatiotemporalRoadmap:
         return g
 
     def chosen_subgoals(self, path_edges):
+        """Subgoals (N,) chosen by a path through the roadmap, one per primitive."""
         g = self.chosen(path_edges)
         return np.array([g[i] for i in range(len(self.plans))])
 

@@ -176,11 +176,13 @@ class SubgoalPolicy:
         return cls(task, W)
 
     def mean(self, phi):
+        """Mean subgoals (N,) for the state features phi (eq. 4.12), clipped to the subgoal bounds."""
         x = np.asarray(phi, float) if self.centres is None else \
             kernel_features(phi, self.centres, self.bandwidth)[0]
         return np.clip(self.W @ x, self.task.bounds[:, 0], self.task.bounds[:, 1])
 
     def feature_names(self):
+        """Names of the features the weights W act on."""
         if self.centres is None:
             return ['handle_x', 'handle_y', 'handle_z', 'cos_yaw', 'sin_yaw', 'bias']
         return [f'kernel_{m}' for m in range(len(self.centres))]
@@ -188,6 +190,7 @@ class SubgoalPolicy:
     KEYS = ('task', 'W', 'sigma', 'features', 'centres', 'bandwidth')
 
     def to_dict(self):
+        """JSON-able form (task, W, sigma, features, kernel centres and bandwidth); see from_dict."""
         d = {'task': self.task.name, 'W': self.W.tolist(), 'sigma': self.sigma.tolist(),
              'features': self.feature_names()}
         if self.centres is not None:
@@ -196,13 +199,16 @@ class SubgoalPolicy:
 
     @classmethod
     def from_dict(cls, d):
+        """SubgoalPolicy from its to_dict form."""
         return cls(d['task'], d['W'], d['sigma'], d.get('centres'), d.get('bandwidth'))
 
     def save(self, path, extra=None):
+        """Write the policy (and `extra` keys) as JSON, atomically."""
         atomic_write_json(path, {**self.to_dict(), **(extra or {})})
 
     @classmethod
     def load(cls, path):
+        """Read a policy written by save."""
         return cls.from_dict(read_json(path))
 
     def save_version(self, path, extra=None, keep=3):

@@ -126,20 +126,25 @@ class TaskModel:
 
     @property
     def mu0(self):
+        """Initial subgoal means (N,), one per primitive."""
         return np.array([p.mu0 for p in self.primitives])
 
     @property
     def sigma(self):
+        """Exploration standard deviations (N,), one per primitive."""
         return np.array([p.sigma for p in self.primitives])
 
     @property
     def bounds(self):
+        """Physical subgoal bounds (N, 2) [lower, upper], one row per primitive."""
         return np.array([p.bounds for p in self.primitives], dtype=float)
 
     def features(self, context):
+        """State features phi(s) of a perceived task context (the implementation's, Sec. 4.4.1)."""
         return self.impl.features(context)
 
     def primitive_index(self, name):
+        """Position of the primitive called `name` in the sequence; ValueError if there is none."""
         names = [p.name for p in self.primitives]
         if name not in names:
             raise ValueError(f'task {self.name} has no primitive {name!r}')
@@ -231,6 +236,7 @@ def features(context, task):
 
 
 def check_state(state):
+    """state as a finite [x (m), y (m), z (m), yaw (rad)] array (4,); ValueError otherwise."""
     state = np.asarray(state, dtype=float)
     if state.shape != (4,) or not np.all(np.isfinite(state)):
         raise ValueError(f'a state is a finite [x, y, z, yaw], got {state}')
@@ -238,16 +244,19 @@ def check_state(state):
 
 
 def scene_overrides(task, state):
+    """Scene overrides that put the task object at `state` [x, y, z, yaw]."""
     state = check_state(state)
     return {'objects': {task.object: {'position': state[:3].tolist(), 'yaw': float(state[3])}}}
 
 
 def rotz(a):
+    """Rotation (3, 3) by angle a (rad) about z."""
     c, s = math.cos(a), math.sin(a)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def axis_angle(axis, a):
+    """Rotation (3, 3) by angle a (rad) about `axis` (3,) (Rodrigues)."""
     k = np.asarray(axis, float) / np.linalg.norm(axis)
     K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
     return np.eye(3) + math.sin(a) * K + (1 - math.cos(a)) * K @ K

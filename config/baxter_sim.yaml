@@ -1,5 +1,5 @@
 # PyBullet Baxter (stands in for the robot's joint interface).
-baxter_sim:
+/**:                               # the baxter_sim node, whatever its name; it loads this file by default
   ros__parameters:
     scene: table_bowl              # a file of config/scenes/ (name or path); reset/switch with ~/reset_scene
     gui: false                     # true: open the pybullet window

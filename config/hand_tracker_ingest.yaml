@@ -1,5 +1,5 @@
 # Markerless hand-tracker ingest (thesis section 2.3.1).
-hand_tracker_ingest:
+/**:                               # the hand_tracker_ingest node, whatever its name; it loads this file by default
   ros__parameters:
     setup_file: ''                 # '' = kinect_extrinsics.yaml beside a replayed recording, else data/demonstrations/
     rate: 30.0

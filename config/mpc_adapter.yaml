@@ -1,5 +1,5 @@
 # MPC movement adaptation (thesis section 3.4.2).
-mpc_adapter:
+/**:                               # the mpc_adapter node, whatever its name; it loads this file by default
   ros__parameters:
     horizon: 11                    # T_p
     max_obstacles: 3

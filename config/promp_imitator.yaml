@@ -1,5 +1,5 @@
 # ProMP movement imitation (thesis section 3.4.1).
-promp_imitator:
+/**:                               # the promp_imitator node, whatever its name; it loads this file by default
   ros__parameters:
     skill_name: transfer
     demonstrations: ''             # '' = data/transfer_demos/train.json of this package

@@ -1,5 +1,5 @@
 # Segmentation and DMP learning of hand skills (thesis sections 2.3.2-2.3.4).
-segmenter_dmp_learner:
+/**:                               # the segmenter_dmp_learner node, whatever its name; it loads this file by default
   ros__parameters:
     skill_library: ''              # '' = $MANIP_LEARNING_HOME/skills (default ~/.ros/manip_learning_ros/skills)
     motion_weight: 0.5

@@ -1,5 +1,5 @@
 # Subgoal learning by practice (thesis sections 4.3.2-4.3.3, Algorithm 3).
-subgoal_learner:
+/**:                               # the subgoal_learner node, whatever its name; it loads this file by default
   ros__parameters:
     task: microwave                # config/tasks/<task>.yaml
     policy_file: ''                # '' = $MANIP_LEARNING_HOME/subgoal_policies/<task>.json (stored as <task>.v<k>.json)

@@ -14,20 +14,27 @@ from manip_learning_ros.ros.node_tools import wait_for
 
 
 class NodeProcess:
-    """A node started as its own process (the console script) with parameters; stopped by SIGINT."""
+    """A node started as its own process (the console script) with parameters; stopped by SIGINT.
 
-    def __init__(self, executable, name, parameters=None, log_dir=None):
+    parameters=None starts it without a parameter file (as `ros2 run` does); extra_args are more ROS
+    arguments (e.g. ['-p', 'gui:=true']). The parameter file and the log go to the temporary directory,
+    which conftest.py points at pytest's."""
+
+    def __init__(self, executable, name, parameters=None, log_dir=None, extra_args=(), env=None):
         exe = shutil.which(executable)
         if exe is None:
             raise FileNotFoundError(f'{executable} not on PATH: run the tests through `make test`')
         self.name = name
-        fd, self.param_file = tempfile.mkstemp(suffix='.yaml', prefix=f'{name}_')
-        with os.fdopen(fd, 'w') as fh:
-            yaml.safe_dump({name: {'ros__parameters': parameters or {}}}, fh)
+        cmd = [exe, '--ros-args', '-r', f'__node:={name}']
+        self.param_file = None
+        if parameters is not None:
+            fd, self.param_file = tempfile.mkstemp(suffix='.yaml', prefix=f'{name}_')
+            with os.fdopen(fd, 'w') as fh:
+                yaml.safe_dump({name: {'ros__parameters': parameters}}, fh)
+            cmd += ['--params-file', self.param_file]
         self.log_path = os.path.join(log_dir or tempfile.gettempdir(), f'{name}_{os.getpid()}.log')
         self.log = open(self.log_path, 'w')
-        self.proc = subprocess.Popen([exe, '--ros-args', '-r', f'__node:={name}', '--params-file',
-                                      self.param_file], stdout=self.log, stderr=subprocess.STDOUT)
+        self.proc = subprocess.Popen(cmd + list(extra_args), stdout=self.log, stderr=subprocess.STDOUT, env=env)
 
     def alive(self):
         return self.proc.poll() is None
@@ -47,7 +54,9 @@ class NodeProcess:
                 self.proc.kill()
                 self.proc.wait()
         self.log.close()
-        os.unlink(self.param_file)
+        if self.param_file:
+            os.unlink(self.param_file)
+            self.param_file = None
         return self.proc.returncode
 
 

@@ -7,6 +7,7 @@ import yaml
 
 from manip_learning_ros.ros.graph import load_graph
 from manip_learning_ros.ros.graph_runner import node_command, select
+from manip_learning_ros.ros.node_tools import shipped_parameters
 from manip_learning_ros.paths import share_path
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -26,7 +27,19 @@ def test_every_graph_node_has_an_executable_and_its_own_parameter_block():
         assert spec.executable in nodes, spec.executable
         for path in spec.parameter_files:
             doc = yaml.safe_load(open(path))
-            assert list(doc) == [spec.name] and 'ros__parameters' in doc[spec.name], path
+            # keyed /** (any node name): the node loads its file by default, also when renamed
+            assert list(doc) == ['/**'] and 'ros__parameters' in doc['/**'], path
+            assert spin_default_file(nodes[spec.executable]) == path, path
+
+
+def spin_default_file(target):
+    """The parameter file node_tools.spin loads by default for the node class of an entry point."""
+    import importlib
+    module = target.split(':')[0]
+    classes = [v for v in vars(importlib.import_module(module)).values()
+               if isinstance(v, type) and v.__module__ == module and v.__name__.endswith('Node')]
+    assert len(classes) == 1, (module, classes)
+    return shipped_parameters(classes[0])
 
 
 def test_every_executable_points_at_a_main_function():

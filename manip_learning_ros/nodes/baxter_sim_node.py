@@ -10,6 +10,9 @@ abort it with PREEMPTED. A goal is cancelled when its client goes away: when the
 publishes (ros/trajectory_client.py) stops for HEARTBEAT_TIMEOUT s, or when no client of the action is left
 on the graph.
 """
+import ctypes
+import ctypes.util
+import os
 import threading
 import time
 
@@ -17,6 +20,7 @@ import numpy as np
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectoryPoint
@@ -31,7 +35,7 @@ from manip_learning_ros.ros import conversions as cv
 from manip_learning_ros.robot.baxter_simulation import BaxterSimulation
 from manip_learning_ros.robot.joint_interface import LIMBS, TrajectoryRejected
 from manip_learning_ros.robot.kinematics import BaxterArm
-from manip_learning_ros.ros.node_tools import LATCHED, Status, declare, serve, spin, subscribe
+from manip_learning_ros.ros.node_tools import LATCHED, Status, declare, serve, setter, spin, subscribe
 from manip_learning_ros.ros.trajectory_client import HEARTBEAT_TIMEOUT, action_name, heartbeat_topic
 
 TOPIC_PREFIX = '/robot'
@@ -40,8 +44,11 @@ TOPIC_PREFIX = '/robot'
 class BaxterSimNode(Node):
     def __init__(self):
         super().__init__('baxter_sim')
-        self.scene_name = declare(self, 'scene', 'empty', 'scene in config/scenes/ (name or YAML path)')
-        gui = declare(self, 'gui', False, 'open the pybullet GUI window')
+        # scene, real_time_factor, the perception noise and obstacle_margin can be set at runtime (setting
+        # scene loads it, as ~/reset_scene does); the others are read-only
+        self.scene_name = declare(self, 'scene', 'table_bowl', 'scene in config/scenes/ (name or YAML path); '
+                                  'setting it loads the scene', on_change=self.load_scene)
+        gui = declare(self, 'gui', False, 'open the pybullet GUI window (without an X display: DIRECT, warned)')
         seed = declare(self, 'seed', 0, 'seed of the perception noise', 0, 2 ** 31 - 1)
         physics_rate = declare(self, 'physics_rate', 300.0, 'physics steps per second of sim time (a multiple of '
                                'publish_rate)', 240.0, 2000.0)
@@ -49,14 +56,21 @@ class BaxterSimNode(Node):
         timeout = declare(self, 'command_timeout', 0.2, 'a limb without command for this long holds (s)',
                           0.01, 10.0)
         self.rtf = declare(self, 'real_time_factor', 1.0, 'sim seconds per wall second; 0 = as fast as possible',
-                           0.0, 1000.0)
+                           0.0, 1000.0, on_change=self.set_real_time_factor)
+        self.rtf_changed = False
         context_rate = declare(self, 'task_context_rate', 10.0, 'task-context rate in Hz of sim time', 0.1, 100.0)
         self.position_std = declare(self, 'perception_position_std', 0.0, 'perception noise on positions (m)',
-                                    0.0, 0.1)
-        self.yaw_std = declare(self, 'perception_yaw_std', 0.0, 'perception noise on yaw (rad)', 0.0, 0.5)
+                                    0.0, 0.1, on_change=setter(self, 'position_std'))
+        self.yaw_std = declare(self, 'perception_yaw_std', 0.0, 'perception noise on yaw (rad)', 0.0, 0.5,
+                               on_change=setter(self, 'yaw_std'))
         self.obstacle_margin = declare(self, 'obstacle_margin', 0.045, 'safety distance added to the obstacle '
-                                       'spheres d_k (m): the gripper reaches ~4 cm sideways of its tip frame', 0.0, 0.5)
+                                       'spheres d_k (m): the gripper reaches ~4 cm sideways of its tip frame', 0.0, 0.5,
+                                       on_change=setter(self, 'obstacle_margin'))
         self.status = Status(self)
+        if gui and not x_display_available():
+            self.status.report('warn', f"gui: no X display can be opened (DISPLAY={os.environ.get('DISPLAY', '')!r}): "
+                               'simulating without the window (pybullet DIRECT)')
+            gui = False
         self.lock = threading.RLock()
         self.sim = BaxterSimulation(scene=self.scene_name, gui=gui, time_step=1.0 / physics_rate, seed=seed,
                                     command_timeout=timeout)
@@ -95,12 +109,17 @@ class BaxterSimNode(Node):
                            real_time_factor=self.rtf)
 
     # ---------------------------------------------------------------- physics thread
+    def set_real_time_factor(self, value):
+        self.rtf, self.rtf_changed = value, True
+
     def physics_loop(self):
         wall0, sim0, count = time.monotonic(), self.sim.sim_time, 0
         while self.running and self.context.ok():
             with self.lock:
                 self.sim.step(self.steps_per_publish)
                 t = self.sim.sim_time
+                if self.rtf_changed:  # pace the new factor from here
+                    wall0, sim0, self.rtf_changed = time.monotonic(), t, False
                 try:
                     self.publish_state(context=count % self.publishes_per_context == 0)
                 except Exception as exc:  # noqa: BLE001 - a publishing bug must not stop the physics
@@ -257,16 +276,25 @@ class BaxterSimNode(Node):
         return result
 
     # ---------------------------------------------------------------- services
-    def on_reset_scene(self, request, response):
-        """A scene that fails to load leaves the current one simulated and perceived (load_scene builds the
-        new scene before it removes the old one)."""
+    def load_scene(self, scene):
+        """Load a scene (the scene parameter's on_change): ValueError when it cannot be loaded. A scene that
+        fails to load leaves the current one simulated and perceived (load_scene builds the new scene before
+        it removes the old one)."""
         try:
             with self.lock:
-                self.sim.load_scene(request.scene or self.scene_name)
-                if request.scene:
-                    self.scene_name = request.scene
+                self.sim.load_scene(scene)
         except (ValueError, OSError) as exc:
-            raise ValueError(f'cannot load scene {request.scene!r}: {exc}') from exc
+            raise ValueError(f'cannot load scene {scene!r}: {exc}') from exc
+        self.scene_name = scene
+
+    def on_reset_scene(self, request, response):
+        """Reset the current scene, or switch to request.scene, which becomes the scene parameter."""
+        if request.scene:
+            result = self.set_parameters([Parameter('scene', Parameter.Type.STRING, request.scene)])[0]
+            if not result.successful:
+                raise ValueError(result.reason)
+        else:
+            self.load_scene(self.scene_name)
         response.success, response.message = True, f'scene {self.sim.scene.name} reset'
         self.status.report('ok', response.message)
         return response
@@ -283,6 +311,22 @@ class BaxterSimNode(Node):
         self.thread.join(timeout=2.0)
         with self.lock:
             self.sim.close()
+
+
+def x_display_available():
+    """Whether the X display of $DISPLAY can be opened: pybullet's GUI mode ends the process ('cannot connect
+    to X server') when it cannot."""
+    if not os.environ.get('DISPLAY'):
+        return False
+    try:
+        xlib = ctypes.CDLL(ctypes.util.find_library('X11') or 'libX11.so.6')
+    except OSError:
+        return False  # no Xlib: pybullet's GUI could not open a window either
+    xlib.XOpenDisplay.restype = ctypes.c_void_p
+    display = xlib.XOpenDisplay(None)
+    if display:
+        xlib.XCloseDisplay(ctypes.c_void_p(display))
+    return bool(display)
 
 
 def yaw_quaternion(yaw):

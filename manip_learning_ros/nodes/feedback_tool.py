@@ -78,13 +78,19 @@ def feedback_trajectory(args, node, arm, adapted):
     return resample(times, positions, len(y) - 1)
 
 
-def show_weights(node, layout, seconds):
+def show_weights(node, layout, seconds, service):
     received = {}
     node.create_subscription(RewardWeights, '/reward_weights', lambda m: received.__setitem__(m.object_type, m),
                              WEIGHTS_QOS)
+    client = node.create_client(SubmitFeedback, service)
     wait_for(node, lambda: False, seconds)
     if not received:
-        print('no weights published (is coactive_feedback running?)')
+        if client.wait_for_service(timeout_sec=seconds):
+            print('no feedback given yet: the MPC adapter uses the initial weights for every object type:')
+            print_weights(layout, layout.initial())
+        else:
+            print(f'coactive_feedback is not running: no weights on /reward_weights and no {service}')
+        return
     for object_type, msg in sorted(received.items()):
         print(f'{object_type or "default"} (iteration {msg.iteration}):')
         print_weights(layout, cv.msg_to_weights(layout, msg))
@@ -124,7 +130,7 @@ def main(argv=None):
     layout = WeightLayout(arm.dof)
     try:
         if args.command == 'show':
-            show_weights(node, layout, min(args.timeout, 2.0))
+            show_weights(node, layout, min(args.timeout, 2.0), args.service)
             return 0
         adapted = last_adapted(node, args.timeout)
         try:

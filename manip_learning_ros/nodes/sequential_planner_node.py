@@ -19,7 +19,7 @@ from manip_learning_msgs.msg import SubgoalPolicy as SubgoalPolicyMsg
 from manip_learning_msgs.srv import PlanSequence
 from manip_learning_ros.ros import conversions as cv
 from manip_learning_ros.robot.kinematics import BaxterArm
-from manip_learning_ros.ros.node_tools import LATCHED, Status, declare, in_thread, serve, spin, subscribe
+from manip_learning_ros.ros.node_tools import LATCHED, Status, declare, in_thread, serve, setter, spin, subscribe
 from manip_learning_ros.ros.ros_robot import RosRobot
 from manip_learning_ros.sequential import EpisodeRunner, SpatiotemporalRoadmap, SubgoalPolicy, load_task, run_closed_loop
 
@@ -28,10 +28,13 @@ class SequentialPlannerNode(Node):
     def __init__(self):
         super().__init__('sequential_planner')
         self.task = load_task(declare(self, 'task', 'microwave', 'task model in config/tasks/'))
+        # these three apply from the next ~/plan when set at runtime
         self.update_period = declare(self, 'update_period', 0.5, 'perception update / re-planning period (s)',
-                                     0.05, 10.0)
-        self.samples = declare(self, 'subgoal_samples', 10, 'subgoals sampled per primitive', 1, 100)
-        self.seed = declare(self, 'seed', 0, 'seed of the subgoal sampling', 0, 2 ** 31 - 1)
+                                     0.05, 10.0, on_change=setter(self, 'update_period'))
+        self.samples = declare(self, 'subgoal_samples', 10, 'subgoals sampled per primitive', 1, 100,
+                               on_change=setter(self, 'samples'))
+        self.seed = declare(self, 'seed', 0, 'seed of the subgoal sampling', 0, 2 ** 31 - 1,
+                            on_change=setter(self, 'seed'))
         self.status = Status(self)
         self.policy = SubgoalPolicy.fixed(self.task.name)
         self.policy_source = 'the initial subgoals'
@@ -64,7 +67,12 @@ class SequentialPlannerNode(Node):
         runner = None
         try:
             self.robot.wait_ready()
-            entry = self.robot.task_context()['objects'][self.task.object]
+            objects = self.robot.task_context()['objects']
+            if self.task.object not in objects:
+                response.success, response.message = False, self.wrong_scene(objects)
+                self.status.report('warn', response.message)
+                return response
+            entry = objects[self.task.object]
             state = np.r_[entry['position'], entry['yaw']]
             runner = EpisodeRunner(self.task.name, robot=self.robot)
             if not request.execute:
@@ -91,6 +99,13 @@ class SequentialPlannerNode(Node):
                             f"total {time.monotonic() - started:.1f} s")
         self.status.report('ok' if response.success else 'warn', response.message)
         return response
+
+    def wrong_scene(self, objects):
+        scene = self.task.scene
+        return (f"cannot plan {self.task.name}: the robot perceives no {self.task.object} "
+                f"(it sees {', '.join(sorted(objects)) or 'no objects'}); load the {scene} scene first: "
+                f"ros2 service call /baxter_sim/reset_scene manip_learning_msgs/srv/ResetScene \"{{scene: {scene}}}\" "
+                f"(or start the graph with scene:={scene})")
 
     def plan_only(self, runner, state, response, started):
         """Build the spatiotemporal roadmap for the perceived state and return the shortest path's subgoals."""

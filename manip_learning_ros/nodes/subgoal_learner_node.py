@@ -7,21 +7,21 @@ ones are set aside with a warning), else the policy shipped with the package.
 K subgoal samples per iteration, each planned and executed as an episode in an in-process simulator,
 probability-weighted mean updates, then the linear regression of eq. 4.12. Episodes run in parallel over
 `workers` processes; finished states are kept, so learning stopped by a restart resumes where it was.
-Progress and ETA go to /diagnostics.
+Progress and ETA go to /diagnostics. On shutdown (SIGINT) the run stops at once: the episode processes are
+terminated, the states finished so far stay in the results file, and ~/learn with resume continues there.
 """
-import multiprocessing
 import os
 import threading
-from concurrent.futures import ProcessPoolExecutor
 
 from rclpy.node import Node
 
 from manip_learning_msgs.msg import SubgoalPolicy as SubgoalPolicyMsg
 from manip_learning_msgs.srv import LearnSubgoals
 from manip_learning_ros.ros import conversions as cv
-from manip_learning_ros.ros.node_tools import LATCHED, Status, declare, serve, spin
+from manip_learning_ros.ros.node_tools import LATCHED, Status, declare, serve, setter, spin
 from manip_learning_ros.paths import data_home, share_path
 from manip_learning_ros.sequential import SubgoalPolicy, learn_policy, training_states
+from manip_learning_ros.sequential.subgoal_learning import LearningStopped, episode_pool, stop_pool
 from manip_learning_ros.storage import read_json
 
 
@@ -46,18 +46,23 @@ class SubgoalLearnerNode(Node):
         self.policy_file = declare(self, 'policy_file', '', 'where the learned policy is persisted (empty: '
                                    '$MANIP_LEARNING_HOME/subgoal_policies/<task>.json)') or \
             data_home('subgoal_policies', f'{self.task}.json')
-        self.iterations = declare(self, 'iterations', 2, 'reinforcement-learning iterations per state', 1, 100)
-        self.samples = declare(self, 'samples', 10, 'K subgoal samples (episodes) per iteration', 2, 100)
+        # these apply from the next ~/learn when set at runtime
+        self.iterations = declare(self, 'iterations', 2, 'reinforcement-learning iterations per state', 1, 100,
+                                  on_change=setter(self, 'iterations'))
+        self.samples = declare(self, 'samples', 10, 'K subgoal samples (episodes) per iteration', 2, 100,
+                               on_change=setter(self, 'samples'))
         self.temperature = declare(self, 'temperature', 1.0, 'lambda of the probability weights, eq. 4.10',
-                                   1e-3, 100.0)
-        self.workers = declare(self, 'workers', 2, 'parallel episode processes', 1, 64)
+                                   1e-3, 100.0, on_change=setter(self, 'temperature'))
+        self.workers = declare(self, 'workers', 2, 'parallel episode processes', 1, 64,
+                               on_change=setter(self, 'workers'))
         self.bandwidth = declare(self, 'kernel_bandwidth', 0.5, 'features of eq. 4.12: 0 linear in the handle '
                                  'pose, > 0 normalised kernels around the training states, this many grid '
-                                 'spacings wide', 0.0, 10.0)
+                                 'spacings wide', 0.0, 10.0, on_change=setter(self, 'bandwidth'))
         self.status = Status(self)
         self.pub = self.create_publisher(SubgoalPolicyMsg, '/subgoal_policy', LATCHED)
         serve(self, LearnSubgoals, '~/learn', self.on_learn)
-        self.worker = None
+        self.worker = self.pool = None
+        self.stopping = threading.Event()
         policy, info, source = self.load()
         self.publish(policy, info)
         self.status.report('ok', f'subgoal policy of {self.task} from {source}')
@@ -99,22 +104,33 @@ class SubgoalLearnerNode(Node):
         return response
 
     def learn(self, states, results, resume):
-        # spawned, not forked: a fork of this multi-threaded rclpy process could deadlock
-        pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context('spawn'))
+        self.pool = episode_pool(self.workers)
         try:
             policy, _, info = learn_policy(self.task, states, self.iterations, self.samples, self.temperature,
-                                           executor=pool, results_path=results, resume=resume,
+                                           executor=self.pool, results_path=results, resume=resume,
                                            progress=_ProgressToStatus(self.status),
-                                           bandwidth=self.bandwidth or None)
+                                           bandwidth=self.bandwidth or None, stop=self.stopping)
+        except LearningStopped:
+            return
         except Exception as exc:  # noqa: BLE001 - report any failure of the background run, keep the node
-            self.status.report('error', f'subgoal learning failed: {exc!r}')
+            if not self.stopping.is_set():  # else: the pool was stopped under it
+                self.status.report('error', f'subgoal learning failed: {exc!r}')
             return
         finally:
-            pool.shutdown(cancel_futures=True)
+            self.pool.shutdown(cancel_futures=True)
         policy.save_version(self.policy_file, extra={'fit': info})
         self.publish(policy, info)
         self.status.report('ok', f'subgoal policy of {self.task} learned', states=info['n_states'],
                            test_rmse=info['test_rmse'])
+
+    def close(self):
+        """Stop a learning run now (node_tools.spin calls this on shutdown): terminate the episode processes;
+        the finished states are already persisted."""
+        self.stopping.set()
+        if self.pool is not None:
+            stop_pool(self.pool)
+        if self.worker is not None:
+            self.worker.join(1.0)
 
 
 def main(args=None):

@@ -2,7 +2,9 @@
 latched QoS; services and subscriptions that validate their input and never let an exception kill the
 node; a main() that spins until Ctrl-C and shuts down cleanly; and a way for a single-threaded node to
 block in a callback."""
+import atexit
 import inspect
+import os
 import signal
 import sys
 import threading
@@ -10,12 +12,14 @@ import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
+from manip_learning_ros.paths import share_path
 from manip_learning_ros.ros.validation import check
 from manip_learning_ros.storage import content_id
 
@@ -29,9 +33,13 @@ SKILLS_QOS = QoSProfile(depth=100, durability=DurabilityPolicy.TRANSIENT_LOCAL, 
 WEIGHTS_QOS = QoSProfile(depth=20, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
 
 
-def declare(node, name, default, description, low=None, high=None, read_only=False):
-    """Declare a parameter with a description and (for numbers) an enforced range; return its value."""
-    descriptor = ParameterDescriptor(description=description, read_only=read_only)
+def declare(node, name, default, description, low=None, high=None, on_change=None):
+    """Declare a parameter with a description and (for numbers) an enforced range; return its value.
+
+    on_change(value) applies a new value set at runtime (`ros2 param set`); it raises ValueError to reject
+    it, with the reason. Without on_change the parameter is read-only: a node reads it once, so accepting a
+    change would be a silent no-op."""
+    descriptor = ParameterDescriptor(description=description, read_only=on_change is None)
     if low is not None or high is not None:
         if isinstance(default, bool) or not isinstance(default, (int, float)):
             raise TypeError(f'range given for non-numeric parameter {name}')
@@ -40,7 +48,34 @@ def declare(node, name, default, description, low=None, high=None, read_only=Fal
         else:
             descriptor.floating_point_range = [FloatingPointRange(from_value=float(low), to_value=float(high),
                                                                   step=0.0)]
-    return node.declare_parameter(name, default, descriptor).value
+    value = node.declare_parameter(name, default, descriptor).value
+    if on_change is not None:
+        _runtime_parameters(node)[name] = on_change
+    return value
+
+
+def setter(obj, attribute):
+    """on_change for declare: a new value replaces obj.<attribute>, which the node reads where it uses it."""
+    return lambda value: setattr(obj, attribute, value)
+
+
+def _runtime_parameters(node):
+    """The node's {name: on_change} of parameters that can change at runtime, with the one on-set-parameters
+    callback that applies them (registered with the first of them)."""
+    handlers = getattr(node, '_runtime_parameter_handlers', None)
+    if handlers is None:
+        handlers = node._runtime_parameter_handlers = {}
+
+        def apply(parameters):
+            for parameter in parameters:
+                if parameter.name in handlers:
+                    try:
+                        handlers[parameter.name](parameter.value)
+                    except ValueError as exc:
+                        return SetParametersResult(successful=False, reason=f'{parameter.name}: {exc}')
+            return SetParametersResult(successful=True)
+        node.add_on_set_parameters_callback(apply)
+    return handlers
 
 
 def demonstration_ids(msg):
@@ -188,51 +223,120 @@ async def in_thread(node, function, *args):
     """Await function(*args) run in a thread of its own, for a callback of a node on a single-threaded
     executor that must block (e.g. on trajectory execution): the executor keeps taking the node's other
     messages meanwhile. Exceptions propagate to the awaiting callback. Give that callback a callback group
-    of its own: its group stays busy while it awaits, so what the function waits for must be in another."""
+    of its own: its group stays busy while it awaits, so what the function waits for must be in another.
+    On shutdown spin() gives these threads stop_timeout seconds to end after the node's close(); what they
+    raise then (the node stopped under them) is dropped, nobody awaits it any more."""
     future = Future()
+    workers = _workers(node)
 
     def work():
         try:
             future.set_result(function(*args))
         except Exception as exc:  # noqa: BLE001 - handed to the awaiting callback
-            future.set_exception(exc)
+            if workers.stopping.is_set():
+                future.cancel()
+            else:
+                future.set_exception(exc)
+        finally:
+            workers.threads.discard(thread)
         executor = node.executor
         if executor is not None:  # None once the node is shut down
             executor.wake()
 
-    threading.Thread(target=work, daemon=True).start()
+    thread = threading.Thread(target=work, daemon=True)
+    workers.threads.add(thread)
+    thread.start()
     return await future
 
 
-def spin(node_class, args=None, threads=1):
-    """Create the node, spin it until Ctrl-C, then shut down cleanly.
+class _Workers:
+    """The in_thread threads of a node, and whether the node is shutting down."""
+
+    def __init__(self):
+        self.threads, self.stopping = set(), threading.Event()
+
+
+def _workers(node):
+    workers = getattr(node, '_in_thread_workers', None)
+    if workers is None:
+        workers = node._in_thread_workers = _Workers()
+    return workers
+
+
+def shipped_parameters(node_class):
+    """The installed config/<node>.yaml of a node class (module manip_learning_ros.nodes.<node>_node), or
+    None."""
+    module = node_class.__module__.rsplit('.', 1)[-1]
+    path = share_path('config', f"{module[:-len('_node')] if module.endswith('_node') else module}.yaml")
+    return path if os.path.isfile(path) else None
+
+
+_SHUTDOWN = threading.Event()  # set by SIGINT / SIGTERM (spin)
+
+
+def shutdown_requested():
+    """Whether SIGINT or SIGTERM asked this node's process to stop (see spin)."""
+    return _SHUTDOWN.is_set()
+
+
+def spin(node_class, args=None, threads=1, stop_timeout=1.0):
+    """Create the node, spin it until SIGINT/SIGTERM, then shut down cleanly.
+
+    Parameters: the node starts with those of its installed config/<node>.yaml (the shipped ones, keyed
+    /** so that a renamed node gets them too); --params-file and -p on the command line override them.
 
     threads=1: a single-threaded executor; callbacks that must block go through in_thread. While an action
     client had a goal under way, rclpy's (Jazzy) multi-threaded executor took only 10-14 of 100 joint states
     per second (30 of 300), so the clock, the joint states and the action result came late. threads > 1: a
     multi-threaded executor, for an action server whose execute callbacks block (baxter_sim).
 
-    SIGINT and SIGTERM stop the spinning (within 0.1 s) while the context still works, so the node's
-    `close()` can still talk to the graph (e.g. cancel its trajectory goals) before the node is destroyed.
+    Shutdown: SIGINT and SIGTERM (rclpy's own handlers are not installed) stop the spinning within 0.1 s while
+    the context still works, so the node's close() can still talk to the graph (e.g. cancel its trajectory
+    goals); a callback that runs long checks shutdown_requested() between its steps. close() (if the node
+    has one) tells its background work to stop and releases what it holds; its in_thread workers get
+    stop_timeout seconds to return; then the node is destroyed and the process ends (exit_now), without a
+    traceback.
     """
-    rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
+    argv = list(args if args is not None else sys.argv)
+    shipped = shipped_parameters(node_class)
+    if shipped:
+        argv[1:1] = ['--ros-args', '--params-file', shipped, '--']
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+        signal.signal(sig, lambda *_: _SHUTDOWN.set())
     node = None
     try:
         node = node_class()
         executor = SingleThreadedExecutor() if threads == 1 else MultiThreadedExecutor(num_threads=threads)
         executor.add_node(node)
-        while rclpy.ok() and not stop.is_set():
+        while rclpy.ok() and not _SHUTDOWN.is_set():
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except _rclpy.RCLError:
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
+            workers = _workers(node)
+            workers.stopping.set()
             close = getattr(node, 'close', None)
             if close:
                 close()
+            deadline = time.monotonic() + stop_timeout
+            for worker in list(workers.threads):
+                worker.join(max(0.0, deadline - time.monotonic()))
             node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+        rclpy.try_shutdown()
+    exit_now()
+
+
+def exit_now():
+    """End the process of a node that has shut down cleanly: run the atexit handlers, flush, and skip the
+    interpreter's teardown of the native modules (pinocchio, casadi, pybullet, OMPL), which took 0.9-2.4 s
+    on this machine under load (0.4 s for a node without them): it would push the exit after SIGINT
+    past 2 s and frees nothing the end of the process does not."""
+    atexit._run_exitfuncs()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)

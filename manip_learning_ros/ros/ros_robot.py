@@ -27,6 +27,10 @@ from manip_learning_ros.ros.trajectory_client import TrajectoryClient, feedback_
 MAX_CONTACT_EVENTS = 20_000  # kept (newest): resting against an object sends ~100 events a second for as long
 
 
+class RobotStopped(RuntimeError):
+    """The robot interface was shut down (its node stops) while a call waited on the robot."""
+
+
 class RosTrajectoryStatus:
     """State of the last trajectory goal, as BaxterSimulation.trajectory_status reports it."""
 
@@ -49,6 +53,7 @@ class RosRobot:
         self._joints = self._gripper = self._context = None
         self._status = None
         self._lock = threading.Lock()
+        self._stopped = threading.Event()
         subscribe(node, JointState, '/robot/joint_states', self._on_joints, 10)
         subscribe(node, Clock, '/clock', lambda m: setattr(self, 'sim_time', cv.time_to_sec(m.clock)), 10)
         subscribe(node, ContactEvents, '/robot/contacts', self._on_contacts, 100)
@@ -80,7 +85,7 @@ class RosRobot:
             if self._joints is not None and self._context is not None and self._gripper is not None:
                 if self._trajectories.wait_for_server(1.0):
                     return
-            time.sleep(0.05)
+            self._wait(lambda: False, 0.05)
         raise TimeoutError('robot not ready: no joint states, task context, gripper state or trajectory action')
 
     # ------------------------------------------------------------------ the world is not ours to load
@@ -95,8 +100,17 @@ class RosRobot:
         """The subscriptions belong to the node; nothing to release."""
 
     def shutdown(self):
-        """Cancel the trajectory goals still running (the node is going away); returns how many."""
+        """Cancel the trajectory goals still running (the node is going away); returns how many. Every call
+        waiting on the robot, and every call after, raises RobotStopped (within 5 ms)."""
+        self._stopped.set()
         return self._trajectories.close()
+
+    def _wait(self, predicate, timeout):
+        """node_tools.wait_for that gives up when the interface is shut down."""
+        result = wait_for(lambda: self._stopped.is_set() or predicate(), timeout)
+        if self._stopped.is_set():
+            raise RobotStopped('the robot interface was shut down')
+        return result
 
     # ------------------------------------------------------------------ state
     def _check(self, limb):
@@ -116,7 +130,7 @@ class RosRobot:
         orientation, joints and grasp link. Waits for perception taken after the current sim time, so that
         what the last motion did (e.g. the door angle) is seen."""
         now = self.sim_time
-        wait_for(lambda: cv.time_to_sec(self._context.header.stamp) >= now, 2.0)
+        self._wait(lambda: cv.time_to_sec(self._context.header.stamp) >= now, 2.0)
         msg = self._context
         ctx = cv.task_context_to_dict(msg)
         objects = {}
@@ -155,7 +169,7 @@ class RosRobot:
         """The gripper as reported after the current sim time (a grip is detected while it closes)."""
         self._check(limb)
         now = self.sim_time
-        wait_for(lambda: cv.time_to_sec(self._gripper.header.stamp) >= now, 2.0)
+        self._wait(lambda: cv.time_to_sec(self._gripper.header.stamp) >= now, 2.0)
         g = self._gripper
         return {'position': g.position, 'command': self._gripper_command, 'gripping': g.gripping,
                 'missed': bool(self._gripper_command < 1.0 and g.position < 2.0 and not g.gripping),
@@ -194,8 +208,7 @@ class RosRobot:
         goal's deadline (then cancelled) or when the robot stays silent (trajectory_client.SILENCE_LIMIT)."""
         kwargs.pop('record_every', None)
         self.start_trajectory(limb, names, times, positions, velocities, **kwargs)
-        while not self._status.done:
-            time.sleep(0.005)
+        self._wait(lambda: self._status.done, float('inf'))
         if self._status.state == 'aborted' and self._status.error_code == ExecuteJointTrajectory.Result.INVALID_GOAL:
             raise ValueError(self._status.error_string)
         return self._status, None
@@ -204,7 +217,7 @@ class RosRobot:
     def run(self, seconds):
         """Wait for `seconds` of robot (sim) time."""
         end = self.sim_time + float(seconds)
-        wait_for(lambda: self.sim_time >= end, 10.0 + 3.0 * float(seconds))
+        self._wait(lambda: self.sim_time >= end, 10.0 + 3.0 * float(seconds))
 
     def step(self, n=1):
         self.run(0.01 * n)

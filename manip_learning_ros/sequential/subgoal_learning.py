@@ -24,7 +24,10 @@ tested against a LocalCluster of worker processes). Each state's record names th
 Every finished state is persisted at once (atomic JSON), so a stopped run resumes without losing states.
 """
 import concurrent.futures
+import ctypes
+import multiprocessing
 import os
+import signal
 import socket
 import sys
 import time
@@ -225,13 +228,49 @@ class SubgoalPolicy:
         return (None, {}, None) if found is None else (found[0], found[1], version)
 
 
+class LearningStopped(Exception):
+    """learn_policy was told to stop; the states it finished are in its results file."""
+
+
+def _episode_worker_init(parent):
+    """Initializer of an episode worker process: it ignores SIGINT (a Ctrl-C in a terminal reaches the whole
+    process group; the parent decides when its workers stop) and, on Linux, is killed when the parent dies, so
+    a parent that could not stop its pool (SIGKILL) leaves no orphan computing episodes."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith('linux'):
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
+    if os.getppid() != parent:  # the parent died before the death signal was set
+        os._exit(1)
+
+
+def episode_pool(workers):
+    """A local pool of episode processes: spawned, not forked (a fork of a multi-threaded process such as an
+    rclpy node can deadlock), see _episode_worker_init; stop it with stop_pool."""
+    return concurrent.futures.ProcessPoolExecutor(int(workers), mp_context=multiprocessing.get_context('spawn'),
+                                                  initializer=_episode_worker_init, initargs=(os.getpid(),))
+
+
+def stop_pool(pool):
+    """Stop a ProcessPoolExecutor now: its queued work is cancelled and its worker processes are terminated
+    in the middle of what they run (shutdown alone waits for the running states, minutes each; Python 3.11's
+    executor has no public way to terminate its workers, hence its _processes)."""
+    processes = list((getattr(pool, '_processes', None) or {}).values())
+    for process in processes:
+        process.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.join(1.0)
+
+
 def learn_policy(task, states, iterations=2, k=10, lam=1.0, executor=None, workers=2, results_path=None,
-                 resume=True, seed=0, progress=sys.stdout, ridge=1e-2, bandwidth=None):
+                 resume=True, seed=0, progress=sys.stdout, ridge=1e-2, bandwidth=None, stop=None):
     """Algorithm 3 over training states (in parallel), then eq. 4.12 (linear in the pose features, or with
     kernel features of the given bandwidth: fit_policy). Returns (policy, results, fit info).
 
     results_path: JSON file of finished states (updated atomically after each one; reused on resume; one
     that cannot be read is set aside and the run starts over, with a line to progress).
+    stop: an object with is_set() (threading.Event); once set, LearningStopped is raised (within 0.2 s) and
+    the finished states stay in results_path, so that a run with resume=True continues from them.
     """
     task = load_task(task)
     states = np.asarray(states, float)
@@ -243,13 +282,15 @@ def learn_policy(task, states, iterations=2, k=10, lam=1.0, executor=None, worke
     todo = [s for s in states if tuple(np.round(s, 6)) not in done]
     own = executor is None
     if own:
-        executor = concurrent.futures.ProcessPoolExecutor(max_workers=int(workers))
+        executor = episode_pool(workers)
     t0 = time.time()
     try:
         pending = {executor.submit(learn_state, task.name, s.tolist(),
                                    iterations, k, lam, seed + i): s for i, s in enumerate(todo)}
         finished = 0
         while pending:
+            if stop is not None and stop.is_set():
+                raise LearningStopped(f'stopped with {len(done)} of {len(states)} states finished')
             ready = [f for f in pending if f.done()]
             if not ready:
                 time.sleep(0.2)
@@ -269,6 +310,10 @@ def learn_policy(task, states, iterations=2, k=10, lam=1.0, executor=None, worke
                     print(f'[{len(done)}/{len(states)}] state {np.round(s, 3).tolist()} mu {np.round(rec["mu"], 3)}'
                           f' last-iter success {np.mean(last["success"]):.1f}  elapsed {el:.0f}s  ETA {eta:.0f}s',
                           file=progress, flush=True)
+    except BaseException:
+        if own:
+            stop_pool(executor)
+        raise
     finally:
         if own:
             executor.shutdown(cancel_futures=True)

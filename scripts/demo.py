@@ -166,7 +166,7 @@ class Demo:
         if not wait_for(lambda: any(s.name == 'chop' for s in self.skills), 60.0):
             raise StageFailed('no chop skill published on /skills')
         skill = next(s for s in self.skills if s.name == 'chop')
-        truth = json.load(open(share_path('data', 'demonstrations', 'chop_train.json')))
+        truth = json.load(open(share_path('data', 'demonstrations', 'chop_train.truth.json')))
         strokes = sum(seg.label.startswith('manipulation') for seg in skill.segments) // 2
         self.measured['learn'] = {'strokes': strokes, 'demonstrated_strokes': truth['stroke_count'],
                                   'grasp_time_s': skill.key_times[0], 'true_grasp_time_s': truth['grasp_time']}
@@ -178,7 +178,7 @@ class Demo:
 
     def generate(self):
         self.call(ResetScene, '/baxter_sim/reset_scene', ResetScene.Request(scene='empty'))
-        truth = json.load(open(share_path('data', 'demonstrations', 'chop_train.json')))
+        truth = json.load(open(share_path('data', 'demonstrations', 'chop_train.truth.json')))
         shift = np.array([0.0, 0.10, 0.0])
         grasp, release = np.array(truth['grasp_position']) + shift, np.array(truth['release_position']) + shift
         reply = self.call(GenerateMovement, '/segmenter_dmp_learner/generate', GenerateMovement.Request(

@@ -62,7 +62,7 @@ def load_demos():
             results = accepted(process_session(read_session_csv(base + '.csv'), ext, body))
             if len(results) != 1:
                 raise SystemExit(f'{base}.csv: expected one accepted demonstration, got {len(results)}')
-            demos[(task, role)] = (results[0], read_json(base + '.json'))
+            demos[(task, role)] = (results[0], read_json(base + '.truth.json'))
     return demos
 
 

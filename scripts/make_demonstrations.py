@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Write the shipped synthetic demonstrations (thesis Sec. 2.4: Place, Chop, Saw; one sequence to learn from,
 one to test against): data/demonstrations/{task}_{train,test}.csv (tracker sessions, camera frame),
-{task}_{role}.json (ground truth, robot frame), kinect_extrinsics.yaml (set-up) and chop_train.mcap.
+{task}_{role}.truth.json (ground truth, robot frame; not a session), kinect_extrinsics.yaml (set-up) and chop_train.mcap.
 
 Usage: .venv/bin/python scripts/make_demonstrations.py [--out DIR] [--seed N]
 """
@@ -36,7 +36,7 @@ def main(argv=None):
                                               extrinsics=extrinsics, body=body)
             base = os.path.join(args.out, f'{task}_{role}')
             write_session_csv(base + '.csv', session)
-            storage.atomic_write_json(base + '.json', truth)
+            storage.atomic_write_json(base + '.truth.json', truth)  # metadata, not a session
             if (task, role) == ('chop', 'train'):
                 write_session_mcap(base + '.mcap', session)
             results = process_session(session, extrinsics, body)

@@ -68,7 +68,7 @@ def test_malformed_demonstration_is_rejected_and_nothing_is_learned(graph):
 
 
 def test_replay_learns_the_chop_skill_and_generation_executes_it(graph):
-    truth = json.load(open(os.path.join(DATA, 'chop_train.json')))
+    truth = json.load(open(os.path.join(DATA, 'chop_train.truth.json')))
     wait_until(lambda: graph.node.count_subscribers('/demonstrations') >= 1, 30.0, 'learner not subscribed')
     reply = graph.call(ReplaySession, '/ch2_ingest/replay_session',
                        ReplaySession.Request(path=os.path.join(DATA, 'chop_train.csv'), task='chop'))

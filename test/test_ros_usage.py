@@ -1,14 +1,17 @@
 """What a ROS user meets on the command line (issue 20), over DDS with the nodes as processes: a node started
 without a parameter file has the shipped parameters; runtime parameter changes take effect or are rejected;
 ~/plan on the wrong scene says which scene to load; SIGINT during a plan or during learning ends the node
-within 2 s with no traceback and no process left, keeping the learned states for resume; gui:=true without
-a display falls back to DIRECT; feedback_tool show tells whether coactive_feedback runs."""
+within 2 s with no traceback and no process left, keeping the learned states for resume; mpc_adapter serves
+while it compiles its NLP; gui:=true without a display falls back to DIRECT; feedback_tool show tells whether
+coactive_feedback runs."""
+import glob
 import json
 import os
 import signal
 import subprocess
 import time
 
+import numpy as np
 import pytest
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
@@ -16,10 +19,12 @@ from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rosgraph_msgs.msg import Clock
 
-from manip_learning_msgs.msg import TaskContext
-from manip_learning_msgs.srv import LearnSubgoals, PlanSequence, ResetScene
+from manip_learning_msgs.msg import ObstacleSphere, TaskContext
+from manip_learning_msgs.srv import AdaptMovement, LearnSubgoals, PlanSequence, ResetScene
 from manip_learning_ros.paths import share_path
+from manip_learning_ros.robot.kinematics import BaxterArm
 from manip_learning_ros.ros import conversions as cv
+from manip_learning_ros.ros.node_tools import descendants
 from ros_harness import Client, NodeProcess, stop_all, wait_until
 
 pytestmark = pytest.mark.integration
@@ -112,22 +117,6 @@ def test_runtime_parameters_take_effect_or_are_rejected(graph):
     assert 'microwave' in object_names(graph)
 
 
-def descendants(pid):
-    """PIDs of a process's children and their children (from /proc)."""
-    found, todo = [], [pid]
-    while todo:
-        parent = todo.pop()
-        for task in os.listdir(f'/proc/{parent}/task') if os.path.isdir(f'/proc/{parent}/task') else []:
-            try:
-                with open(f'/proc/{parent}/task/{task}/children') as fh:
-                    kids = [int(k) for k in fh.read().split()]
-            except OSError:
-                continue
-            found += kids
-            todo += kids
-    return found
-
-
 def running(pid):
     try:
         with open(f'/proc/{pid}/stat') as fh:
@@ -208,6 +197,38 @@ def test_gui_without_a_display_falls_back_to_direct():
         assert 'no X display' in sim.output() and 'DIRECT' in sim.output()
     finally:
         stop_all({'headless_sim': sim})
+
+
+def test_mpc_adapter_serves_while_it_compiles_its_nlp(tmp_path):
+    mpc = NodeProcess('mpc_adapter', 'mpc_adapter', {'compiled': True, 'cache_dir': str(tmp_path)})
+    client = Client('usage_mpc_client')
+    messages = []
+    client.node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: messages.extend(
+        s.message for s in m.status if s.name == 'mpc_adapter'), 100)
+    try:
+        with open(share_path('data', 'transfer_demos', 'held_out.json')) as fh:
+            demo = json.load(fh)[0]
+        path = BaxterArm('left').fk_positions(np.asarray(demo['positions']))
+        centre = path[len(path) // 2] + [0.0, 0.0, -0.02]
+        request = AdaptMovement.Request(imitation=cv.arrays_to_trajectory_with_variance(
+            demo['joint_names'], demo['stamps'], demo['positions']))
+        request.context.obstacles = [ObstacleSphere(name='bowl', center=cv.array_to_point(centre), radius=0.08)]
+        reply = client.call(AdaptMovement, '/mpc_adapter/adapt', request, timeout=240.0)
+        assert reply.success, reply.message
+        assert not glob.glob(str(tmp_path / 'mpc_nlp_*.so')), 'answered only after the compilation'
+        wait_until(lambda: any(m.startswith('compiling the NLP to C') for m in messages), 30.0,
+                   'no compile progress on /diagnostics')
+        compilers = descendants(mpc.proc.pid)
+        # SIGINT during an adaptation (ipopt catches it in a solve) and during the compilation
+        pending = client.node.create_client(AdaptMovement, '/mpc_adapter/adapt').call_async(request)
+        time.sleep(1.0)
+        seconds, code, output = interrupt(mpc)
+        assert code == 0 and seconds < EXIT_SECONDS and 'Traceback' not in output, (seconds, code, output[-3000:])
+        time.sleep(0.5)
+        assert not [p for p in compilers if running(p)], 'compiler left running'
+    finally:
+        client.close()
+        mpc.stop()
 
 
 def feedback_tool_show():

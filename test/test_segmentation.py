@@ -162,7 +162,7 @@ def test_shipped_chop_demonstration():
     from manip_learning_ros.demonstration.tracker_sessions import read_session_csv, read_setup_yaml
     ext, body = read_setup_yaml(share_path('data', 'demonstrations', 'kinect_extrinsics.yaml'))
     demo = accepted(process_session(read_session_csv(SHIPPED), ext, body))[0]
-    truth = read_json(SHIPPED[:-4] + '.json')
+    truth = read_json(SHIPPED[:-4] + '.truth.json')
     res = segment_demonstration(demo.stamps, demo.palm, demo.finger_gap)
     assert abs(res.t_grasp - truth['grasp_index']) <= 3
     assert abs(res.t_release - truth['release_index']) <= 3

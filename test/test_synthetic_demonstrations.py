@@ -162,7 +162,7 @@ def test_shipped_files_load_and_process(task, role):
     ext, body = read_setup_yaml(os.path.join(DATA, 'kinect_extrinsics.yaml'))
     np.testing.assert_allclose(ext.matrix, EXT.matrix, atol=1e-12)
     session = read_session(os.path.join(DATA, f'{task}_{role}.csv'))
-    truth = storage.read_json(os.path.join(DATA, f'{task}_{role}.json'))
+    truth = storage.read_json(os.path.join(DATA, f'{task}_{role}.truth.json'))
     (demo,) = process_session(session, ext, body)
     assert demo.ok and demo.name == f'{task}_{role}#0'
     assert np.linalg.norm(demo.palm[at(demo, truth['grasp_time'])] - truth['grasp_position']) < 0.015

@@ -361,6 +361,9 @@ class MPCAdapter:
         sol = self.solver(x0=np.clip(x0, lbx, ubx).ravel(), p=p, lbx=lbx.ravel(), ubx=ubx.ravel(),
                           lbg=0.0, ubg=np.inf, lam_x0=lam_x0.ravel(), lam_g0=lam_g0.ravel())
         stats = self.solver.stats()
+        if stats.get('return_status') == 'User_Requested_Stop':
+            # ipopt catches SIGINT during a solve and only ends that solve: the Ctrl-C is the caller's
+            raise KeyboardInterrupt('SIGINT during an MPC solve')
         X = np.array(sol['x']).reshape(Tp, d)
         self._warm = (t, times, X, np.array(sol['lam_x']).reshape(Tp, d),
                       np.array(sol['lam_g']).reshape(Tp, self.n_g))

@@ -3,11 +3,14 @@
 Thesis section 3.4.2 (manip_learning_ros.adaptation.mpc_adapter): prediction horizon T_p, joint limits, obstacle
 spheres through the symbolic FK, terminal constraint y(T) = y_D(T). The latest obstacles
 (/perception/task_context) and reward weights (/reward_weights, one set per manipulated-object type) are
-read from topics and take effect at the next MPC step, also while an adaptation is running. Each adapted
+read from topics and take effect at the next MPC step, also while an adaptation is running. With compiled
+true the node serves at once with casadi's virtual machine while a thread compiles the NLP to C (progress on
+/diagnostics every 10 s); the compiled solver takes over from the next adaptation. Each adapted
 trajectory is returned by ~/adapt and published on /adapted_trajectory with its imitation, context,
 weights, clearances and solve times; a trajectory that breaks a hard constraint is never published.
 """
 import threading
+import time
 
 import numpy as np
 from rclpy.node import Node
@@ -19,7 +22,8 @@ from manip_learning_ros.ros import conversions as cv
 from manip_learning_ros.robot.kinematics import BaxterArm
 from manip_learning_ros.adaptation.mpc_adapter import MPCAdapter
 from manip_learning_ros.ros.validation import MAX_OBJECT_TYPES
-from manip_learning_ros.ros.node_tools import LATCHED, WEIGHTS_QOS, Status, declare, serve, spin, subscribe
+from manip_learning_ros.ros.node_tools import (LATCHED, WEIGHTS_QOS, Status, declare, serve, shutdown_requested, spin,
+                                              subscribe)
 from manip_learning_ros.paths import data_home
 
 
@@ -34,8 +38,15 @@ class MpcAdapterNode(Node):
                         '$MANIP_LEARNING_HOME/casadi_cache)') or data_home('casadi_cache')
         self.status = Status(self)
         self.arm = BaxterArm('left')
-        self.adapter = MPCAdapter(self.arm, horizon=horizon, n_obstacles=n_obstacles, compiled=compiled,
-                                  cache_dir=cache)
+        # serves at once with casadi's virtual machine; the compiled NLP (63 s quiet, 237 s under load the
+        # first time, then cached) replaces it when it is ready, progress on /diagnostics meanwhile
+        self.adapter = MPCAdapter(self.arm, horizon=horizon, n_obstacles=n_obstacles, compiled=False)
+        self.compiler = self.compile_failure = None
+        if compiled:
+            self.compiler = threading.Thread(target=self.compile, args=(horizon, n_obstacles, cache), daemon=True)
+            self.compile_started = time.monotonic()
+            self.compiler.start()
+            self.compile_timer = self.create_timer(10.0, self.report_compile)
         self.layout = self.adapter.layout
         self.lock = threading.Lock()
         self.imitation = None
@@ -48,7 +59,30 @@ class MpcAdapterNode(Node):
         self.pub = self.create_publisher(AdaptedTrajectory, '/adapted_trajectory', LATCHED)
         self.marker_pub = self.create_publisher(MarkerArray, '/visualization/adapted', LATCHED)
         serve(self, AdaptMovement, '~/adapt', self.on_adapt)
-        self.status.report('ok', 'ready', compiled=self.adapter.compile_status, horizon=horizon)
+        self.status.report('ok', 'ready', compiled='compiling in the background' if compiled else 'not requested',
+                           horizon=horizon)
+
+    def compile(self, horizon, n_obstacles, cache):
+        """Build the adapter with the compiled NLP (compiler thread); an adaptation under way finishes on the
+        adapter it started with."""
+        try:
+            self.adapter = MPCAdapter(self.arm, horizon=horizon, n_obstacles=n_obstacles, compiled=True,
+                                      cache_dir=cache)
+        except Exception as exc:  # noqa: BLE001 - reported; the virtual machine keeps serving
+            self.compile_failure = repr(exc)
+
+    def report_compile(self):
+        elapsed = round(time.monotonic() - self.compile_started)
+        if self.compiler.is_alive():
+            self.status.report('ok', 'compiling the NLP to C; adapting with the casadi virtual machine meanwhile',
+                               elapsed_s=elapsed)
+            return
+        self.compile_timer.cancel()
+        if self.compile_failure:
+            self.status.report('warn', 'compiling the NLP failed, adapting with the virtual machine: '
+                               f'{self.compile_failure}')
+        else:
+            self.status.report('ok', 'compiled NLP in use', compiled=self.adapter.compile_status, elapsed_s=elapsed)
 
     def on_imitation(self, msg):
         cv.trajectory_with_variance_to_arrays(msg, self.arm.joint_names)  # kept only if adapt can use it
@@ -91,13 +125,15 @@ class MpcAdapterNode(Node):
         seen = {'version': version}
 
         def update(_t, _y):
+            if shutdown_requested():  # SIGINT: stop at this step, not after the trajectory's last
+                raise KeyboardInterrupt('shutdown during an adaptation')
             obs, w, v = self.current(context.object_type, requested)
             if v == seen['version']:
                 return None
             seen['version'] = v
             return {'obstacles': obs, 'weights': w}
 
-        result = self.adapter.adapt(y_D, sigma_D, obstacles, weights, update=update)
+        result = self.adapter.adapt(y_D, sigma_D, obstacles, weights, update=update)  # the one in use now
         response.min_clearance = result.min_clearance.tolist()
         response.mean_step_time = float(np.mean(result.solve_times)) if len(result.solve_times) else 0.0
         response.max_step_time = float(np.max(result.solve_times)) if len(result.solve_times) else 0.0

@@ -14,7 +14,6 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
@@ -313,7 +312,7 @@ def spin(node_class, args=None, threads=1, stop_timeout=1.0):
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except _rclpy.RCLError:
+    except Exception:  # noqa: BLE001 - once the context is shut down, what spin raises is the shutdown's
         if rclpy.ok():
             raise
     finally:
@@ -335,8 +334,34 @@ def exit_now():
     """End the process of a node that has shut down cleanly: run the atexit handlers, flush, and skip the
     interpreter's teardown of the native modules (pinocchio, casadi, pybullet, OMPL), which took 0.9-2.4 s
     on this machine under load (0.4 s for a node without them): it would push the exit after SIGINT
-    past 2 s and frees nothing the end of the process does not."""
+    past 2 s and frees nothing the end of the process does not. Processes the node started and left running
+    get SIGTERM."""
     atexit._run_exitfuncs()
     sys.stdout.flush()
     sys.stderr.flush()
+    for child in descendants(os.getpid()):  # what the node started and did not stop (e.g. the NLP's compiler)
+        try:
+            os.kill(child, signal.SIGTERM)
+        except OSError:
+            pass
     os._exit(0)
+
+
+def descendants(pid):
+    """PIDs of a process's children, their children, ... (Linux /proc; none elsewhere)."""
+    found, parents = [], [pid]
+    while parents:
+        parent = parents.pop()
+        try:
+            tasks = os.listdir(f'/proc/{parent}/task')
+        except OSError:
+            continue
+        for task in tasks:
+            try:
+                with open(f'/proc/{parent}/task/{task}/children') as fh:
+                    children = [int(child) for child in fh.read().split()]
+            except OSError:
+                continue
+            found += children
+            parents += children
+    return found

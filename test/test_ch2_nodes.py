@@ -156,7 +156,7 @@ def test_generate_reports_a_preempted_execution_as_failed(graph):
     from sensor_msgs.msg import JointState
     states = graph.collect(JointState, '/robot/joint_states')
     commands = graph.node.create_publisher(JointCommand, '/robot/limb/left/joint_command', 10)
-    _, _, request = chop_request(json.load(open(os.path.join(DATA, 'chop_train.json'))))
+    _, _, request = chop_request(json.load(open(os.path.join(DATA, 'chop_train.truth.json'))))
     # from the home posture again, as the execution above (from its end pose the generated trajectory is
     # rejected: 'time_from_start must be strictly increasing')
     assert graph.call(ResetScene, '/ch2_sim/reset_scene', ResetScene.Request()).success

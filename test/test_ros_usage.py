@@ -11,7 +11,6 @@ import signal
 import subprocess
 import time
 
-import numpy as np
 import pytest
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
@@ -19,10 +18,9 @@ from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rosgraph_msgs.msg import Clock
 
-from manip_learning_msgs.msg import ObstacleSphere, TaskContext
+from manip_learning_msgs.msg import TaskContext
 from manip_learning_msgs.srv import AdaptMovement, LearnSubgoals, PlanSequence, ResetScene
 from manip_learning_ros.paths import share_path
-from manip_learning_ros.robot.kinematics import BaxterArm
 from manip_learning_ros.ros import conversions as cv
 from manip_learning_ros.ros.node_tools import descendants
 from ros_harness import Client, NodeProcess, stop_all, wait_until
@@ -142,7 +140,7 @@ def test_sigint_during_a_plan_ends_the_planner_at_once(graph):
     """Runs after the scene switched to the microwave (test order)."""
     future = graph.node.create_client(PlanSequence, '/sequential_planner/plan').call_async(
         PlanSequence.Request(task='microwave', execute=True))
-    time.sleep(8.0)  # planning, or executing the reach
+    time.sleep(3.0)  # planning, or executing the reach (a whole plan took 6.7 s)
     assert not future.done(), future.result().message if future.done() else None
     seconds, code, output = interrupt(graph.nodes.pop('planner'))
     print(f'planner exited {seconds:.2f} s after SIGINT')
@@ -208,11 +206,9 @@ def test_mpc_adapter_serves_while_it_compiles_its_nlp(tmp_path):
     try:
         with open(share_path('data', 'transfer_demos', 'held_out.json')) as fh:
             demo = json.load(fh)[0]
-        path = BaxterArm('left').fk_positions(np.asarray(demo['positions']))
-        centre = path[len(path) // 2] + [0.0, 0.0, -0.02]
+        # no obstacle: what is tested is that it answers before its compiled NLP exists
         request = AdaptMovement.Request(imitation=cv.arrays_to_trajectory_with_variance(
             demo['joint_names'], demo['stamps'], demo['positions']))
-        request.context.obstacles = [ObstacleSphere(name='bowl', center=cv.array_to_point(centre), radius=0.08)]
         reply = client.call(AdaptMovement, '/mpc_adapter/adapt', request, timeout=240.0)
         assert reply.success, reply.message
         assert not glob.glob(str(tmp_path / 'mpc_nlp_*.so')), 'answered only after the compilation'

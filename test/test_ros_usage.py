@@ -17,6 +17,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rosgraph_msgs.msg import Clock
+from std_srvs.srv import Trigger
 
 from manip_learning_msgs.msg import TaskContext
 from manip_learning_msgs.srv import AdaptMovement, LearnSubgoals, PlanSequence, ResetScene
@@ -123,6 +124,21 @@ def running(pid):
         return False
 
 
+def episode_workers(pid):
+    """Running child processes of pid other than multiprocessing's resource tracker (which lives as long
+    as the node), with their command lines."""
+    found = {}
+    for child in descendants(pid):
+        try:
+            with open(f'/proc/{child}/cmdline', 'rb') as fh:
+                command = fh.read().replace(b'\\0', b' ').decode(errors='replace')
+        except OSError:
+            continue
+        if running(child) and 'resource_tracker' not in command:
+            found[child] = command
+    return found
+
+
 def interrupt(node):
     """SIGINT a node process; (seconds until it exited, its exit code, its output)."""
     t0 = time.monotonic()
@@ -179,6 +195,14 @@ def test_sigint_during_learning_stops_the_workers_and_keeps_the_finished_states(
         assert reply.success, reply.message
         wait_until(lambda: progress, 600.0, 'no progress after resuming')
         assert int(progress[0][1:].split('/')[0]) == len(kept) + 1, progress[0]
+        # ~/cancel stops the run without stopping the node
+        assert len(episode_workers(learner.proc.pid)) >= 2
+        reply = client.call(Trigger, '/subgoal_learner/cancel', Trigger.Request(), timeout=30.0)
+        assert reply.success, reply.message
+        time.sleep(0.5)
+        assert learner.alive() and not episode_workers(learner.proc.pid), episode_workers(learner.proc.pid)
+        again = client.call(Trigger, '/subgoal_learner/cancel', Trigger.Request(), timeout=30.0)
+        assert not again.success and 'no learning run' in again.message
         seconds, code, output = interrupt(learner)
         assert code == 0 and seconds < EXIT_SECONDS and 'Traceback' not in output, (seconds, code, output[-3000:])
     finally:

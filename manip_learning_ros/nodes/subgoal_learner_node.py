@@ -9,11 +9,13 @@ probability-weighted mean updates, then the linear regression of eq. 4.12. Episo
 `workers` processes; finished states are kept, so learning stopped by a restart resumes where it was.
 Progress and ETA go to /diagnostics. On shutdown (SIGINT) the run stops at once: the episode processes are
 terminated, the states finished so far stay in the results file, and ~/learn with resume continues there.
+~/cancel (std_srvs/Trigger) stops a running ~/learn the same way without stopping the node.
 """
 import os
 import threading
 
 from rclpy.node import Node
+from std_srvs.srv import Trigger
 
 from manip_learning_msgs.msg import SubgoalPolicy as SubgoalPolicyMsg
 from manip_learning_msgs.srv import LearnSubgoals
@@ -61,6 +63,7 @@ class SubgoalLearnerNode(Node):
         self.status = Status(self)
         self.pub = self.create_publisher(SubgoalPolicyMsg, '/subgoal_policy', LATCHED)
         serve(self, LearnSubgoals, '~/learn', self.on_learn)
+        serve(self, Trigger, '~/cancel', self.on_cancel)
         self.worker = self.pool = None
         self.stopping = threading.Event()
         policy, info, source = self.load()
@@ -96,6 +99,7 @@ class SubgoalLearnerNode(Node):
             raise ValueError(f'grid stride {stride} leaves {len(states)} training state of {self.task}: too few to '
                              'fit a policy')
         results = os.path.splitext(self.policy_file)[0] + f'.stride{stride}.states.json'
+        self.stopping.clear()
         self.worker = threading.Thread(target=self.learn, args=(states, results, request.resume), daemon=True)
         self.worker.start()
         response.success = True
@@ -123,9 +127,20 @@ class SubgoalLearnerNode(Node):
         self.status.report('ok', f'subgoal policy of {self.task} learned', states=info['n_states'],
                            test_rmse=info['test_rmse'])
 
+    def on_cancel(self, request, response):
+        if self.worker is None or not self.worker.is_alive():
+            response.success, response.message = False, 'no learning run to cancel'
+            return response
+        self.close()
+        response.success = not self.worker.is_alive()
+        response.message = ('learning cancelled; the finished states are kept (~/learn with resume continues)'
+                            if response.success else 'learning is stopping')
+        self.status.report('ok', response.message)
+        return response
+
     def close(self):
-        """Stop a learning run now (node_tools.spin calls this on shutdown): terminate the episode processes;
-        the finished states are already persisted."""
+        """Stop a learning run now (~/cancel, and node_tools.spin on shutdown): terminate the episode
+        processes; the finished states are already persisted."""
         self.stopping.set()
         if self.pool is not None:
             stop_pool(self.pool)

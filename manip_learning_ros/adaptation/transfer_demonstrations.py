@@ -114,7 +114,9 @@ def obstacle_situation(rng, promp, arm, radius, depth=(0.55, 0.8), gripper_size=
     and solved by IK with the gripper pointing down; the imitation y_D is the ProMP conditioned on them; the
     obstacle is centred under the imitation at a random phase 0.45-0.55, a fraction `depth` of its radius
     below the path, so the imitation cuts through it (by 1 cm or more) while start and target stay
-    min_end_clearance outside the sphere inflated by the gripper's size (what the MPC keeps E(y) out of).
+    min_end_clearance outside the sphere inflated by the gripper's size (what the MPC keeps E(y) out of), and
+    the whole arm (kinematics.BODY_SPHERES) at start and target min_end_clearance outside the sphere (the MPC
+    refuses a start or goal posture in collision).
     """
     prior, _ = promp.prior()
     for _ in range(tries):
@@ -134,5 +136,7 @@ def obstacle_situation(rng, promp, arm, radius, depth=(0.55, 0.8), gripper_size=
         clearance = np.linalg.norm(path - centre, axis=1) - radius
         ends = clearance[[0, -1]] - gripper_size
         if clearance.min() < -0.01 and ends.min() > min_end_clearance:
-            return r0.q, r1.q, y_D, sigma_D, centre
+            sphere = np.array([[*centre, radius]])
+            if min(arm.body_clearance(q, sphere).min() for q in (r0.q, r1.q)) > min_end_clearance:
+                return r0.q, r1.q, y_D, sigma_D, centre
     raise ValueError(f'no situation with an obstacle of radius {radius:.3f} m in the way found in {tries} tries')

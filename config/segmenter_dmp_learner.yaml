@@ -11,8 +11,9 @@
     gap_smoothing: 3               # frames, the smallest; widened with the noise estimated from the data
     gap_prominence: 0.15           # of the demonstration's own finger-gap range
     event_fraction: 0.5            # one-dwell grasp / release: closing slowed to / opening reached this of its peak speed
-    departure_fraction: 0.02       # carried: palm leaves / reaches the dwell above this of its p95 speed
-    rest_factor: 3.0               # carried: + this many times the palm's noise level
+    departure_fraction: 0.02       # carried: grasp where the palm leaves the dwell, above this of its p95 speed
+    arrival_fraction: 0.01         # carried: release where the palm reaches the dwell, below this of its p95 speed
+    rest_factor: 8.0               # carried: + this many times the palm speed's noise (both levels)
     dwell_window: 17
     dwell_speed: 0.15
     event_window: 0.6

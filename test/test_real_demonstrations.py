@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 
 from manip_learning_ros.paths import share_path
+from manip_learning_ros.demonstration.segmentation import segment_repetitions
+from manip_learning_ros.storage import read_json
 from manip_learning_ros.demonstration.tracker_processing import WORKSPACE_MAX, WORKSPACE_MIN
 from manip_learning_ros.demonstration.tracker_sessions import load_demonstrations
 
@@ -43,3 +45,20 @@ def test_occluded_fingertips_are_bridged_and_the_workspace_warned_about():
     outside = [bool(np.any((r.palm < lo) | (r.palm > hi))) for r in results]
     assert [bool(r.warnings) for r in results] == outside and any(outside)   # the shelf end, 0.6 m up
     assert results[0].source['setup'] == os.path.join(REAL, 'kinect_extrinsics.yaml')
+
+
+def test_carried_box_grasp_and_release_within_3_frames_on_the_tuning_people():
+    """subject1-2 (the people the thresholds were chosen on; subject3 stays out of the suite): grasp = the box
+    starts moving, release = it comes to rest (box markers, never seen by the segmentation)."""
+    both = []
+    for subject in (1, 2):
+        path = os.path.join(REAL, f'vmci_pnp_subject{subject}.csv')
+        truth = read_json(path[:-4] + '.groundtruth.json')
+        for demo, gt in zip(load_demonstrations(path), truth['demos']):
+            found = segment_repetitions(demo.stamps, demo.palm, demo.finger_gap)
+            assert len(found) == len(gt['cycles']), gt['run']
+            for (a, _, res), cycle in zip(found, gt['cycles']):
+                errors = (30.0 * (demo.stamps[a + res.t_grasp] - cycle['grasp']),
+                          30.0 * (demo.stamps[a + res.t_release] - cycle['release']))
+                both.append(max(abs(e) for e in errors) <= 3.5)
+    assert len(both) == 30 and sum(both) >= 27

@@ -8,8 +8,9 @@ from manip_learning_ros.paths import share_path
 from manip_learning_ros.demonstration.segmentation import (ManipulationSegmenter, count_strokes, gap_events,
                                                             gap_instant, local_maxima, local_minima,
                                                             motion_reference, moving_average, noise_level,
-                                                            noise_width, palm_extrema, segment_demonstration,
-                                                            segment_repetitions, split_repetitions)
+                                                            noise_width, palm_extrema, palm_speed,
+                                                            segment_demonstration, segment_repetitions,
+                                                            split_repetitions, velocity_noise, velocity_speed)
 from manip_learning_ros.demonstration.synthetic_demonstrations import default_setup, generate_session
 from manip_learning_ros.demonstration.tracker_processing import ProcessingParams, process_session
 
@@ -133,6 +134,19 @@ def test_smoothing_widens_with_the_noise_estimated_from_the_data():
         assert noise_level(noisy) == pytest.approx(sigma, rel=0.25)
         widths.append(noise_width(noisy, 3))
     assert widths == sorted(widths) and widths[-1] > widths[0] > 3 and all(w % 2 for w in widths)
+
+
+def test_velocity_speed_of_a_resting_hand_is_its_smoothed_noise():
+    rng = np.random.default_rng(3)
+    palm = np.array([0.6, 0.2, 0.1]) + rng.normal(0.0, 0.001, (3000, 3))      # 1 mm white noise, at rest
+    dt, width = 1.0 / FPS, 7
+    floor = velocity_noise(palm, dt, width)
+    # one component: (y[i+4] + y[i+3] - y[i-3] - y[i-4]) / (2 x 7) / dt, std 0.001 x 2 / 14 x 30 m/s
+    assert floor == pytest.approx(0.001 * 2.0 / 14.0 * FPS, rel=0.1)
+    speed = velocity_speed(palm, dt, width)
+    assert np.mean(speed) == pytest.approx(np.sqrt(8.0 / np.pi) * floor, rel=0.1)   # mean of a 3-D chi
+    # the average of the magnitudes keeps the noise: about 1.1 x noise / dt, whatever the smoothing
+    assert np.mean(palm_speed(palm, dt, width)) > 0.9 * 0.001 * FPS > 3 * np.mean(speed)
 
 
 def test_a_small_closing_beside_a_large_relaxing_is_a_grasp():

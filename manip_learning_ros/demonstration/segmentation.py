@@ -45,22 +45,32 @@ Readings chosen where the thesis leaves room (each one needed for the method to 
   release dwell distinct: Place, Chop, Saw): the object starts moving when the closed hand leaves the grasp
   dwell and comes to rest when the hand arrives at the release dwell, so the grasp is the palm's departure
   from the grasp dwell and the release its arrival at the release dwell (dwell_departure): the first sample
-  after the dwell's speed minimum, and after the closing's s_gap maximum, from which the smoothed palm speed
+  after the dwell's speed minimum, and after the closing's s_gap maximum, from which the palm speed
   stays above the level for min_segment_time (a noise bump in the dwell is shorter than a movement); the
-  arrival symmetric, the last such sample before the release dwell's minimum and the release opening.  Level
-  = departure_fraction 0.02 of the demonstration's 95th-percentile palm speed + rest_factor 3 x its noise
-  level (noise_level, per frame, / dt: the resting hand's speed on Kinect-like data).  Measured with the box
-  time known (subject1-2 of the vMCI recordings, 30 grasps): the gap's closing end is within 3 frames of the
-  box starting to move in at most 60 % for any threshold, the palm's departure in 87 %; the palm-motion
-  minimum of the dwell came 4-6 frames before the box moved.  Without a release opening inside the hold,
-  the release is the arrival before each palm-motion minimum before the hold's end, chosen by Eq. 2.10.
+  arrival symmetric, the last such sample before the release dwell's minimum and the release opening (so
+  never after that minimum: a hand that sets the object down and leaves at once has its release at the
+  bottom of the speed dip).  The speed is the magnitude of the moving-averaged velocity VECTOR
+  (velocity_speed), in which the tracker noise cancels; the average of the speed magnitudes keeps the
+  noise's bias (about 1.1 x noise / dt on a resting hand), which on noisier recordings pushed the level up
+  and the release early.  Levels (carried_events): departure_fraction 0.02 (grasp) / arrival_fraction 0.01
+  (release) of the demonstration's 95th-percentile speed + rest_factor 8 x the speed's noise (velocity_noise:
+  the noise_level seen through the smoothing).  The object starts moving once the hand has clearly left
+  (lifted off its support) and comes to rest as the hand comes nearly to rest, hence the lower arrival
+  level.  Measured with the box time known (subject1-2 of the vMCI recordings, 30 cycles): the gap's
+  closing end is within 3 frames of the box starting to move in at most 60 % for any threshold; for the
+  release, the palm's speed minimum is within 3 frames in 44 % (subject1, whose dwells are long and flat:
+  median 4 frames late) and 75 % (subject2), the palm's vertical velocity reaching zero in 17 % / 50 %,
+  the deceleration peak in none, the opening onset of the fingers in 11 % / 33 % (most of these releases
+  have no finger opening near the set-down), so the arrival it is.  Without a release opening inside the
+  hold, the release is the arrival before each palm-motion minimum before the hold's end, chosen by
+  Eq. 2.10.
 * Back-to-back repetitions (split_repetitions): one repetition per hold, split at the palm-motion minimum
   in the middle half between a hold's end and the next grasp (where the withdraw turns into the reach).
 * The thresholds (dwell_speed 0.15, event_window 0.6 s, gap_prominence 0.15, gap_smoothing 3,
-  event_fraction 0.5, noise width 35, departure_fraction 0.02, rest_factor 3) were chosen on the shipped
-  synthetic sets plus the generated failure cases (one-dwell, back-to-back, finger dropouts) and on two of
+  event_fraction 0.5, noise width 35, departure_fraction 0.02, arrival_fraction 0.01, rest_factor 8) were
+  chosen on the shipped synthetic sets plus the generated failure cases (one-dwell, back-to-back, finger dropouts) and on two of
   the three people of the real vMCI recordings (scripts/evidence_ch2.py, real_data.md); the third person
-  was held out (it has been looked at three times since, see the README).
+  was held out (it has been looked at four times since, see the README).
 * Eq. 2.8 candidates come from the motion of the palm as a whole, sum_i s^i(t), moving-averaged over the
   dwell time scale (dwell_window = 17 frames, ~0.55 s): C_grasp = the first up to three of its local minima
   after the grasp anchor, C_release = the last up to three before the release anchor; pairs need
@@ -70,10 +80,9 @@ Readings chosen where the thesis leaves room (each one needed for the method to 
   These candidates now serve a demonstration without a hold and a hold without a release opening; the
   grasp / release of a hold are its gap events (one dwell) or the palm's departure / arrival (carried).
   Measured on 66 synthetic Place / Chop / Saw demonstrations (the shipped six plus 60 other seeds, truth =
-  the generator's object-motion start / stop): grasp and release within 3 frames in 59 (the misses: five Place
-  sequences of the slower test demonstrator, whose transport starts gently: grasp 2-6 frames late, release
-  3-5 early; one Chop 14 frames early; one Saw whose hold is misplaced and raises), stroke count right in
-  all 65 others.
+  the generator's object-motion start / stop): grasp and release within 3 frames in 63 (the misses: a Place of
+  the slower test demonstrator, release 4 frames early; a Saw, release 4 frames late; a Saw whose hold is
+  misplaced and raises), stroke count right in all 65 others.
 * Algorithm 1 is implemented as written (per dimension the smallest local minimum of s^i after the
   first local maximum of s^i inside (t_start, t_end); a split is kept when it lowers the error), but
   memoised: SEGMENT(t_start, t_end) and FITDMP(t_start, t_end) are each computed once.  Extrema are those
@@ -108,7 +117,8 @@ NOISE_WIDTH = 35.0
 MAX_WIDTH = 31
 DEFAULT_GAP_STILL = 0.1
 DEFAULT_DEPARTURE_FRACTION = 0.02
-DEFAULT_REST_FACTOR = 3.0
+DEFAULT_ARRIVAL_FRACTION = 0.01
+DEFAULT_REST_FACTOR = 8.0
 
 
 def moving_average(y, window):
@@ -308,6 +318,40 @@ def dwell_departure(speed, event, window, level, persist, arrival=False):
     hits = np.flatnonzero(run[start:start + 2 * window + 1] == min(persist, n - start))
     j = start + int(hits[0]) if hits.size else start
     return n - 1 - j if arrival else j
+
+
+def velocity_speed(palm, dt, smoothing):
+    """Palm speed (m/s) as the magnitude of the moving-averaged velocity vector (per-sample finite
+    differences, centred moving average over `smoothing` samples). Averaging the vector lets the tracker
+    noise cancel; palm_speed averages the magnitudes, which keep the noise's bias (a resting hand shows
+    about 1.1 x noise / dt whatever the smoothing)."""
+    return np.linalg.norm(moving_average(np.gradient(np.asarray(palm, dtype=float), axis=0), smoothing),
+                          axis=1) / dt
+
+
+def velocity_noise(palm, dt, smoothing):
+    """Standard deviation (m/s) of one component of velocity_speed's smoothed velocity that white position
+    noise of noise_level(palm) would give: noise x the L2 norm of the central-difference-then-average filter
+    / dt."""
+    taps = np.convolve([0.5, 0.0, -0.5], np.ones(int(smoothing)) / int(smoothing))
+    return noise_level(palm) * float(np.linalg.norm(taps)) / dt
+
+
+def carried_events(palm, dt, grasp, releases, window, persist, smoothing=DEFAULT_SMOOTHING,
+                   departure_fraction=DEFAULT_DEPARTURE_FRACTION, arrival_fraction=DEFAULT_ARRIVAL_FRACTION,
+                   rest_factor=DEFAULT_REST_FACTOR):
+    """GRASP / RELEASE candidates of a carried hold (closing event `grasp`, release events `releases`):
+    the palm leaving the grasp dwell and arriving at the release dwell (dwell_departure, persisting for
+    `persist` samples), on velocity_speed smoothed over noise_width. Levels: departure_fraction (grasp) /
+    arrival_fraction (release) of the 95th-percentile speed + rest_factor x velocity_noise.
+    The object starts moving once the hand has clearly left (it is lifted off its support), and comes to
+    rest as the hand comes nearly to rest: the arrival level is the lower one."""
+    width = noise_width(palm, smoothing)
+    speed = velocity_speed(palm, dt, width)
+    p95, floor = float(np.percentile(speed, 95)), rest_factor * velocity_noise(palm, dt, width)
+    return (np.array([dwell_departure(speed, grasp, window, departure_fraction * p95 + floor, persist)]),
+            np.unique([dwell_departure(speed, r, window, arrival_fraction * p95 + floor, persist, arrival=True)
+                       for r in releases]))
 
 
 def find_holds(palm, finger_gap, dt, lam_gap=0.5, gap_smoothing=DEFAULT_GAP_SMOOTHING,
@@ -551,7 +595,8 @@ def segment_demonstration(stamps, palm, finger_gap, lam=0.5, lam_gap=None, n_bas
                           min_segment_time=DEFAULT_MIN_SEGMENT_TIME, dwell_window=DEFAULT_DWELL_WINDOW,
                           n_candidates=3, dwell_speed=DEFAULT_DWELL_SPEED, event_window=DEFAULT_EVENT_WINDOW,
                           event_fraction=DEFAULT_EVENT_FRACTION, departure_fraction=DEFAULT_DEPARTURE_FRACTION,
-                          rest_factor=DEFAULT_REST_FACTOR, hold=None, **dmp_kwargs):
+                          arrival_fraction=DEFAULT_ARRIVAL_FRACTION, rest_factor=DEFAULT_REST_FACTOR, hold=None,
+                          **dmp_kwargs):
     """Segment one demonstration (Sec. 2.3.3) and fit the n + 3 DMPs of the result (Sec. 2.3.4).
 
     GRASP and RELEASE belong to `hold` (closing event, end, one_dwell, release opening event or None;
@@ -587,10 +632,8 @@ def segment_demonstration(stamps, palm, finger_gap, lam=0.5, lam_gap=None, n_bas
             c_release = np.array([gap_instant(v_gap, letting_go, event_fraction, closing=False)]) \
                 if letting_go is not None else np.asarray(releases, dtype=int)
         else:           # carried: the palm leaving the grasp dwell / arriving at the release dwell
-            speed = palm_speed(palm, dt, noise_width(palm, smoothing))
-            level = departure_fraction * float(np.percentile(speed, 95)) + rest_factor * noise_level(palm) / dt
-            c_grasp = np.array([dwell_departure(speed, g, w, level, min_segment)])
-            c_release = np.unique([dwell_departure(speed, r, w, level, min_segment, arrival=True) for r in releases])
+            c_grasp, c_release = carried_events(palm, dt, g, releases, w, min_segment, smoothing, departure_fraction,
+                                                arrival_fraction, rest_factor)
     else:
         c_grasp, c_release = grasp_release_candidates(motion_minima, closing, opening, n_candidates)
     seg = ManipulationSegmenter(palm, minima, maxima, min_segment=min_segment, n_basis=n_basis, **dmp_kwargs)

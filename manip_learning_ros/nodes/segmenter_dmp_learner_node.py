@@ -55,11 +55,14 @@ class SegmenterDmpLearnerNode(Node):
              'least this fraction of the demonstration\'s own range (5th-95th percentile)', 0.0, 1.0),
             ('event_fraction', sg.DEFAULT_EVENT_FRACTION, 'one-dwell hold (press, squeeze): grasp / release at '
              'the closing slowed to / the opening reached this fraction of its peak gap speed', 0.01, 0.99),
-            ('departure_fraction', sg.DEFAULT_DEPARTURE_FRACTION, 'carried object: grasp / release where the palm '
-             'leaves the grasp dwell / reaches the release dwell, its speed above this fraction of its '
-             '95th-percentile speed plus rest_factor x its noise level', 0.0, 1.0),
-            ('rest_factor', sg.DEFAULT_REST_FACTOR, 'carried object: multiples of the palm\'s noise level (per '
-             'frame / dt) added to the departure level', 0.0, 20.0),
+            ('departure_fraction', sg.DEFAULT_DEPARTURE_FRACTION, 'carried object: the grasp is where the palm '
+             'leaves the grasp dwell, its speed (of the smoothed velocity vector) staying above this fraction of '
+             'its 95th-percentile speed plus rest_factor x its noise', 0.0, 1.0),
+            ('arrival_fraction', sg.DEFAULT_ARRIVAL_FRACTION, 'carried object: the release is where the palm '
+             'arrives at the release dwell, its speed falling below this fraction of its 95th-percentile speed '
+             'plus rest_factor x its noise', 0.0, 1.0),
+            ('rest_factor', sg.DEFAULT_REST_FACTOR, 'carried object: multiples of the palm speed\'s noise (the '
+             'tracker noise seen through the smoothing) added to the departure and arrival levels', 0.0, 50.0),
             ('dwell_window', sg.DEFAULT_DWELL_WINDOW, 'palm-motion smoothing over the dwell time scale (frames)',
              1, 121),
             ('dwell_speed', sg.DEFAULT_DWELL_SPEED, 'the palm dwells below this fraction of its 95th-percentile '

@@ -8,6 +8,8 @@
     # segmentation (manip_learning_ros/demonstration/segmentation.py)
     smoothing: 5
     prominence: 0.02
+    depth: 0.6                     # extrema of s(t): a valley this part of the way down, a peak this part of its height
+    min_extent: 0.2                # Algorithm 1: each part spans at least this fraction of the split segment's extent
     gap_smoothing: 3               # frames, the smallest; widened with the noise estimated from the data
     gap_prominence: 0.15           # of the demonstration's own finger-gap range
     event_fraction: 0.5            # one-dwell grasp / release: closing slowed to / opening reached this of its peak speed

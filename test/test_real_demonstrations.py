@@ -12,7 +12,8 @@ from manip_learning_ros.paths import share_path
 from manip_learning_ros.demonstration.segmentation import segment_repetitions
 from manip_learning_ros.storage import read_json
 from manip_learning_ros.demonstration.tracker_processing import WORKSPACE_MAX, WORKSPACE_MIN
-from manip_learning_ros.demonstration.tracker_sessions import load_demonstrations
+from manip_learning_ros.demonstration.tracker_processing import process_session
+from manip_learning_ros.demonstration.tracker_sessions import load_demonstrations, read_session, resolve_setup
 
 REAL = share_path('data', 'real_demonstrations', 'vmci_pnp')
 SCRIPT = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'scripts', 'import_vmci_pnp.py')
@@ -62,3 +63,27 @@ def test_carried_box_grasp_and_release_within_3_frames_on_the_tuning_people():
                           30.0 * (demo.stamps[a + res.t_release] - cycle['release']))
                 both.append(max(abs(e) for e in errors) <= 3.5)
     assert len(both) == 30 and sum(both) >= 27
+
+
+def test_segment_structure_survives_3_mm_of_added_noise():
+    """subject2 (a tuning person): every run has the same repetitions and manipulation segments per repetition
+    as without noise in >= 4 of 5 seeds of 3 mm Gaussian noise on the camera-frame palm and fingertips."""
+    path = os.path.join(REAL, 'vmci_pnp_subject2.csv')
+
+    def structure(demo):
+        try:
+            found = segment_repetitions(demo.stamps, demo.palm, demo.finger_gap)
+        except ValueError:
+            return None
+        return tuple(res.n_manipulation_segments for _, _, res in found)
+    clean = {demo.name: structure(demo) for demo in load_demonstrations(path)}
+    same = dict.fromkeys(clean, 0)
+    session = read_session(path)
+    for seed in range(5):
+        noisy = session.subset(np.arange(len(session)))
+        rng = np.random.default_rng(2000 + seed)
+        for p in (noisy.palm, noisy.thumb, noisy.index):
+            p += rng.normal(0.0, 0.003, p.shape)
+        for demo in process_session(noisy, *resolve_setup(path)[:2]):
+            same[demo.name] += demo.ok and structure(demo) == clean[demo.name]
+    assert len(same) == 6 and min(same.values()) >= 4, same

@@ -136,6 +136,28 @@ def test_smoothing_widens_with_the_noise_estimated_from_the_data():
     assert widths == sorted(widths) and widths[-1] > widths[0] > 3 and all(w % 2 for w in widths)
 
 
+def test_extrema_need_a_relative_depth():
+    t = np.linspace(0.0, 1.0, 201)
+    bell = lambda c, w: np.exp(-0.5 * ((t - c) / w) ** 2)
+    shallow = bell(0.45, 0.04) + 0.9 * bell(0.55, 0.04)    # one movement whose speed top is split by a dip
+    deep = bell(0.3, 0.05) + bell(0.7, 0.05)               # two movements, the motion nearly stops between
+    assert len(local_minima(shallow)) == 1 and len(local_minima(shallow, depth=0.6)) == 0
+    assert len(local_maxima(shallow, depth=0.6)) == 1      # the lower bump is no peak of its own
+    assert len(local_minima(deep, depth=0.6)) == 1 and len(local_maxima(deep, depth=0.6)) == 2
+
+
+def test_algorithm_1_splits_off_no_part_smaller_than_min_extent():
+    n = 120
+    palm = np.zeros((n, 3))
+    palm[:100, 0] = _mj(np.zeros(1), [0.8], 100)[:, 0]                  # a 0.8 m transport
+    palm[100:, 0] = 0.8 + _mj(np.zeros(1), [0.04], 20)[:, 0]            # then a 4 cm set-down adjustment
+    minima, maxima = palm_extrema(motion_reference(palm), depth=0.6)
+    kwargs = dict(min_segment=7, n_basis=10)
+    keys, _ = ManipulationSegmenter(palm, minima, maxima, min_extent=0.0, **kwargs).segment(0, n - 1)
+    assert keys and abs(keys[0] - 100) <= 3                 # the literal algorithm splits off the adjustment
+    assert ManipulationSegmenter(palm, minima, maxima, min_extent=0.2, **kwargs).segment(0, n - 1)[0] == ()
+
+
 def test_velocity_speed_of_a_resting_hand_is_its_smoothed_noise():
     rng = np.random.default_rng(3)
     palm = np.array([0.6, 0.2, 0.1]) + rng.normal(0.0, 0.001, (3000, 3))      # 1 mm white noise, at rest

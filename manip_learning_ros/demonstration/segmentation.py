@@ -19,7 +19,12 @@ Readings chosen where the thesis leaves room (each one needed for the method to 
 * Local extrema are those of scipy.signal.find_peaks with a prominence of at least `prominence` times
   the largest value of the signal family (all palm dimensions together for s(t); s_gap for itself).  The
   raw definition returns every noise wiggle of a resting hand or of a dimension that hardly moves; those
-  wiggles would become spurious key points and GRASP candidates.
+  wiggles would become spurious key points and GRASP candidates.  The palm's extrema also need a relative
+  depth (palm_extrema, depth = 0.6): a minimum of s^i counts when its prominence is at least 0.6 of the
+  lower of its two bounding peaks (the motion really slows down between two movements), a maximum when its
+  prominence is at least 0.6 of its height.  Noise splits the top of a speed bell into two bumps with a
+  shallow dip between them; such dips passed the absolute prominence and Algorithm 1 kept them (the
+  fitting error of a noisy phase is mostly noise, and two DMPs fit more of it than one).
 * s_gap (Eq. 2.7, lambda_gap = 0.5 whatever the palm's lambda): its events are the closing and opening
   episodes of the finger gap (gap_episodes: the gap moves in one direction faster than 0.1 of its own
   95th-percentile speed and changes by at least gap_prominence = 0.15 of the demonstration's own range,
@@ -67,10 +72,11 @@ Readings chosen where the thesis leaves room (each one needed for the method to 
 * Back-to-back repetitions (split_repetitions): one repetition per hold, split at the palm-motion minimum
   in the middle half between a hold's end and the next grasp (where the withdraw turns into the reach).
 * The thresholds (dwell_speed 0.15, event_window 0.6 s, gap_prominence 0.15, gap_smoothing 3,
-  event_fraction 0.5, noise width 35, departure_fraction 0.02, arrival_fraction 0.01, rest_factor 8) were
-  chosen on the shipped synthetic sets plus the generated failure cases (one-dwell, back-to-back, finger dropouts) and on two of
-  the three people of the real vMCI recordings (scripts/evidence_ch2.py, real_data.md); the third person
-  was held out (it has been looked at four times since, see the README).
+  event_fraction 0.5, noise width 35, departure_fraction 0.02, arrival_fraction 0.01, rest_factor 8, depth
+  0.6, min_extent 0.2) were chosen on the shipped synthetic sets plus the generated failure cases (one-dwell,
+  back-to-back, finger dropouts) and on two of the three people of the real vMCI recordings
+  (scripts/evidence_ch2.py, real_data.md); the third person was held out (it has been looked at four times
+  since, see the README).
 * Eq. 2.8 candidates come from the motion of the palm as a whole, sum_i s^i(t), moving-averaged over the
   dwell time scale (dwell_window = 17 frames, ~0.55 s): C_grasp = the first up to three of its local minima
   after the grasp anchor, C_release = the last up to three before the release anchor; pairs need
@@ -90,7 +96,16 @@ Readings chosen where the thesis leaves room (each one needed for the method to 
   min_segment_time = 0.2 s (7 samples at 30 fps, a short human sub-movement), so a candidate closer than
   that to a segment end is skipped.  Without it, the noise minimum inside the release dwell splits off a
   3-4 sample "segment" of resting hand, which always lowers the error a little (measured: 28 of 44
-  synthetic chop / saw label sequences alternate correctly with 3 samples, 40 of 44 with 0.2 s).
+  synthetic chop / saw label sequences alternate correctly with 3 samples, 40 of 44 with 0.2 s).  Likewise
+  each part spans at least min_extent = 0.2 of the spatial extent of the segment it splits (bounding-box
+  diagonal, ManipulationSegmenter.extent): the slow set-down at the end of a transport, or the lift-off at
+  its start, moves the palm a few cm of a 1 m transport and is no sub-movement; which of them got a key
+  point depended on the noise.  Measured on subject1-2 of the vMCI recordings with 3 / 5 mm added noise
+  (5 seeds): the full structure was the same in >= 4 of 5 seeds for 5 / 2 of 15 runs, 7 / 5 with the
+  depth alone, 9 / 3 with the extent alone, 15 / 12 with both (12 = the runs whose number of repetitions
+  is stable at 5 mm); the strokes of all 65 generated Place / Chop / Saw demonstrations that segment are
+  kept up to depth 0.7 and min_extent 0.4 (depth 0.8 loses one, min_extent 0.5 two).  A cost per key
+  point instead (16 x 3 n_basis x the noise variance) removed the synthetic strokes.
 * FITDMP is dmp.segment_fit_error: one DMP fitted to samples t_start..t_end (inclusive) and rolled out
   with the segment's own start, goal and duration.  Consecutive segments share their boundary sample,
   whose error is zero (a rollout starts exactly at y0), so no sample is counted twice in J_whole.
@@ -104,6 +119,8 @@ from manip_learning_ros.demonstration.dmp import DEFAULT_N_BASIS, DMP, segment_f
 
 DEFAULT_SMOOTHING = 5
 DEFAULT_PROMINENCE = 0.02
+DEFAULT_DEPTH = 0.6
+DEFAULT_MIN_EXTENT = 0.2
 DEFAULT_MIN_SEGMENT = 3
 DEFAULT_MIN_SEGMENT_TIME = 0.2
 DEFAULT_GAP_SMOOTHING = 3
@@ -153,24 +170,30 @@ def motion_reference(y, lam=0.5, smoothing=DEFAULT_SMOOTHING):
     return lam * v ** 2 + (1.0 - lam) * a ** 2
 
 
-def local_minima(s, min_prominence=0.0):
-    """Indices of the local minima of the 1-D signal s with at least this prominence."""
-    idx, _ = scipy.signal.find_peaks(-np.asarray(s, dtype=float), prominence=max(min_prominence, 0.0))
-    return idx
+def local_minima(s, min_prominence=0.0, depth=0.0):
+    """Indices of the local minima of the 1-D signal s with at least this prominence, and whose prominence
+    is at least `depth` times the lower of the two peaks that bound it (the valley goes that part of the
+    way down)."""
+    s = np.asarray(s, dtype=float)
+    idx, props = scipy.signal.find_peaks(-s, prominence=max(min_prominence, 0.0))
+    return idx[props['prominences'] >= depth * (props['prominences'] + s[idx])]
 
 
-def local_maxima(s, min_prominence=0.0):
-    """Indices of the local maxima of the 1-D signal s with at least this prominence."""
-    idx, _ = scipy.signal.find_peaks(np.asarray(s, dtype=float), prominence=max(min_prominence, 0.0))
-    return idx
+def local_maxima(s, min_prominence=0.0, depth=0.0):
+    """Indices of the local maxima of the 1-D signal s with at least this prominence, and whose prominence
+    is at least `depth` times their height."""
+    s = np.asarray(s, dtype=float)
+    idx, props = scipy.signal.find_peaks(s, prominence=max(min_prominence, 0.0))
+    return idx[props['prominences'] >= depth * s[idx]]
 
 
-def palm_extrema(s, prominence=DEFAULT_PROMINENCE):
-    """Per-dimension (minima, maxima) of s (n, D), prominence relative to the largest s of all dims."""
+def palm_extrema(s, prominence=DEFAULT_PROMINENCE, depth=DEFAULT_DEPTH):
+    """Per-dimension (minima, maxima) of s (n, D), prominence relative to the largest s of all dims, relative
+    depth `depth` (local_minima, local_maxima)."""
     scale = float(np.max(s)) if s.size else 0.0
     p = prominence * scale
-    return ([local_minima(s[:, i], p) for i in range(s.shape[1])],
-            [local_maxima(s[:, i], p) for i in range(s.shape[1])])
+    return ([local_minima(s[:, i], p, depth) for i in range(s.shape[1])],
+            [local_maxima(s[:, i], p, depth) for i in range(s.shape[1])])
 
 
 def noise_level(y):
@@ -417,7 +440,7 @@ class ManipulationSegmenter:
     """
 
     def __init__(self, palm, minima, maxima, memoize=True, min_segment=DEFAULT_MIN_SEGMENT,
-                 n_basis=DEFAULT_N_BASIS, **dmp_kwargs):
+                 min_extent=DEFAULT_MIN_EXTENT, n_basis=DEFAULT_N_BASIS, **dmp_kwargs):
         self.palm = np.asarray(palm, dtype=float)
         self.minima = [np.asarray(m, dtype=int) for m in minima]
         self.maxima = [np.asarray(m, dtype=int) for m in maxima]
@@ -425,6 +448,7 @@ class ManipulationSegmenter:
             raise ValueError('need one minima and one maxima array per palm dimension')
         self.memoize = memoize
         self.min_segment = max(int(min_segment), 3)
+        self.min_extent = float(min_extent)
         self.dmp_kwargs = dict(dmp_kwargs, n_basis=n_basis)
         self.fit_calls = 0
         self._fits = {}
@@ -441,16 +465,24 @@ class ManipulationSegmenter:
             self._fits[key] = err
         return err
 
+    def extent(self, t_start, t_end):
+        """Spatial extent of samples t_start..t_end: the diagonal of their bounding box (m)."""
+        return float(np.linalg.norm(np.ptp(self.palm[t_start:t_end + 1], axis=0)))
+
     def candidates(self, t_start, t_end):
-        """Keys_c of Algorithm 1: per dimension the first minimum after the first maximum in the segment."""
+        """Keys_c of Algorithm 1: per dimension the first minimum after the first maximum in the segment,
+        skipped when it leaves a part shorter than min_segment samples, or spanning less than min_extent of
+        the segment's extent."""
         lo, hi = t_start + self.min_segment - 1, t_end - self.min_segment + 1
+        least = self.min_extent * self.extent(t_start, t_end)
         keys = []
         for mins, maxs in zip(self.minima, self.maxima):
             maxs = maxs[(maxs > t_start) & (maxs < t_end)]
             if maxs.size == 0:
                 continue
             after = mins[(mins > maxs[0]) & (mins < t_end)]
-            if after.size and lo <= after[0] <= hi and int(after[0]) not in keys:
+            if after.size and lo <= after[0] <= hi and int(after[0]) not in keys and \
+                    min(self.extent(t_start, after[0]), self.extent(after[0], t_end)) >= least:
                 keys.append(int(after[0]))
         return keys
 
@@ -590,8 +622,9 @@ def _describe_failure(finger_gap, closing, opening, holds, dt):
 
 
 def segment_demonstration(stamps, palm, finger_gap, lam=0.5, lam_gap=None, n_basis=DEFAULT_N_BASIS,
-                          smoothing=DEFAULT_SMOOTHING, prominence=DEFAULT_PROMINENCE,
-                          gap_smoothing=DEFAULT_GAP_SMOOTHING, gap_prominence=DEFAULT_GAP_PROMINENCE,
+                          smoothing=DEFAULT_SMOOTHING, prominence=DEFAULT_PROMINENCE, depth=DEFAULT_DEPTH,
+                          min_extent=DEFAULT_MIN_EXTENT, gap_smoothing=DEFAULT_GAP_SMOOTHING,
+                          gap_prominence=DEFAULT_GAP_PROMINENCE,
                           min_segment_time=DEFAULT_MIN_SEGMENT_TIME, dwell_window=DEFAULT_DWELL_WINDOW,
                           n_candidates=3, dwell_speed=DEFAULT_DWELL_SPEED, event_window=DEFAULT_EVENT_WINDOW,
                           event_fraction=DEFAULT_EVENT_FRACTION, departure_fraction=DEFAULT_DEPARTURE_FRACTION,
@@ -612,7 +645,7 @@ def segment_demonstration(stamps, palm, finger_gap, lam=0.5, lam_gap=None, n_bas
     stamps, palm, finger_gap, dt = check_demonstration(stamps, palm, finger_gap)
     n = palm.shape[0]
     s_palm = motion_reference(palm, lam, smoothing)
-    minima, maxima = palm_extrema(s_palm, prominence)
+    minima, maxima = palm_extrema(s_palm, prominence, depth)
     lam_gap = DEFAULT_LAM_GAP if lam_gap is None else lam_gap
     closing, opening = gap_events(finger_gap, lam_gap, gap_smoothing, gap_prominence)
     holds = [tuple(hold)] if hold is not None else find_holds(
@@ -636,7 +669,8 @@ def segment_demonstration(stamps, palm, finger_gap, lam=0.5, lam_gap=None, n_bas
                                                 arrival_fraction, rest_factor)
     else:
         c_grasp, c_release = grasp_release_candidates(motion_minima, closing, opening, n_candidates)
-    seg = ManipulationSegmenter(palm, minima, maxima, min_segment=min_segment, n_basis=n_basis, **dmp_kwargs)
+    seg = ManipulationSegmenter(palm, minima, maxima, min_segment=min_segment, min_extent=min_extent,
+                                n_basis=n_basis, **dmp_kwargs)
     m = seg.min_segment
     pair_errors = {}
     best = None

@@ -49,6 +49,10 @@ class SegmenterDmpLearnerNode(Node):
         self.segmentation = {name: declare(self, name, default, text, low, high) for name, default, text, low, high in (
             ('smoothing', sg.DEFAULT_SMOOTHING, 'moving average of the derivatives in s(t) (frames)', 1, 61),
             ('prominence', sg.DEFAULT_PROMINENCE, 'extremum prominence, fraction of the largest s(t)', 0.0, 1.0),
+            ('depth', sg.DEFAULT_DEPTH, 'a minimum of s(t) counts when its prominence is at least this fraction '
+             'of the lower bounding peak, a maximum when at least this fraction of its height', 0.0, 1.0),
+            ('min_extent', sg.DEFAULT_MIN_EXTENT, 'Algorithm 1 splits a segment only into parts that each span '
+             'at least this fraction of its spatial extent (bounding-box diagonal)', 0.0, 1.0),
             ('gap_smoothing', sg.DEFAULT_GAP_SMOOTHING, 'smallest moving average of the finger-gap derivatives '
              '(frames); widened with the noise level estimated from the demonstration', 1, 61),
             ('gap_prominence', sg.DEFAULT_GAP_PROMINENCE, 'a finger-gap closing / opening changes the gap by at '

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from manip_learning_ros.paths import share_path
-from manip_learning_ros.demonstration.segmentation import (ManipulationSegmenter, count_strokes, gap_events,
-                                                            gap_instant, local_maxima, local_minima,
+from manip_learning_ros.demonstration.segmentation import (ManipulationSegmenter, count_strokes, gap_episodes,
+                                                            gap_events, gap_instant, gap_range, local_maxima, local_minima,
                                                             motion_reference, moving_average, noise_level,
                                                             noise_width, palm_extrema, palm_speed,
                                                             segment_demonstration, segment_repetitions,
@@ -108,6 +108,14 @@ def test_gap_events_split_closing_and_opening():
     assert closing[0] < truth['grasp'] < opening[-1]
     assert opening[0] < closing[0]          # the pre-shaping opening comes first
     assert truth['release'] < opening[-1]
+
+
+def test_gap_episodes_bridge_a_short_pause_but_not_a_hold():
+    def closing_with_pause(pause):
+        v = np.r_[np.full(10, -1.0), np.zeros(pause), np.full(10, -1.0)]
+        return gap_episodes(np.cumsum(v), v, amplitude=5.0, still=0.5, bridge=3)
+    assert closing_with_pause(3) == [(0, 22)]                 # noise within one closing
+    assert closing_with_pause(8) == [(0, 9), (18, 27)]        # two closings with a hold between them
 
 
 def test_gap_instant_is_where_the_closing_has_slowed_to_the_fraction_of_its_peak_speed():
@@ -298,3 +306,17 @@ def test_finger_dropout_at_grasp_is_bridged(seed):
 def test_relaxing_hand_after_release_starts_no_new_hold():
     demo, _ = _ingest('place', 0)
     assert len(split_repetitions(demo.stamps, demo.palm, demo.finger_gap)) == 1
+
+
+@pytest.mark.parametrize('seed', range(4))
+@pytest.mark.parametrize('sign', (-1, 1))
+def test_finger_gap_blip_during_the_transport_ends_no_hold(seed, sign):
+    """A closing / opening of half the gap range mid-transport (tracker noise at 5 mm) neither ends the hold
+    nor poses as the letting go: one repetition, grasp and release where they were."""
+    demo, truth = _ingest('place', seed)
+    gap = demo.finger_gap.copy()
+    mid = (truth['grasp_index'] + truth['release_index']) // 2
+    gap[mid - 6:mid + 7] += sign * 0.5 * gap_range(gap) * np.hanning(13)
+    ((a, _, res),) = segment_repetitions(demo.stamps, demo.palm, gap)
+    assert _within(demo.stamps[a + res.t_grasp], truth['grasp_time'])
+    assert _within(demo.stamps[a + res.t_release], truth['release_time'])

@@ -28,7 +28,10 @@ Readings chosen where the thesis leaves room (each one needed for the method to 
 * s_gap (Eq. 2.7, lambda_gap = 0.5 whatever the palm's lambda): its events are the closing and opening
   episodes of the finger gap (gap_episodes: the gap moves in one direction faster than 0.1 of its own
   95th-percentile speed and changes by at least gap_prominence = 0.15 of the demonstration's own range,
-  5th-95th percentile), one s_gap maximum each.  An absolute threshold, or a fraction of the largest s_gap
+  5th-95th percentile), one s_gap maximum each; a pause in one direction no longer than the smoothing
+  width (the noise's correlation time) does not split an episode: with 5 mm of added noise a small grasp
+  closing (~17 mm of an 80 mm range) broke into pieces below the amplitude and the hold was lost.  An
+  absolute threshold, or a fraction of the largest s_gap
   of the run, misses the small closing of a hand whose relaxing after the release is four times larger.
   The derivatives are moving-averaged over at least gap_smoothing = 3 frames, widened with the noise
   level estimated from the demonstration itself (noise_width: 35 x noise / the gap's own speed scale;
@@ -68,7 +71,8 @@ Readings chosen where the thesis leaves room (each one needed for the method to 
   the deceleration peak in none, the opening onset of the fingers in 11 % / 33 % (most of these releases
   have no finger opening near the set-down), so the arrival it is.  Without a release opening inside the
   hold, the release is the arrival before each palm-motion minimum before the hold's end, chosen by
-  Eq. 2.10.
+  Eq. 2.10; when none of these lies after the grasp (a noise "opening" during the transport posed as the
+  letting go), the arrival before each of the first palm-motion minima after the grasp.
 * Back-to-back repetitions (split_repetitions): one repetition per hold, split at the palm-motion minimum
   in the middle half between a hold's end and the next grasp (where the withdraw turns into the reach).
 * The thresholds (dwell_speed 0.15, event_window 0.6 s, gap_prominence 0.15, gap_smoothing 3,
@@ -225,12 +229,17 @@ def gap_range(finger_gap):
     return float(np.diff(np.percentile(np.asarray(finger_gap, dtype=float), [5.0, 95.0]))[0])
 
 
-def gap_episodes(gap, v_gap, amplitude, still):
+def gap_episodes(gap, v_gap, amplitude, still, bridge=0):
     """Closing / opening episodes [(a, b)] of the finger gap: maximal runs of samples whose gap velocity
     v_gap has one sign and a magnitude of at least `still` (per frame), that change the (smoothed) gap by
-    at least `amplitude`. A hold between two movements of the same sign splits them."""
+    at least `amplitude`. A hold between two movements of the same sign splits them; a pause of at most
+    `bridge` samples (noise within one movement) does not."""
     gap, v_gap = np.asarray(gap, dtype=float), np.asarray(v_gap, dtype=float)
     label = np.where(np.abs(v_gap) >= still, np.sign(v_gap), 0.0)
+    edges = np.flatnonzero(np.diff(label)) + 1
+    for a, b in zip(np.r_[0, edges], np.r_[edges, label.size]):
+        if label[a] == 0 and 0 < a and b < label.size and b - a <= bridge and label[a - 1] == label[b]:
+            label[a:b] = label[b]
     edges = np.flatnonzero(np.diff(label)) + 1
     out = []
     for a, b in zip(np.r_[0, edges], np.r_[edges, label.size] - 1):
@@ -251,7 +260,7 @@ def gap_events(finger_gap, lam=0.5, smoothing=DEFAULT_GAP_SMOOTHING, prominence=
     smooth, v_gap = moving_average(gap, width), moving_average(np.gradient(gap), width)
     closing, opening = [], []
     for a, b in gap_episodes(smooth, v_gap, prominence * gap_range(smooth),
-                             still * float(np.percentile(np.abs(v_gap), 95))):
+                             still * float(np.percentile(np.abs(v_gap), 95)), bridge=width):
         (closing if v_gap[a] < 0 else opening).append(a + int(np.argmax(s_gap[a:b + 1])))
     return np.array(closing, dtype=int), np.array(opening, dtype=int)
 
@@ -387,11 +396,13 @@ def find_holds(palm, finger_gap, dt, lam_gap=0.5, gap_smoothing=DEFAULT_GAP_SMOO
     (dwell_mask), after the palm has moved (a reach, at least event_window long) since the previous hold
     and, after a previous hold, after the hand opened again while moving (pre-shaping: an opening event
     while the palm moves), so the hand relaxing during the withdraw is no grasp. The hold ends at the next
-    gap event that is not part of the closing itself: an opening near a dwell before the palm travelled means grasp and release
-    share ONE dwell (squeeze, press, pick and put back) and `end` is that opening event, the release;
-    otherwise the object is carried (Place) or manipulated (Chop, Saw) and the release lies before `end`:
+    gap event that is not part of the closing itself: an opening near a dwell before the palm travelled
+    means grasp and release share ONE dwell (squeeze, press, pick and put back) and `end` is that opening
+    event, the release; otherwise the object is carried (Place) or manipulated (Chop, Saw) and the release lies before `end`:
     the first closing (the hand relaxing after letting go) or pre-shaping opening after the palm
-    travelled, or the last sample. Openings near a dwell after the palm travelled (the fingers letting go
+    travelled and dwelt again (the object is put down somewhere: a second dwell run from event_window
+    before the closing on, so a finger-gap noise event during the transport ends no hold), or the last
+    sample. Openings near a dwell after the palm travelled (the fingers letting go
     of the object, or noise at a stroke's turning point) do not end the hold; the last of them before
     `end` is the release.
     """
@@ -416,9 +427,11 @@ def find_holds(palm, finger_gap, dt, lam_gap=0.5, gap_smoothing=DEFAULT_GAP_SMOO
             if i <= g:
                 continue
             travelled = not np.all(slow[g:i + 1])
+            around = slow[max(g - w, 0):i + 1]      # the grasp dwell (within w of the closing), then another?
+            dwelt_again = np.count_nonzero(np.diff(around.astype(int)) == 1) + around[0] >= 2
             if is_opening and near_dwell(i) and not travelled:
                 end = (i, True, i)
-            elif travelled and not (is_opening and near_dwell(i)):
+            elif travelled and dwelt_again and not (is_opening and near_dwell(i)):
                 end = (i, False, letting_go)
             elif is_opening:
                 letting_go = i
@@ -665,8 +678,13 @@ def segment_demonstration(stamps, palm, finger_gap, lam=0.5, lam_gap=None, n_bas
             c_release = np.array([gap_instant(v_gap, letting_go, event_fraction, closing=False)]) \
                 if letting_go is not None else np.asarray(releases, dtype=int)
         else:           # carried: the palm leaving the grasp dwell / arriving at the release dwell
-            c_grasp, c_release = carried_events(palm, dt, g, releases, w, min_segment, smoothing, departure_fraction,
-                                                arrival_fraction, rest_factor)
+            levels = (smoothing, departure_fraction, arrival_fraction, rest_factor)
+            c_grasp, c_release = carried_events(palm, dt, g, releases, w, min_segment, *levels)
+            if not np.any(c_release >= c_grasp[0] + min_segment - 1):
+                # a finger-gap event during the transport (noise) ended the hold or posed as the letting go:
+                # the arrivals before the first palm-motion minima after the grasp instead, chosen by Eq. 2.10
+                after = motion_minima[motion_minima > c_grasp[0] + min_segment][:n_candidates]
+                c_release = carried_events(palm, dt, g, after, w, min_segment, *levels)[1]
     else:
         c_grasp, c_release = grasp_release_candidates(motion_minima, closing, opening, n_candidates)
     seg = ManipulationSegmenter(palm, minima, maxima, min_segment=min_segment, min_extent=min_extent,

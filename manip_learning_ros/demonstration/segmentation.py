@@ -398,13 +398,13 @@ def find_holds(palm, finger_gap, dt, lam_gap=0.5, gap_smoothing=DEFAULT_GAP_SMOO
     while the palm moves), so the hand relaxing during the withdraw is no grasp. The hold ends at the next
     gap event that is not part of the closing itself: an opening near a dwell before the palm travelled
     means grasp and release share ONE dwell (squeeze, press, pick and put back) and `end` is that opening
-    event, the release; otherwise the object is carried (Place) or manipulated (Chop, Saw) and the release lies before `end`:
-    the first closing (the hand relaxing after letting go) or pre-shaping opening after the palm
-    travelled and dwelt again (the object is put down somewhere: a second dwell run from event_window
-    before the closing on, so a finger-gap noise event during the transport ends no hold), or the last
-    sample. Openings near a dwell after the palm travelled (the fingers letting go
-    of the object, or noise at a stroke's turning point) do not end the hold; the last of them before
-    `end` is the release.
+    event, the release; otherwise the object is carried (Place) or manipulated (Chop, Saw) and the release
+    lies before `end`: the first closing (the hand relaxing after letting go) or pre-shaping opening after
+    the palm travelled and dwelt again (the object is put down somewhere: a second dwell run from
+    event_window before the closing on, so a finger-gap noise event during the transport ends no hold), or
+    the last sample. Openings near a dwell after the palm travelled (the fingers letting go of the object,
+    or noise at a stroke's turning point) do not end the hold; the last of them before `end` is the
+    release.
     """
     closing, opening = gap_events(finger_gap, lam_gap, gap_smoothing, gap_prominence)
     slow = dwell_mask(palm, dt, smoothing, dwell_speed)

@@ -329,8 +329,10 @@ def dwell_mask(palm, dt, smoothing=DEFAULT_SMOOTHING, dwell_speed=DEFAULT_DWELL_
 def dwell_departure(speed, event, window, level, persist, arrival=False):
     """Carried object: the instant the palm leaves the grasp dwell (arrival=False) or arrives at the release
     dwell (arrival=True). speed: smoothed palm speed; event: the hold's closing / release opening (an s_gap
-    maximum, gap_events); the dwell's minimum is the slowest sample within `window` samples of the closing,
-    or within 2 window samples before the opening. Departure: from max(minimum, event) on (the gap is
+    maximum, gap_events); the dwell's minimum is the slowest sample, on the speed moving-averaged over
+    `persist` samples (a dwell is slow for a while; the velocity of a stroke passes through zero at its
+    turning point only for an instant), within `window` samples of the closing, or within 2 window samples
+    before the opening. Departure: from max(minimum, event) on (the gap is
     closing), the first sample from which the speed stays above `level` for `persist` samples (a noise bump
     inside the dwell is shorter than a movement); arrival, symmetric: walking back from min(minimum, event)
     (before the gap opens), the last such sample. Without one within 2 window samples, the start."""
@@ -340,7 +342,7 @@ def dwell_departure(speed, event, window, level, persist, arrival=False):
         lo, hi = max(event - 2 * window, 0), event
     else:
         lo, hi = max(event - window, 0), min(event + window, n - 1)
-    minimum = lo + int(np.argmin(speed[lo:hi + 1]))
+    minimum = lo + int(np.argmin(moving_average(speed, persist)[lo:hi + 1]))
     above = speed > level
     if arrival:
         above, start = above[::-1], n - 1 - min(minimum, event)

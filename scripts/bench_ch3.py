@@ -16,6 +16,7 @@ Results are printed and written to report/ch3/bench_ch3.json.
 import argparse
 import os
 import sys
+import tempfile
 import time
 
 import casadi as ca
@@ -30,7 +31,7 @@ from manip_learning_ros.adaptation.mpc_adapter import STRIDE, MPCAdapter  # noqa
 from manip_learning_ros.paths import share_path  # noqa: E402
 from manip_learning_ros.adaptation.promp import ProMP  # noqa: E402
 from manip_learning_ros.adaptation.reward_features import (CASADI_OPS, WeightLayout, casadi_step_reward,  # noqa: E402
-                                                            control_step)
+                                                            control_step, obstacle_lefts)
 from manip_learning_ros.adaptation.transfer_demonstrations import load_demos  # noqa: E402
 from manip_learning_ros.adaptation import path_quality  # noqa: E402
 
@@ -45,8 +46,8 @@ def opti_rebuild_adapt(arm, y_D, sigma_D, obstacles, w, horizon=11, stride=STRID
     n_max = lay.n_obstacles
     P_D = arm.fk_positions(y_D)
     ev = np.exp(-sigma_D)
-    obs = np.tile([10.0, 10.0, 10.0, 1.0], (n_max, 1))
-    obs[:len(obstacles)] = obstacles
+    obs = np.tile([10.0, 10.0, 10.0, 1.0, 1.0, 0.0], (n_max, 1))
+    obs[:len(obstacles), :4], obs[:len(obstacles), 4:] = obstacles, obstacle_lefts(P_D, obstacles)
     w_eff = w.copy()
     for k in range(len(obstacles), n_max):
         w_eff[lay.O[k]] = 0.0
@@ -105,8 +106,8 @@ def path_row(arm, res, P_D, true):
     if not res.success:
         return {'success': False, 'reason': res.reason}
     P = arm.fk_positions(res.y)
-    row = dict(path_quality.summary(P, P_D, true[None]), success=True, side=path_quality.passage_side(P, true),
-               clearance_m=float(min(np.min(arm.body_clearance(q, true)) for q in res.y)),
+    row = dict(path_quality.summary(P, P_D, true), success=True, side=path_quality.passage_side(P, true),
+               clearance_m=evidence_ch3.arm_clearance(arm, res.y, true),
                p99_ms=1e3 * float(np.percentile(res.solve_times, 99)), ipopt_steps=int(np.sum(~res.rti)))
     return row
 
@@ -114,12 +115,12 @@ def path_row(arm, res, P_D, true):
 def side_by_side(arm, promp, adapters, n):
     """RTI vs ipopt on n evidence_ch3 situations per scenario, initial weights and the preferred side's."""
     rows = []
-    for seed, (name, scene, body, mode, depth) in enumerate(evidence_ch3.SCENARIOS):
-        world = evidence_ch3.World(scene, body)
+    folder = tempfile.mkdtemp(prefix='bench_ch3_')   # the evidence's generated box models
+    for seed, (name, mode, kinds) in enumerate(evidence_ch3.SCENARIOS):
+        world = evidence_ch3.World(folder)
         rng = np.random.default_rng(100 + seed)
         for i in range(n):
-            y_D, sigma_D, true, _ = evidence_ch3.make_situation(rng, promp, arm, world, depth)
-            perceived = evidence_ch3.seen(rng, true, evidence_ch3.PERCEPTION_NOISE)
+            y_D, sigma_D, true, perceived, _ = evidence_ch3.make_situation(rng, promp, arm, world, kinds)
             P_D = arm.fk_positions(y_D)
             for weights in ('initial', mode):
                 lay = adapters['rti'].layout
@@ -128,7 +129,7 @@ def side_by_side(arm, promp, adapters, n):
                     w[lay.O[0].start + (1 if mode == 'above' else 2)] = 30.0
                 row = {'scenario': name, 'situation': i, 'weights': weights}
                 for key, adapter in adapters.items():
-                    row[key] = path_row(arm, adapter.adapt(y_D, sigma_D, perceived[None], w), P_D, true)
+                    row[key] = path_row(arm, evidence_ch3.adapt(adapter, y_D, sigma_D, perceived, w), P_D, true)
                 rows.append(row)
                 print('  {:14s} {} w {:8s}'.format(name, i, weights) + ''.join(
                     f' | {key}: ' + (f'{r["side"]:7s} length {r["length_ratio"]:.2f}x loops {r["backtracks"]} '
@@ -136,6 +137,7 @@ def side_by_side(arm, promp, adapters, n):
                                      f'p99 {r["p99_ms"]:.1f} ms ipopt steps {r["ipopt_steps"]}' if r['success']
                                      else f'FAILED {r["reason"]}') for key, r in ((k, row[k]) for k in adapters)),
                     flush=True)
+        world.sim.close()
     summary = {}
     for key in adapters:
         ok = [r[key] for r in rows if r[key]['success']]

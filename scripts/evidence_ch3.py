@@ -3,46 +3,42 @@
 
 * Fig. 3.4: ProMP learned from the shipped transfer demos, conditioned on the start/target of a held-out
   demo: joint s0 mean with the +-2 sigma band and the side-view gripper path, next to the held-out demo.
-* Leaking bottle (Sec. 3.5.2, scene table_bowl, obstacle bowl, preference "around") and knife with a
-  fragile obstacle (scene knife_fragile, obstacle duck, preference "above").  Learning situation (the first
-  random one whose initial adaptation does not already take the preferred side): the imitation cuts
-  the obstacle sphere; adaptation with the initial weights (w_D = 30, w_C = 10, w_E = 0)
-  avoids it; the operator feedback y_bar = feedback_trajectories.nudge(arm, y, obstacle, preference)
-  (the code behind `feedback_tool nudge around|above`) is given for the adapted trajectory y and kept
-  fixed while Algorithm 2 iterates (adapt with w(i), update): learning curve e(i) (Fig. 3.6b).
+* Leaking bottle (Sec. 3.5.2, preference "around": a bottle or a box of random size in the way) and knife
+  with a fragile object (preference "above": a box of random size in the way), the objects resting on the
+  table.  Learning situation (the first random one whose initial adaptation does not already take the
+  preferred side): the imitation's arm enters the object; adaptation with the initial weights (w_D = 30,
+  w_C = 10, w_E = 0) avoids it; the operator feedback y_bar = feedback_trajectories.nudge(arm, y, object,
+  preference) (the code behind `feedback_tool nudge around|above`) is given for the adapted trajectory y
+  and kept fixed while Algorithm 2 iterates (adapt with w(i), update): learning curve e(i) (Fig. 3.6b).
   Then the operator's corrections (Algorithm 2 over new contexts x_c(i)), from the initial weights: in
   a new situation where the robot does not pass as preferred, the operator gives the feedback_tool's
-  nudge, seeing the executed path and the obstacle where it looks to be (OPERATOR_NOISE = 1 cm per axis
-  off the true centre), never the sphere itself; after 0, 1, 2, 3 corrections the robot adapts the same
-  --situations new random situations (new start/target, new obstacle position), and the last ones are
-  EXECUTED in the simulator.  The MPC gets the obstacle with PERCEPTION_NOISE = 1 cm per axis; sides,
-  clearances and contacts are those of the true obstacle.
-* Situations: start/target gripper positions drawn from the demo boxes (transfer_demonstrations),
-  joint start/target by IK with the gripper pointing down (seeded with the ProMP prior's ends), the
-  imitation y_D by ProMP conditioning; start and target at least MIN_TRANSFER = 0.38 m apart, so
-  that the obstacle does not span the whole transfer, and both at least END_CLEARANCE = 5 cm outside
-  the (inflated) sphere: the learned deviation reward decays with the distance to the obstacle and
-  must not act on the very first / last steps (kinks there, see reward_features).  The obstacle body is placed (set_object_pose, fixed body) so
-  that its perceived sphere (sim.obstacle_spheres(): the smallest sphere found around its collision shapes,
-  bowl 8.6 cm, duck 7.5 cm) is centred under the imitation at
-  a random phase 0.45-0.55, a fraction of its radius below the path (bowl 70-85 %, so that the shortest
-  avoidance tends to go above; duck 10-35 %, shortest avoidance tends to go around; imitation penetration >= 1 cm): the imitation penetrates the sphere.
-  The obstacles stand in the air (as on a stand) because on the table top their spheres (tops at
-  0.02 / 0.05 m in the base frame) lie below the demonstrated transfer paths (gripper z 0.0-0.17 m).
-  The MPC gets the perceived sphere; it keeps every sphere of the arm's body model out of it
-  (kinematics.BODY_SPHERES: elbow, forearm, wrist, hand, fingers, the finger tip with the open fingers'
-  3 cm reach).  A situation is drawn again until the whole arm is END_CLEARANCE outside the sphere at
-  the start and the target.  Clearances are those of the body spheres.
-* Execution: sim reset at y(0), obstacle placed, the adapted 201-step trajectory sent with equal time
+  nudge, seeing the executed path and the object where it looks to be (OPERATOR_NOISE = 1 cm per axis
+  off its true pose), never its spheres; after 0, 1, 2, 3 corrections the robot adapts the same
+  --situations new random situations (new start/target, new object and position), and the last ones are
+  EXECUTED in the simulator.  The MPC gets the object with PERCEPTION_NOISE = 1 cm per axis; sides,
+  clearances and contacts are those of the true object.
+* Situations: start/target gripper positions drawn from the demo boxes, joint start/target by IK with the
+  gripper pointing down, the imitation y_D by ProMP conditioning (transfer_demonstrations.
+  transfer_situation), start and target at least MIN_TRANSFER = 0.38 m apart.  The object (the shipped
+  bottle, 21 cm tall, or a box of random width and depth 5-14 cm and height 16-30 cm) rests on the table
+  (fixed body) at a random point under the imitation (phase 0.3-0.7, 2 cm spread across it, random yaw),
+  and the situation is drawn again until the imitation's arm enters the object by 1 cm or more (nothing to
+  adapt otherwise; a bowl on the table lies below every demonstrated path, gripper z 0.0-0.17 m) while the
+  arm at start and target is END_CLEARANCE = 5 cm outside it.  The MPC and the clearances model the object
+  as N_SPHERES = 3 spheres fitted to its collision shapes (scenes.sphere_cover: a stack for the bottle, a
+  row for a box), one obstacle of the reward (groups: one weight slot); the MPC keeps every sphere of the
+  arm's body model out of them (kinematics.BODY_SPHERES: elbow, forearm, wrist, hand, gripper base, the two
+  open fingers and the finger-tip point).
+* Execution: object placed, sim reset at y(0), the adapted 201-step trajectory sent with equal time
   steps over arm_motion.execution_timing (6 s, stretched if a step needs more than 50 % of a URDF
   velocity limit) with finite-difference velocities (cubic Hermite interpolation in the simulator stays
   below 1.5x the step's mean velocity, so below the limit); reported: contact events with the obstacle, gripper RMS tracking error, duration.
 * Path quality on the whole adapted path (adaptation.path_quality): length over the imitation's, loops
   (stretches where the progress along the imitation goes back by more than 1 cm), largest deviation from
   the imitation, and the largest deviation where nothing requires one (points whose nearest imitation
-  point is more than 5 cm from the obstacle's surface).  The side taken is judged from the whole passage
-  (path_quality.passage_side): 'around' if no point is over the obstacle's footprint, 'above' if every
-  point over it is higher than the obstacle's centre (over its upper half), 'through' otherwise.
+  point is more than 5 cm from the object's spheres).  The side taken is judged from the whole passage
+  (path_quality.passage_side): 'around' if no point is over a footprint of the object's spheres, 'above'
+  if every point over one is higher than that sphere's centre, 'through' otherwise.
 e(i) is measured in joint space against the fixed feedback, which the MPC cannot reproduce exactly
 (other posture / timing), so it converges to a plateau above 0.
 Exit status 1 if any check fails (the failed checks are printed).
@@ -70,68 +66,105 @@ from manip_learning_ros.robot.arm_motion import execution_timing  # noqa: E402
 from manip_learning_ros.adaptation.mpc_adapter import MPCAdapter  # noqa: E402
 from manip_learning_ros.paths import share_path  # noqa: E402
 from manip_learning_ros.adaptation.promp import ProMP, resample_demo  # noqa: E402
-from manip_learning_ros.adaptation.transfer_demonstrations import load_demos, obstacle_situation  # noqa: E402
+from manip_learning_ros.adaptation.transfer_demonstrations import load_demos, transfer_situation  # noqa: E402
+from manip_learning_ros.robot.scenes import models_dir  # noqa: E402
 
-# name, scene, obstacle body, preference, sphere centre depth below the imitation (fraction of the radius)
-SCENARIOS = (('leaking_bottle', 'table_bowl', 'bowl', 'around', (0.7, 0.85)),
-             ('knife_fragile', 'knife_fragile', 'duck', 'above', (0.1, 0.35)))
+# name, preference, the objects that may stand in the way (module docstring)
+SCENARIOS = (('leaking_bottle', 'around', ('bottle', 'box')),
+             ('knife_fragile', 'above', ('box',)))
+N_SPHERES = 3                                           # spheres per object (scenes.sphere_cover)
+BOX_SIZE = np.array([[0.05, 0.05, 0.16], [0.14, 0.14, 0.30]])   # m: random box width, depth, height
+PHASE = (0.3, 0.7)                                      # where along the imitation the object stands
+OBJECT = 'object'
+BOX_URDF = """<?xml version="1.0"?>
+<robot name="box"><link name="base">
+  <inertial><origin xyz="0 0 {hz}"/><mass value="0.5"/><inertia ixx="1e-3" ixy="0" ixz="0" iyy="1e-3" iyz="0" izz="1e-3"/></inertial>
+  <visual><origin xyz="0 0 {hz}"/><geometry><box size="{w} {d} {h}"/></geometry></visual>
+  <collision><origin xyz="0 0 {hz}"/><geometry><box size="{w} {d} {h}"/></geometry></collision>
+</link></robot>
+"""
 NOMINAL_DURATION = 6.0
-FEEDBACK_MARGIN = 0.04
+FEEDBACK_MARGIN = 0.06   # m: the nudge clears the object by the open fingers' reach (4.9 cm) and 1 cm
 PERCEPTION_NOISE = 0.01   # m per axis on the obstacle centre the MPC is given
 OPERATOR_NOISE = 0.01     # m per axis on where the operator sees the obstacle when correcting
-MIN_TRANSFER = 0.38   # m between start and target (the obstacle sphere is 0.2-0.3 m wide)
-END_CLEARANCE = 0.05  # m of start / target outside the (inflated) obstacle sphere
-GRIPPER_SIZE = 0.03   # E(y) is the finger-tip frame; the fingers reach 4.4 cm sideways of it
+MIN_TRANSFER = 0.38   # m between start and target
+END_CLEARANCE = 0.05  # m of the arm at start / target outside the object's spheres
 MEDIAN_RATIO, MAX_RATIO = 1.3, 1.6   # path length over the imitation's an operator accepts (issue 18)
 BACK_ON_PATH = 0.03   # m: largest deviation from the imitation where no obstacle requires one
 
 
-def quality(arm, y, P_D, obstacle):
+def quality(arm, y, P_D, spheres):
     """Whole-path measures (path_quality.summary) of the joint trajectory y, gripper path."""
-    return path_quality.summary(arm.fk_positions(y), P_D, obstacle[None])
+    return path_quality.summary(arm.fk_positions(y), P_D, spheres)
 
 
-def clearance(P, obstacle):
-    return float(np.min(np.linalg.norm(P - obstacle[:3], axis=1)) - obstacle[3])
+def clearance(P, spheres):
+    """Clearance of the gripper points P (N, 3) to the object's spheres (K, 4)."""
+    return float(np.min(np.linalg.norm(P[:, None, :] - spheres[None, :, :3], axis=2) - spheres[None, :, 3]))
+
+
+def arm_clearance(arm, y, spheres):
+    """Clearance of the arm's body spheres along the joint path y to the object's spheres (K, 4)."""
+    return float(min(np.min(arm.body_clearance(q, spheres)) for q in y))
+
+
+def adapt(adapter, y_D, sigma_D, spheres, w):
+    """The MPC adaptation around one object of several spheres (one weight slot: groups 0)."""
+    return adapter.adapt(y_D, sigma_D, adapter.make_context(y_D, sigma_D, spheres, np.zeros(len(spheres), int)), w)
 
 
 class World:
-    """Simulator with one scenario's obstacle body, placed so that its perceived sphere is where wanted."""
+    """Simulator with the table and the situation's object resting on it (a bottle, a box of random size)."""
 
-    def __init__(self, scene, name):
-        self.sim = BaxterSimulation(scene, scene_overrides={'objects': {name: {'fixed': True}}})
-        self.name = name
-        pos, self.quat = self.sim.object_pose(name)
-        centre, self.radius = self.sim.obstacle_spheres()[name]
-        self.offset = np.asarray(centre) - np.asarray(pos)    # sphere centre relative to the body origin
+    def __init__(self, folder):
+        self.sim = BaxterSimulation('empty')
+        self.folder = folder   # the generated box models
 
-    def place(self, centre):
-        """Put the body so that its sphere centre is at `centre`; return the perceived [x, y, z, r]."""
-        self.sim.set_object_pose(self.name, np.asarray(centre) - self.offset, self.quat)
-        c, r = self.sim.obstacle_spheres()[self.name]
-        return np.r_[c, r]
+    def box(self, size):
+        """Path of a URDF box of `size` (w, d, h) with its origin at the centre of its bottom face."""
+        w, d, h = (float(v) for v in size)
+        path = os.path.join(self.folder, f'box_{1000 * w:.0f}x{1000 * d:.0f}x{1000 * h:.0f}.urdf')
+        with open(path, 'w') as fh:
+            fh.write(BOX_URDF.format(w=w, d=d, h=h, hz=h / 2))
+        return path
 
-    def execute(self, arm, y, obstacle_centre):
-        """Reset at y(0), place the obstacle, execute y; (status, contacts, tracking, duration)."""
+    def put(self, placed):
+        """Load the table with the object `placed` ({model, position (x, y), yaw}) resting on it; its spheres
+        (N_SPHERES, 4) fitted to its collision shapes (scenes.sphere_cover)."""
+        self.sim.load_scene({'name': 'ch3_situation', 'table': {}, 'objects': [
+            {'name': OBJECT, 'model': placed['model'], 'role': 'obstacle', 'position': list(placed['position']),
+             'yaw': float(placed['yaw']), 'fixed': True}]})
+        return np.array([np.r_[c, r] for c, r in self.sim.scene.obstacle_sphere_sets(N_SPHERES)[OBJECT]])
+
+    def execute(self, arm, y, placed):
+        """Put the object, reset at y(0), execute y; (status, contacts, tracking, duration)."""
+        self.put(placed)
         self.sim.reset({'left': y[0]})
-        self.place(obstacle_centre)
         self.sim.clear_contacts()
         times, velocities = execution_timing(arm, y, NOMINAL_DURATION)
         duration = times[-1]
         status, tracking = self.sim.execute_trajectory('left', arm.joint_names, times, y, velocities)
-        return status, self.sim.contact_events(objects=[self.name]), tracking, duration
+        return status, self.sim.contact_events(objects=[OBJECT]), tracking, duration
 
 
-def make_situation(rng, promp, arm, world, depth):
-    """Random start/target and obstacle on the imitation path (module docstring); the obstacle body is
-    placed where the situation wants its sphere."""
+def make_situation(rng, promp, arm, world, kinds):
+    """A random transfer (transfer_demonstrations.transfer_situation) and one of `kinds` resting on the table
+    at a random point under the imitation's phase PHASE (2 cm spread across, random yaw; a box of random
+    size), drawn again until the imitation's arm enters the object's spheres by 1 cm or more and is
+    END_CLEARANCE outside them at start and target: (y_D, Sigma_D, true spheres, perceived spheres, placed)."""
     while True:
-        _, _, y_D, sigma_D, centre = obstacle_situation(rng, promp, arm, world.radius, depth, GRIPPER_SIZE,
-                                                        MIN_TRANSFER, END_CLEARANCE)
-        world.sim.reset({'left': y_D[0]})
-        obstacle = world.place(centre)
-        if min(np.min(arm.body_clearance(q, obstacle)) for q in (y_D[0], y_D[-1])) >= END_CLEARANCE:
-            return y_D, sigma_D, obstacle, obstacle
+        _, _, y_D, sigma_D = transfer_situation(rng, promp, arm, MIN_TRANSFER)
+        P_D = arm.fk_positions(y_D)
+        kind = kinds[int(rng.integers(len(kinds)))]
+        size = rng.uniform(*BOX_SIZE) if kind == 'box' else None
+        placed = {'kind': kind, 'model': world.box(size) if kind == 'box' else os.path.join(models_dir(), 'bottle.urdf'),
+                  'size': None if size is None else size.tolist(),
+                  'position': (P_D[int(rng.uniform(*PHASE) * (len(P_D) - 1)), :2] + rng.normal(0.0, 0.02, 2)).tolist(),
+                  'yaw': float(rng.uniform(-np.pi, np.pi))}
+        true = world.put(placed)
+        ends = min(np.min(arm.body_clearance(q, true)) for q in (y_D[0], y_D[-1]))
+        if ends >= END_CLEARANCE and arm_clearance(arm, y_D, true) < -0.01:
+            return y_D, sigma_D, true, seen(rng, true, PERCEPTION_NOISE), placed
 
 
 def fig_3_4(promp, arm, held, out):
@@ -174,12 +207,13 @@ def fig_3_4(promp, arm, held, out):
                                        float(sigma_D[-1, 0])]}
 
 
-def plot_paths(ax_top, ax_side, curves, obstacle):
+def plot_paths(ax_top, ax_side, curves, spheres):
     for label, P, style in curves:
         ax_top.plot(P[:, 1], P[:, 0], style, label=label)
         ax_side.plot(P[:, 1], P[:, 2], style, label=label)
     for ax, (a, b) in ((ax_top, (1, 0)), (ax_side, (1, 2))):
-        ax.add_patch(plt.Circle((obstacle[a], obstacle[b]), obstacle[3], color='tab:red', alpha=0.3))
+        for sphere in spheres:
+            ax.add_patch(plt.Circle((sphere[a], sphere[b]), sphere[3], color='tab:red', alpha=0.2))
         ax.set_aspect('equal')
         ax.grid(True, alpha=0.3)
         ax.invert_xaxis()
@@ -209,7 +243,7 @@ def peer_adapt(peer, arm, y_D, perceived):
     dmp = DMP(3, execution_time=NOMINAL_DURATION, dt=NOMINAL_DURATION / (len(y_D) - 1), n_weights_per_dim=20)
     dmp.imitate(np.linspace(0.0, NOMINAL_DURATION, len(y_D)), P_D)
     dmp.configure(start_y=P_D[0], goal_y=P_D[-1])
-    _, P = dmp.open_loop(coupling_term=Coupling(perceived[:3]))
+    _, P = dmp.open_loop(coupling_term=Coupling(np.mean(perceived[:, :3], axis=0)))
     P = P[:len(y_D)]
     try:
         y = displace(arm, y_D, P - P_D)
@@ -218,21 +252,22 @@ def peer_adapt(peer, arm, y_D, perceived):
     return y, time.perf_counter() - start, ''
 
 
-def seen(rng, obstacle, std):
-    """The obstacle as perception (or the operator's eye) has it: centre off by N(0, std) per axis."""
-    return obstacle + np.r_[rng.normal(0.0, std, 3), 0.0]
+def seen(rng, spheres, std):
+    """The object's spheres (K, 4) as perception (or the operator's eye) has them: one displacement of
+    N(0, std) per axis (a pose estimate of the whole object)."""
+    return spheres + np.r_[rng.normal(0.0, std, 3), 0.0]
 
 
 def evaluate(arm, adapter, situations, w, mode):
     """Adapt every situation (imitation, sigma, true sphere, perceived sphere) with w; side and quality
     against the true sphere."""
     rows = []
-    for y_D, sigma_D, true, perceived in situations:
-        res = adapter.adapt(y_D, sigma_D, perceived[None], w)
+    for y_D, sigma_D, true, perceived, _ in situations:
+        res = adapt(adapter, y_D, sigma_D, perceived, w)
         P_D = arm.fk_positions(y_D)
         row = {'success': bool(res.success), 'reason': res.reason, 'y': res.y,
                'side': path_quality.passage_side(arm.fk_positions(res.y), true) if res.success else 'failed',
-               'min_clearance_m': float(min(np.min(arm.body_clearance(q, true)) for q in res.y)),
+               'min_clearance_m': arm_clearance(arm, res.y, true),
                'quality': quality(arm, res.y, P_D, true) if res.success else {},
                'mpc_ms_p99': 1e3 * float(np.percentile(res.solve_times, 99)) if len(res.solve_times) else 0.0,
                'adapt_s': res.total_time + res.passage_time, 'passage': res.passage, 'passage_s': res.passage_time}
@@ -241,42 +276,43 @@ def evaluate(arm, adapter, situations, w, mode):
     return rows
 
 
-def scenario(name, scene, body, mode, depth, promp, arm, adapter, out, iterations, corrections, n_new, seed, peer):
+def scenario(name, mode, kinds, promp, arm, adapter, out, iterations, corrections, n_new, seed, peer):
     """Fig. 3.6b (fixed feedback in one situation) and the operator's corrections over new situations."""
-    world = World(scene, body)
+    folder = os.path.join(out, f'{name}_models')
+    os.makedirs(folder, exist_ok=True)
+    world = World(folder)
     rng = np.random.default_rng(seed)
 
     def situation():
-        y_D, sigma_D, true, _ = make_situation(rng, promp, arm, world, depth)
-        return y_D, sigma_D, true, seen(rng, true, PERCEPTION_NOISE)
+        return make_situation(rng, promp, arm, world, kinds)
 
     # Fig. 3.6b: Algorithm 2 with one fixed feedback in one situation where the robot is not as preferred
     fixed = CoactiveLearner(None, arm=arm)
     w0 = fixed.weights.copy()
-    for _ in range(20):
-        y_D, sigma_D, true, perceived = situation()
-        first = adapter.adapt(y_D, sigma_D, perceived[None], w0)
+    for _ in range(40):
+        y_D, sigma_D, true, perceived, placed = situation()
+        first = adapt(adapter, y_D, sigma_D, perceived, w0)
         if first.success and path_quality.passage_side(arm.fk_positions(first.y), true) != mode:
             break
     else:
         raise RuntimeError(f'{name}: no learning situation where the initial adaptation avoids differently')
     P_D = arm.fk_positions(y_D)
-    y_bar = nudge(arm, first.y, seen(rng, true, OPERATOR_NOISE)[None], mode, margin=FEEDBACK_MARGIN)
+    y_bar = nudge(arm, first.y, seen(rng, true, OPERATOR_NOISE), mode, margin=FEEDBACK_MARGIN)
     P_bar = arm.fk_positions(y_bar)
     curve, adapted = [], first
     for i in range(iterations):
-        fixed.set_adapted(adapted.y, y_D, sigma_D, perceived[None])
+        fixed.set_adapted(adapted.y, y_D, sigma_D, perceived, groups=np.zeros(len(perceived), int))
         curve.append(fixed.feedback(y_bar)['error'])
-        adapted = adapter.adapt(y_D, sigma_D, perceived[None], fixed.weights)
+        adapted = adapt(adapter, y_D, sigma_D, perceived, fixed.weights)
         if not adapted.success:
             raise RuntimeError(f'{name}: adaptation at iteration {i + 1} failed: {adapted.reason}')
     curve.append(learning_error(y_bar, adapted.y))
-    learn = {'imitation_clearance_m': clearance(P_D, true), 'obstacle': true.tolist(),
+    learn = {'imitation_clearance_m': arm_clearance(arm, y_D, true), 'obstacle': true.tolist(), 'placed': placed,
              'initial_side': path_quality.passage_side(arm.fk_positions(first.y), true),
              'initial_min_clearance_m': float(np.min(first.step_clearance)),
              'feedback_side': path_quality.passage_side(P_bar, true),
              'feedback_min_clearance_m': clearance(P_bar, true),
-             'feedback_quality': path_quality.summary(P_bar, P_D, true[None]),
+             'feedback_quality': path_quality.summary(P_bar, P_D, true),
              'learned_side': path_quality.passage_side(arm.fk_positions(adapted.y), true),
              'learning_curve_e': curve}
     fig, axes = plt.subplots(2, 2, figsize=(11, 8))
@@ -299,24 +335,24 @@ def scenario(name, scene, body, mode, depth, promp, arm, adapter, out, iteration
     given = []
     for _ in range(corrections):
         for _ in range(20):
-            yp, sp, tp, pp = situation()
-            res = adapter.adapt(yp, sp, pp[None], learner.weights)
+            yp, sp, tp, pp, _ = situation()
+            res = adapt(adapter, yp, sp, pp, learner.weights)
             if res.success and path_quality.passage_side(arm.fk_positions(res.y), tp) != mode:
                 break
         else:
             break   # the robot already passes as preferred wherever it was tried
-        learner.set_adapted(res.y, yp, sp, pp[None])
-        record = learner.feedback(nudge(arm, res.y, seen(rng, tp, OPERATOR_NOISE)[None], mode, margin=FEEDBACK_MARGIN))
+        learner.set_adapted(res.y, yp, sp, pp, groups=np.zeros(len(pp), int))
+        record = learner.feedback(nudge(arm, res.y, seen(rng, tp, OPERATOR_NOISE), mode, margin=FEEDBACK_MARGIN))
         given.append({'error': record['error'], 'side_before': path_quality.passage_side(arm.fk_positions(res.y), tp)})
         stages.append(evaluate(arm, adapter, tests, learner.weights, mode))
     learn.update(corrections=given, weight_names=learner.layout.names(), weights=[w0.tolist(), learner.weights.tolist()],
                  preferred_after_corrections=[int(sum(r['preferred'] for r in st)) for st in stages])
     rows = []
-    for k, ((yn, sn, true_n, perc_n), init, res) in enumerate(zip(tests, stages[0], stages[-1])):
+    for k, ((yn, sn, true_n, perc_n, placed_n), init, res) in enumerate(zip(tests, stages[0], stages[-1])):
         PnD = arm.fk_positions(yn)
-        row = {'situation': k + 1, 'obstacle': true_n.tolist(), 'perceived': perc_n.tolist(),
-               'imitation_clearance_m': clearance(PnD, true_n)}
-        status, contacts, _, _ = world.execute(arm, yn, true_n[:3])
+        row = {'situation': k + 1, 'obstacle': true_n.tolist(), 'perceived': perc_n.tolist(), 'placed': placed_n,
+               'imitation_clearance_m': arm_clearance(arm, yn, true_n)}
+        status, contacts, _, _ = world.execute(arm, yn, placed_n)
         row['imitation_sim'] = {'state': status.state, 'contact': bool(contacts)}
         row['initial'] = {key: v for key, v in init.items() if key != 'y'}
         row['learned'] = {key: v for key, v in res.items() if key != 'y'}
@@ -324,20 +360,20 @@ def scenario(name, scene, body, mode, depth, promp, arm, adapter, out, iteration
             y_peer, seconds, reason = peer_adapt(peer, arm, yn, perc_n)
             row['peer'] = {'success': y_peer is not None, 'reason': reason, 'seconds': seconds}
             if y_peer is not None:
-                status, contacts, _, _ = world.execute(arm, y_peer, true_n[:3])
+                status, contacts, _, _ = world.execute(arm, y_peer, placed_n)
                 row['peer'].update(contact=bool(contacts), sim_state=status.state,
-                                   min_clearance_m=float(min(np.min(arm.body_clearance(q, true_n)) for q in y_peer)),
+                                   min_clearance_m=arm_clearance(arm, y_peer, true_n),
                                    quality=quality(arm, y_peer, PnD, true_n),
                                    side=path_quality.passage_side(arm.fk_positions(y_peer), true_n))
         executed = None
         if res['success']:
-            status, contacts, tracking, duration = world.execute(arm, res['y'], true_n[:3])
+            status, contacts, tracking, duration = world.execute(arm, res['y'], placed_n)
             executed = tracking.gripper_actual
             row['learned'].update(sim_state=status.state, sim_error=status.error_string, contact=bool(contacts),
                                   contact_links=sorted({c.robot_link for c in contacts}),
                                   rms_tracking_m=tracking.gripper_rms_error, duration_s=duration,
                                   executed_min_clearance_m=clearance(executed, true_n),
-                                  executed_quality=path_quality.summary(executed, PnD, true_n[None]),
+                                  executed_quality=path_quality.summary(executed, PnD, true_n),
                                   executed_side=path_quality.passage_side(executed, true_n))
         if k == 0:
             curves = [('imitation', PnD, 'k:'), ('initial w', arm.fk_positions(init['y']), 'b-'),
@@ -430,10 +466,10 @@ def main():
     checks = {'Fig 3.4: conditioning meets start/target (< 1e-3 rad) and beats the prior':
               f34['start_error_rad'] < 1e-3 and f34['target_error_rad'] < 1e-3
               and f34['rms_error_conditioned_rad'] < f34['rms_error_prior_rad']}
-    for seed, (name, scene, body, mode, depth) in enumerate(SCENARIOS):
+    for seed, (name, mode, kinds) in enumerate(SCENARIOS):
         if args.only and name != args.only:
             continue
-        res = scenario(name, scene, body, mode, depth, promp, arm, adapter, args.out, args.iterations, args.corrections,
+        res = scenario(name, mode, kinds, promp, arm, adapter, args.out, args.iterations, args.corrections,
                        args.situations, seed + 11, peer)
         results[name] = res
         print(f'\n{name} (preference {mode}): learning situation: imitation clearance '

@@ -48,3 +48,16 @@ def test_side_is_judged_over_the_whole_passage():
     dip[52, 2] = -0.01                                           # one step of the passage below the centre
     assert pq.passage_side(dip, obstacle) == 'through'
     assert pq.passage_side(line(), obstacle) == 'through'
+
+
+def test_side_of_an_object_of_several_spheres():
+    """A stack (a bottle): over it only if higher than every sphere's centre over its footprint."""
+    stack = np.array([[0.25, 0.0, 0.0, 0.04], [0.25, 0.0, 0.06, 0.04], [0.25, 0.0, 0.12, 0.04]])
+    s = np.linspace(0.0, 1.0, 101)
+    high = line() + np.stack([0 * s, 0 * s, 0.2 * np.sin(np.pi * s)], 1)
+    middle = line() + np.stack([0 * s, 0 * s, 0.1 * np.sin(np.pi * s)], 1)    # over the lower two only
+    beside = line() + np.stack([0 * s, 0.1 * np.sin(np.pi * s), 0 * s], 1)
+    assert pq.passage_side(high, stack) == 'above'
+    assert pq.passage_side(middle, stack) == 'through'
+    assert pq.passage_side(middle, stack[:2]) == 'above'
+    assert pq.passage_side(beside, stack) == 'around'

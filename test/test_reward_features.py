@@ -5,7 +5,7 @@ import pytest
 
 from manip_learning_ros.robot.kinematics import BaxterArm
 from manip_learning_ros.adaptation.reward_features import (BORDERS, D_MIN, ETA_OBSTACLE, SURFACE, WeightLayout, casadi_step_features,
-                                                casadi_step_reward, check_obstacles, reward,
+                                                casadi_step_reward, check_obstacles, obstacle_lefts, reward,
                                                 trajectory_features)
 
 
@@ -30,9 +30,11 @@ def scene(arm):
 
 def test_layout_bounds_match_the_feasible_set_of_sec_3_5_2():
     lay = WeightLayout()
-    assert lay.size == 7 + 1 + 1 + 3 * 3 + 2
+    assert lay.size == 7 + 1 + 1 + 3 * 4 + 2
     assert np.all(lay.lower[lay.D] == 1) and lay.lower[lay.C] == 1
-    assert all(np.all(lay.lower[sl] == 0) for sl in lay.O)
+    # w_clear, w_above in [0, 100], the last two (w_beside, w_side) in [-100, 100] (Sec. 3.5.2)
+    assert all(np.all(lay.lower[sl][:2] == 0) and np.all(lay.lower[sl][2:] == -100) for sl in lay.O)
+    assert [lay.names()[sl][3] for sl in lay.O] == ['w_O0_side', 'w_O1_side', 'w_O2_side']
     assert lay.lower[lay.B] == 0 and lay.lower[lay.S] == 0 and np.all(lay.upper == 100)
     w = lay.initial()
     assert np.all(w[lay.D] == 30) and w[lay.C] == 10 and w[lay.P] == 50
@@ -48,12 +50,13 @@ def test_numpy_features_equal_casadi_step_sums(arm, scene):
     phi = trajectory_features(y, y_D, sigma, obstacles, arm, lay)
     qs, qp, qd, ev = (ca.SX.sym(n, 7) for n in ('y', 'yp', 'yd', 'ev'))
     pd = ca.SX.sym('pd', 3)
-    obs = ca.SX.sym('obs', 3, 4)
+    obs = ca.SX.sym('obs', 3, 6)
     w = ca.SX.sym('w', lay.size)
+    P_D = arm.fk_positions(y_D)
+    obstacles = np.c_[obstacles, obstacle_lefts(P_D, obstacles)]
     fk = arm.casadi_fk_function()
     feat = ca.Function('f', [qs, qp, qd, ev, pd, obs], [casadi_step_features(qs, qp, qd, ev, fk(qs), pd, obs, lay)])
     rew = ca.Function('r', [qs, qp, qd, ev, pd, obs, w], [casadi_step_reward(qs, qp, qd, ev, fk(qs), pd, obs, w, lay)])
-    P_D = arm.fk_positions(y_D)
     total = np.zeros(lay.size)
     wv = np.random.default_rng(2).uniform(lay.lower, lay.upper)
     for t in range(y.shape[0]):
@@ -78,6 +81,9 @@ def test_imitation_and_control_features_follow_eqs_3_22_3_23(arm, scene):
     assert np.allclose(same[lay.D], 0) and same[lay.P] == 0
 
 
+LEFT = (0.0, 1.0)   # motion along +x: its left is +y
+
+
 def test_side_features_are_zero_once_that_side_is_clear():
     """Eq. 3.18 as read in reward_features: [clear, above, beside] are the soft shortfalls from CLEARANCE
     past the sphere, its top and its vertical cylinder, windowed on the imitation's distance."""
@@ -87,16 +93,34 @@ def test_side_features_are_zero_once_that_side_is_clear():
     over = np.array([[0.0, 0.0, r + CLEARANCE + 0.05]])
     beside = np.array([[r + CLEARANCE + 0.05, 0.0, 0.0]])
     low_beside = np.array([[0.0, r + CLEARANCE + 0.05, -0.05]])
-    c, a, b = (float(v[0]) for v in obstacle_step(NUMPY_OPS, over, p_D, centre, r))
+    c, a, b = (float(v[0]) for v in obstacle_step(NUMPY_OPS, over, p_D, centre, r, LEFT)[:3])
     assert abs(c) < 1e-3 and abs(a) < 1e-3
     assert b == pytest.approx(-(r + CLEARANCE) / OBSTACLE_SCALE, abs=1e-3)   # right over the centre: not beside
-    c, a, b = (float(v[0]) for v in obstacle_step(NUMPY_OPS, beside, p_D, centre, r))
+    c, a, b = (float(v[0]) for v in obstacle_step(NUMPY_OPS, beside, p_D, centre, r, LEFT)[:3])
     assert abs(c) < 1e-3 and abs(b) < 1e-3
     assert a == pytest.approx(-(r + CLEARANCE) / OBSTACLE_SCALE, abs=1e-3)   # at the centre's height: not above
-    _, a, b = (float(v[0]) for v in obstacle_step(NUMPY_OPS, low_beside, p_D, centre, r))
+    _, a, b = (float(v[0]) for v in obstacle_step(NUMPY_OPS, low_beside, p_D, centre, r, LEFT)[:3])
     assert abs(b) < 1e-3 and a == pytest.approx(-(r + CLEARANCE + 0.05) / OBSTACLE_SCALE, abs=1e-3)
     farther = over + [0.0, 0.0, 0.3]                         # nothing gained by going farther than needed
-    assert np.allclose(obstacle_step(NUMPY_OPS, farther, p_D, centre, r)[1], 0.0, atol=1e-3)
+    assert np.allclose(obstacle_step(NUMPY_OPS, farther, p_D, centre, r, LEFT)[1], 0.0, atol=1e-3)
+
+
+def test_signed_side_feature_tells_left_from_right():
+    """The fourth obstacle feature (Eq. 3.18's deviation direction, weight in [-100, 100]): + (r + CLEARANCE)
+    beside the obstacle on the left of the motion, - on the right, 0 over it, flat beyond."""
+    from manip_learning_ros.adaptation.reward_features import CLEARANCE, NUMPY_OPS, OBSTACLE_SCALE, obstacle_step
+    centre, r = np.zeros(3), 0.1
+    p_D = np.zeros((4, 3))
+    p = np.array([[0.0, r + CLEARANCE + 0.05, -0.05], [0.0, -(r + CLEARANCE + 0.05), -0.05],
+                  [0.0, 0.0, r + CLEARANCE + 0.05], [0.0, r + CLEARANCE + 0.3, -0.05]])
+    side = obstacle_step(NUMPY_OPS, p, p_D, centre, r, LEFT)[3] * OBSTACLE_SCALE
+    assert side == pytest.approx([r + CLEARANCE, -(r + CLEARANCE), 0.0, r + CLEARANCE], abs=2e-3)   # gate rounding
+    assert obstacle_step(NUMPY_OPS, p, p_D, centre, r, (0.0, -1.0))[3] * OBSTACLE_SCALE == \
+        pytest.approx(-side, abs=1e-9)                         # the other way along: the sides swap
+    # the direction is the left of the imitation where it passes closest to each obstacle
+    path = np.c_[np.linspace(0.0, 1.0, 11), np.zeros(11), np.zeros(11)]
+    assert obstacle_lefts(path, [[0.5, 0.0, 0.0, 0.1]])[0] == pytest.approx([0.0, 1.0])
+    assert obstacle_lefts(path[::-1], [[0.5, 0.0, 0.0, 0.1]])[0] == pytest.approx([0.0, -1.0])
 
 
 def test_side_window_is_local_on_the_imitation():
@@ -105,7 +129,7 @@ def test_side_window_is_local_on_the_imitation():
     centre, r = np.zeros(3), 0.1
     p_D = np.array([[0.0, 0.0, 0.0], [0.9 * r, 0.0, 0.0], [r + WINDOW, 0.0, 0.0], [r + 3 * WINDOW, 0.0, 0.0]])
     p = np.zeros((4, 3))                                    # deep inside: shortfall r + CLEARANCE for 'clear'
-    clear = obstacle_step(NUMPY_OPS, p, p_D, centre, r)[0]
+    clear = obstacle_step(NUMPY_OPS, p, p_D, centre, r, LEFT)[0]
     window = clear / clear[0]
     assert window == pytest.approx([1.0, 1.0, np.exp(-0.5), np.exp(-4.5)], rel=1e-6)
     assert window[-1] < 0.012

@@ -145,3 +145,33 @@ def test_obstacle_sphere_fits_the_collision_shapes(client, name, body, radius):
     moved, r2 = scene.obstacle_spheres(0.01)[body]
     assert np.allclose(moved, centre + [0.1, -0.05, 0.2], atol=1e-6) and r2 == pytest.approx(r + 0.01)
     scene.remove()
+
+
+@pytest.mark.parametrize('model, n', [('bottle.urdf', 3), ('duck.urdf', 3)])
+def test_several_spheres_fit_an_object_resting_on_the_table(client, model, n):
+    """scenes.sphere_cover: n spheres that enclose the body's collision geometry (points from ray casts
+    against pybullet's own shapes) with less volume than the one enclosing sphere; a bottle becomes a stack."""
+    spec = {'name': 'one', 'table': {}, 'objects': [{'name': 'thing', 'model': model, 'role': 'obstacle',
+                                                     'position': [0.7, 0.2], 'yaw': 0.4, 'fixed': True}]}
+    scene = scenes.Scene(scenes.load_scene_spec(spec), client)
+    spheres = scene.obstacle_sphere_sets(n)['thing']
+    one_centre, one_r = scene.obstacle_spheres()['thing']
+    assert len(spheres) == n and sum(r ** 3 for _, r in spheres) < one_r ** 3
+    rng = np.random.default_rng(0)
+    dirs = rng.normal(size=(3000, 3))
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    hits = pb.rayTestBatch((one_centre + 0.5 * dirs).tolist(), (one_centre - 0.5 * dirs).tolist(),
+                           physicsClientId=client)
+    points = np.array([h[3] for h in hits if h[0] == scene.objects['thing'].body_id])
+    assert len(points) > 500
+    inside = np.min([np.linalg.norm(points - c, axis=1) - r for c, r in spheres], axis=0)
+    assert np.max(inside) <= 1e-4                                      # every surface point is covered
+    if model == 'bottle.urdf':                                          # a stack along the bottle's axis
+        centres = np.array([c for c, _ in spheres])
+        assert np.ptp(centres[:, :2], axis=0).max() < 0.005 and np.ptp(centres[:, 2]) > 0.1
+    pos, quat = scene.object_pose('thing')
+    scene.set_object_pose('thing', pos + [0.05, 0.0, 0.0], quat)
+    moved = scene.obstacle_sphere_sets(n, 0.01)['thing']
+    assert all(np.allclose(m, c + [0.05, 0.0, 0.0]) and rm == pytest.approx(r + 0.01)
+               for (m, rm), (c, r) in zip(moved, spheres))
+    scene.remove()

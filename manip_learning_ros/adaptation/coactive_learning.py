@@ -9,7 +9,7 @@ with phi = [phi_D, phi_C, phi_E] of reward_features (Eqs. 3.22-3.24), eta the pe
 WeightLayout.learning_rates (1/(T+1) for w_D, w_P, w_B, w_S, 1/T for w_C, ETA_OBSTACLE = 1.5 for the
 obstacle weights: the reading of reward_features' docstring that keeps one feedback from collapsing w_D)
 and C the box of Sec. 3.5.2
-(w_D in [1,100]^d, w_C in [1,100], w_E in [0,100]); the
+(w_D in [1,100]^d, w_C in [1,100], w_E in [0,100] but the signed direction weights w_side in [-100, 100]); the
 Euclidean projection onto a box is clipping.  The learning error of Sec. 3.5.2 is
 e(i) = 1/T sum_{t=0..T} ||y_bar(t) - y(t)||^2.
 
@@ -25,9 +25,10 @@ so the same trajectory adapted again is a new one).  Invalid feedback raises Val
 import numpy as np
 
 from manip_learning_ros import storage
-from manip_learning_ros.adaptation.reward_features import WeightLayout, check_obstacles, trajectory_features
+from manip_learning_ros.adaptation.reward_features import (WeightLayout, check_groups, check_obstacles,
+                                                            trajectory_features)
 
-FORMAT = 'coactive_learner/2'   # /2: the obstacle weights [clear, above, beside] and w_P (reward_features)
+FORMAT = 'coactive_learner/3'   # /3: the obstacle weights [clear, above, beside, side] (reward_features)
 KEEP = 3
 
 
@@ -62,8 +63,9 @@ class CoactiveLearner:
         return self._arm
 
     # ------------------------------------------------------------------ robot side
-    def set_adapted(self, y, y_D, sigma_D, obstacles, source=None):
-        """Record the robot's last adapted trajectory y (T+1, d) and its context (y_D, Sigma_D, obstacles).
+    def set_adapted(self, y, y_D, sigma_D, obstacles, source=None, groups=None):
+        """Record the robot's last adapted trajectory y (T+1, d) and its context (y_D, Sigma_D, obstacles;
+        groups: the weight slot of each obstacle sphere, reward_features.check_groups, default one per sphere).
         source: what tells this adaptation from an identical earlier one (e.g. the message stamp); the same
         trajectory from the same source again (a re-delivery) changes nothing."""
         y = self._check_traj('adapted trajectory', y)
@@ -72,10 +74,12 @@ class CoactiveLearner:
         if np.any(sigma_D < 0):
             raise ValueError('Sigma_D must be non-negative')
         obs = check_obstacles(obstacles, self.layout.n_obstacles)
-        adapted_id = storage.content_id(y, y_D, sigma_D, obs, source)
+        groups = check_groups(groups, len(obs), self.layout.n_obstacles)
+        grouped = () if np.array_equal(groups, np.arange(len(obs))) else (groups,)   # one object per sphere: as before
+        adapted_id = storage.content_id(y, y_D, sigma_D, obs, source, *grouped)
         if self.last is not None and self.last['id'] == adapted_id:
             return
-        self.last = {'y': y, 'y_D': y_D, 'sigma_D': sigma_D, 'obstacles': obs, 'id': adapted_id}
+        self.last = {'y': y, 'y_D': y_D, 'sigma_D': sigma_D, 'obstacles': obs, 'groups': groups, 'id': adapted_id}
         self._save()
 
     # ------------------------------------------------------------------ user side (Algorithm 2)
@@ -98,8 +102,9 @@ class CoactiveLearner:
                 return dict(rec, repeated=True)
         ctx = (self.last['y_D'], self.last['sigma_D'], self.last['obstacles'])
         p_D = self.arm.fk_positions(ctx[0])
-        phi_bar = trajectory_features(y_bar, *ctx, self.arm, self.layout, p_D=p_D)
-        phi_y = trajectory_features(y, *ctx, self.arm, self.layout, p_D=p_D)
+        groups = self.last['groups']
+        phi_bar = trajectory_features(y_bar, *ctx, self.arm, self.layout, p_D=p_D, groups=groups)
+        phi_y = trajectory_features(y, *ctx, self.arm, self.layout, p_D=p_D, groups=groups)
         i = self.iteration + 1
         alpha = 1.0 / np.sqrt(i)
         before = self.weights.copy()
@@ -163,8 +168,10 @@ class CoactiveLearner:
         if last is not None:
             arrays = {k: np.asarray(last[k], dtype=float) for k in ('y', 'y_D', 'sigma_D')}
             arrays['obstacles'] = np.asarray(last['obstacles'], dtype=float).reshape(-1, 4)
+            arrays['groups'] = check_groups(last.get('groups'), len(arrays['obstacles']), self.layout.n_obstacles)
             # files written before adaptations had ids: the id of the content alone
-            arrays['id'] = str(last.get('id') or storage.content_id(*arrays.values(), None))
+            arrays['id'] = str(last.get('id') or storage.content_id(*(arrays[k] for k in ('y', 'y_D', 'sigma_D',
+                                                                                             'obstacles')), None))
             last = arrays
         self.weights, self.iteration, self.history, self.last = weights, iteration, history, last
         return True

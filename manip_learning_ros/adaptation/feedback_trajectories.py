@@ -10,7 +10,10 @@ that one direction by the smallest amount that puts it `margin` outside every ob
 the waypoint is within the sphere's height band.  Before that, the other side's deviation of y is undone:
 for "around" waypoints that pass over the obstacle are lowered to at most half a radius above its centre
 (beside it, not over it), for "above" waypoints that pass beside it are moved sideways onto its centre
-line (over it, not diagonally beside and above it, also when y went around: a feedback that kept y's
+line (over it, not diagonally beside and above it, also when y went around, up to BESIDE_BAND = 6 cm
+outside its cylinder + margin: the MPC keeps the fingers out of the obstacle, so its gripper point passes
+4-6 cm outside the cylinder, and with the band at 0 such a path got an 'above' feedback equal to y,
+e(i) = 0, measured in evidence_ch3's knife; a feedback that kept y's
 sideways detour would teach a diagonal direction whose horizontal part flips sign between updates), and
 the displacement profile is smoothed (running maximum under a Gaussian of width_fraction * T steps)
 so the correction is smooth and covers the whole stretch near the obstacle, and it is tapered linearly
@@ -27,7 +30,10 @@ phi_D (Eq. 3.22) and co-active learning lowers w_D for joints the user never mea
 """
 import numpy as np
 
+from manip_learning_ros.adaptation.reward_features import left_of_motion
+
 PREFERENCES = ('around', 'above')
+BESIDE_BAND = 0.06   # m outside the obstacle's cylinder + margin where 'above' still undoes a detour beside it
 
 
 def bump_trajectory(arm, y, t_star, offset, width):
@@ -89,10 +95,7 @@ def _direction(positions, t_star, obstacle, prefer, side=None):
         raise ValueError(f'preference must be one of {PREFERENCES}, got {prefer!r}')
     if prefer == 'above':
         return np.array([0.0, 0.0, 1.0])
-    heading = positions[min(t_star + 1, len(positions) - 1), :2] - positions[max(t_star - 1, 0), :2]
-    if np.linalg.norm(heading) < 1e-9:
-        heading = positions[-1, :2] - positions[0, :2]
-    left = np.array([-heading[1], heading[0]]) / np.linalg.norm(heading)
+    left = left_of_motion(positions, t_star)   # the direction of reward_features' signed side feature
     if side is None:
         side = 1 if np.dot(positions[t_star, :2] - obstacle[:2], left) >= 0.0 else -1   # where y passes it
     return np.r_[left if side >= 0 else -left, 0.0]   # straight over the centre: to the left
@@ -128,8 +131,9 @@ def nudge(arm, y, obstacles, prefer, margin=0.05, width_fraction=0.12, side=None
     # half a radius above its centre, "above" moves waypoints that pass beside it over its centre line
     back = np.array([0.0, 0.0, 1.0]) if prefer == 'around' else _direction(positions, t_star, obstacle, 'around')
     undo = np.zeros(len(y))
+    band = BESIDE_BAND if prefer == 'above' else 0.0
     for o in obs:
-        near = (np.linalg.norm(positions[:, :2] - o[:2], axis=1) < o[3] + margin) & \
+        near = (np.linalg.norm(positions[:, :2] - o[:2], axis=1) < o[3] + margin + band) & \
                (positions[:, 2] < o[2] + o[3] + margin)
         excess = positions[:, 2] - (o[2] + 0.5 * o[3]) if prefer == 'around' else (positions - o[:3]) @ back
         undo = np.maximum(undo, np.where(near, excess, 0.0))

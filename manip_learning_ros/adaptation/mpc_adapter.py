@@ -5,12 +5,12 @@ At step i the MPC maximises sum_{t=i+1}^{i+T_p} f_t(y(t)) (Eq. 3.12, f_t of Eq. 
 features of reward_features) subject to joint limits L <= y(t) <= U (Eq. 3.9), obstacle spheres
 ||E(y(t)) - O_k||^2 >= d_k^2 (Eq. 3.10, symbolic Baxter FK) and y(T) = y_D(T) (Eq. 3.11); only the first
 action is applied.  Eq. 3.10 keeps the gripper point out of the spheres; here every sphere of the arm's
-body model (kinematics.BODY_SPHERES: elbow, forearm, wrist, hand, fingers and the finger-tip point with
-the open fingers' reach) keeps ||c_i(y) - O_k|| >= d_k + rho_i, so that the forearm or the elbow
-cannot pass through an obstacle either.  One constraint per predicted state and obstacle: the soft
-minimum -s log sum_i exp(-c_i / s) of the spheres' clearances c_i (s = SOFT_MIN = 4 mm) is >= 0.  It
-lies below the true minimum by at most s log 8 = 8 mm (when all spheres are equally close), so it is
-a little conservative and never lets a sphere in; one constraint per sphere made 8 times as many
+body model (kinematics.BODY_SPHERES: elbow, forearm, wrist, hand, gripper base, four spheres on each
+open finger and the finger-tip point) keeps ||c_i(y) - O_k|| >= d_k + rho_i, so that the forearm, the
+elbow or a finger cannot pass through an obstacle either.  One constraint per predicted state and
+obstacle sphere: the soft minimum -s log sum_i exp(-c_i / s) of the spheres' clearances c_i (s =
+SOFT_MIN = 4 mm) is >= 0.  It lies below the true minimum by at most s log 16 = 11 mm (when all 16
+spheres are equally close), so it is a little conservative and never lets a sphere in; one constraint per sphere made 8 times as many
 constraints and the steps 1.5 times as slow (155 vs 103 ms per step, SX virtual machine, 3 obstacles
 on a T = 40 transfer, loaded machine).
 
@@ -28,7 +28,8 @@ Implementation choices:
   longer look-ahead without a rebuild (below).
 * The NLP (casadi SX) is built ONCE; per step only parameters change: current state, y_D /
   exp(-Sigma_D) / E(y_D) at the horizon's nodes, the steps each node stands for, N_max = 3 obstacle
-  slots [x, y, z, radius] (unused slots sit 10 m away with zero reward weights) and the weight vector.
+  slots [x, y, z, radius, left of the imitation's motion there (reward_features.obstacle_lefts)] (unused
+  slots sit 10 m away with zero reward weights) and the weight vector.
 * Real-time iteration (Diehl's RTI): a step starts from the previous step's solution and multipliers
   moved on by one step (interpolated at the new nodes' times) and takes one full SQP step: the QP with
   the linearised constraints, the objective's gradient and the Lagrangian's exact Hessian, made
@@ -105,8 +106,8 @@ import numpy as np
 
 from manip_learning_ros.adaptation.feedback_trajectories import nearest_approach
 from manip_learning_ros.adaptation.passages import best_passage, committed_weights
-from manip_learning_ros.adaptation.reward_features import (CASADI_OPS, WeightLayout, casadi_step_reward, check_obstacles,
-                                                            control_step)
+from manip_learning_ros.adaptation.reward_features import (CASADI_OPS, WeightLayout, casadi_step_reward, check_groups,
+                                                            check_obstacles, control_step, obstacle_lefts)
 
 A_SYS = 0.9
 STRIDE = 1   # steps between the horizon nodes after the first (module docstring)
@@ -125,7 +126,7 @@ class AdaptationContext:
     """Imitation y_D (T+1, d), variance Sigma_D (T+1, d) and obstacles (K, 4), with FK precomputed; guide:
     the path the window's new nodes start on (module docstring), y_D until adapt() chose a passage."""
 
-    def __init__(self, arm, y_D, sigma_D, obstacles, n_max, p_D=None):
+    def __init__(self, arm, y_D, sigma_D, obstacles, n_max, p_D=None, groups=None):
         y_D = np.asarray(y_D, dtype=float)
         sigma_D = np.asarray(sigma_D, dtype=float)
         if y_D.ndim != 2 or y_D.shape[1] != arm.dof or y_D.shape[0] < 2:
@@ -141,14 +142,18 @@ class AdaptationContext:
         self.exp_neg_var = np.exp(-sigma_D)
         self.p_D = arm.fk_positions(y_D) if p_D is None else np.asarray(p_D, dtype=float)
         self.obstacles = check_obstacles(obstacles, n_max)
+        self.groups = check_groups(groups, len(self.obstacles), n_max)   # weight slot of each sphere
+        self.lefts = obstacle_lefts(self.p_D, self.obstacles)   # the side features' directions
         self._arm, self._n_max = arm, n_max
         self.guide, self.passage, self.guided = y_D, None, np.zeros(len(y_D), dtype=bool)
 
-    def with_obstacles(self, obstacles):
+    def with_obstacles(self, obstacles, groups=None):
         """Same imitation, new obstacles (cheap: reuses E(y_D)).  The chosen passage and its guide are kept
         when the obstacles moved or grew by at most KEEP_PASSAGE (a perception update of the same scene), and
         are the imitation's again otherwise."""
-        ctx = AdaptationContext(self._arm, self.y_D, self.sigma_D, obstacles, self._n_max, self.p_D)
+        if groups is None and np.asarray(obstacles).reshape(-1, 4).shape == self.obstacles.shape:
+            groups = self.groups   # the same objects, moved
+        ctx = AdaptationContext(self._arm, self.y_D, self.sigma_D, obstacles, self._n_max, self.p_D, groups)
         if ctx.obstacles.shape == self.obstacles.shape and \
                 np.all(np.abs(ctx.obstacles - self.obstacles) <= KEEP_PASSAGE):
             ctx.guide, ctx.passage, ctx.guided = self.guide, self.passage, self.guided
@@ -280,7 +285,7 @@ class MPCAdapter:
         ev = ca.SX.sym('ev', d, Tp)
         pD = ca.SX.sym('pD', 3, Tp)
         dt = ca.SX.sym('dt', Tp)
-        obs = ca.SX.sym('obs', K, 4)
+        obs = ca.SX.sym('obs', K, 6)   # [x, y, z, radius, left of the imitation's motion (2)]
         w = ca.SX.sym('w', self.layout.size)
         body = self.arm.casadi_body_function()   # its last sphere is the gripper point E(y): one FK per node
         f_nodes, f_moves, g = 0, 0, []
@@ -380,9 +385,10 @@ class MPCAdapter:
             return library
 
     # ------------------------------------------------------------------ API
-    def make_context(self, y_D, sigma_D, obstacles=None):
-        """AdaptationContext for this adapter's arm and obstacle slots."""
-        return AdaptationContext(self.arm, y_D, sigma_D, obstacles, self.n_max)
+    def make_context(self, y_D, sigma_D, obstacles=None, groups=None):
+        """AdaptationContext for this adapter's arm and obstacle slots (groups: the weight slot of each sphere,
+        reward_features.check_groups)."""
+        return AdaptationContext(self.arm, y_D, sigma_D, obstacles, self.n_max, groups=groups)
 
     def reset(self):
         """Forget the warm start (next step starts cold)."""
@@ -393,12 +399,13 @@ class MPCAdapter:
         return np.minimum(t + 1 + stride * np.arange(self.Tp), T)
 
     def _params(self, t, y_t, ctx, w, times):
-        obs = np.tile(np.r_[FAR_CENTRE, 1.0], (self.n_max, 1))
-        w_eff = self.layout.check(w).copy()
+        obs = np.tile(np.r_[FAR_CENTRE, 1.0, 1.0, 0.0], (self.n_max, 1))
+        w = self.layout.check(w)
+        w_eff = w.copy()
         K = ctx.obstacles.shape[0]
-        obs[:K] = ctx.obstacles
-        for k in range(K, self.n_max):
-            w_eff[self.layout.O[k]] = 0.0
+        obs[:K, :4], obs[:K, 4:] = ctx.obstacles, ctx.lefts
+        for k in range(self.n_max):   # sphere k carries the weights of its object's slot (zero: no sphere)
+            w_eff[self.layout.O[k]] = w[self.layout.O[ctx.groups[k]]] if k < K else 0.0
         return np.concatenate([y_t, ctx.y_D[times].ravel(), ctx.exp_neg_var[times].ravel(), ctx.p_D[times].ravel(),
                                np.diff(np.r_[t, times]), obs.T.ravel(), w_eff])
 
@@ -537,10 +544,10 @@ class MPCAdapter:
                                 f'{self._situation(ctx.y_D[-1], ctx)}): move the goal or the obstacle')
         chosen = time.perf_counter()
         ctx.passage, guide, rewards = best_passage(self.arm, ctx.y_D, ctx.sigma_D, ctx.obstacles, w, self.layout,
-                                                   ctx.p_D)
+                                                   ctx.p_D, ctx.groups)
         ctx.guide = ctx.y_D if guide is None else guide
         ctx.guided = np.max(np.abs(ctx.guide - ctx.y_D), axis=1) > 1e-3
-        nearest = nearest_approach(ctx.p_D, ctx.obstacles)[1] if ctx.passage is not None else 0
+        nearest = ctx.groups[nearest_approach(ctx.p_D, ctx.obstacles)[1]] if ctx.passage is not None else 0
         learned, w = w, committed_weights(w, self.layout, ctx.passage, nearest)
         passage = (ctx.passage, rewards, time.perf_counter() - chosen)
         for t in range(ctx.T):

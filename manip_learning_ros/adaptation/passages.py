@@ -18,9 +18,13 @@ best one is the passage the MPC then follows: started on it alone (mpc_adapter),
 obstacle on whichever side the sphere's surface led it where the window first met it (measured: 2 of 3
 knife paths with the initial weights went around when the best candidate went above), so while it adapts
 the MPC also uses at least W_COMMIT = 20 for the chosen side's obstacle feature (committed_weights: only
-that side's reward, never above a learned weight), which makes that side the local optimum too.  With the initial weights (w_E = 0) the shorter
-detour wins, as in thesis Fig. 3.5b; the learned obstacle weights then pick the preferred side
-(Fig. 3.5c).  The comparison is over rough passages (not optimised), so a side wins only by what its
+that side's reward, never above a learned weight), which makes that side the local optimum too.  The
+signed w_side (reward_features: the left / right of the imitation's motion where it passes the obstacle,
+the direction the candidates 'around left / right' are nudged in) is not raised so: with w_beside 30 and
+w_side committed to -20 on 'around right' the path stayed out longer, 3.3 cm off the imitation 5 cm past
+the obstacle against 1.1 cm (test_mpc_adapter's imitation).  With the initial weights (w_E = 0) the
+shorter detour wins, as in thesis Fig. 3.5b; the learned obstacle weights then pick the preferred side
+(Fig. 3.5c), the learned w_side which side around it.  The comparison is over rough passages (not optimised), so a side wins only by what its
 features are worth under w: a learned preference must outweigh the longer detour's imitation cost.
 """
 import numpy as np
@@ -63,14 +67,16 @@ def committed_weights(w, layout, label, k):
     return w
 
 
-def best_passage(arm, y_D, sigma_D, obstacles, w, layout, p_D=None):
+def best_passage(arm, y_D, sigma_D, obstacles, w, layout, p_D=None, groups=None):
     """(label, guide path or None, {label: f(y_c; w)}) of the candidate passage with the highest reward
-    (module docstring); (None, None, {}) when no obstacle is in the way or no candidate is free."""
+    (module docstring); (None, None, {}) when no obstacle is in the way or no candidate is free.  groups:
+    the weight slot of each obstacle sphere (reward_features.check_groups)."""
     p_D = arm.fk_positions(y_D) if p_D is None else p_D
     scores = {}
     best = (None, None)
     for label, y_c in passage_candidates(arm, y_D, obstacles, p_D=p_D):
-        scores[label] = reward(w, trajectory_features(y_c, y_D, sigma_D, obstacles, arm, layout, p_D=p_D))
+        scores[label] = reward(w, trajectory_features(y_c, y_D, sigma_D, obstacles, arm, layout, p_D=p_D,
+                                                      groups=groups))
         if best[0] is None or scores[label] > scores[best[0]]:
             best = (label, y_c)
     return best[0], best[1], scores

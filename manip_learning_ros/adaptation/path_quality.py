@@ -86,12 +86,15 @@ def excess_deviation(P, P_D, obstacles, reach=0.05):
 
 
 def passage_side(P, obstacle):
-    """'above', 'around' or 'through' from the whole passage over the obstacle's extent (module docstring)."""
-    P, obstacle = np.asarray(P, dtype=float), np.asarray(obstacle, dtype=float)
-    over = np.linalg.norm(P[:, :2] - obstacle[:2], axis=1) < obstacle[3]
-    if not np.any(over):
+    """'above', 'around' or 'through' from the whole passage over the obstacle's extent (module docstring);
+    obstacle: one sphere [x, y, z, r] or the spheres (K, 4) of one object (a stack, a grid): 'around' if
+    the path crosses none of their footprints, 'above' if it is over every footprint it crosses higher
+    than that sphere's centre, else 'through'."""
+    P, spheres = np.asarray(P, dtype=float), np.asarray(obstacle, dtype=float).reshape(-1, 4)
+    over = [np.linalg.norm(P[:, :2] - s[:2], axis=1) < s[3] for s in spheres]
+    if not any(np.any(o) for o in over):
         return 'around'
-    return 'above' if np.all(P[over, 2] > obstacle[2]) else 'through'
+    return 'above' if all(np.all(P[o, 2] > s[2]) for o, s in zip(over, spheres)) else 'through'
 
 
 def summary(P, P_D, obstacles, reach=0.05, tol=0.01):

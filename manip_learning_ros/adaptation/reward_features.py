@@ -1,7 +1,7 @@
 """Reward features of movement adaptation (thesis Sec. 3.4.2.3 and 3.4.3, Eqs. 3.13-3.24).
 
 The reward f(y, x_c, y_D; w) = w^T phi (Eq. 3.21) is maximised, with
-w = [w_D (d), w_C, w_O,1 (4), ..., w_O,K (4), w_B, w_S] and phi = [phi_D, phi_C, phi_E].
+w = [w_D (d), w_C, w_P, w_O,1 (4), ..., w_O,K (4), w_B, w_S] and phi = [phi_D, phi_C, phi_E].
 One implementation of the per-step terms serves both numpy (whole trajectories, time along axis 0,
 for co-active learning) and casadi (one symbolic step, for the MPC): the functions take an `ops`
 namespace (NUMPY_OPS or CASADI_OPS) giving exp, sqrt and component access.
@@ -25,10 +25,38 @@ Readings chosen where the thesis text (Eqs. 3.17-3.19) is garbled:
       above:  x = E_z(y) - (O_k,z + d_k)                    (over its top)
       beside: x = ||E_xy(y) - O_k,xy|| - d_k                (outside its vertical cylinder: around it)
   times the window exp(-max(||E(y_D) - O_k|| - d_k, 0)^2 / (2 WINDOW^2)) evaluated on the imitation,
-  divided by OBSTACLE_SCALE.  Hence w_O,k = [w_clear, w_above, w_beside], all in [0, 100] (the thesis'
-  signed direction weights become one non-negative weight per side).  Once a side is cleared its reward
-  is flat, so the learned preference moves the path just past the obstacle on that side and the
-  imitation term brings it back after.  The hard sphere constraint (Eq. 3.10) keeps the arm out of the
+  divided by OBSTACLE_SCALE.  Once a side is cleared its reward is flat, so the learned preference moves
+  the path just past the obstacle on that side and the imitation term brings it back after.
+* The signed direction (Eq. 3.18's deviation vector with the "preferred deviation direction" weights of
+  Sec. 3.5.2, which may be in [-100, 100]): the three features above cannot say on WHICH side of the
+  obstacle to pass around it, so a correction on the left taught 'around' and the passage choice took the
+  right when its detour was shorter (e(i) of evidence_ch3's bottle 0.123 -> 0.1275 over 6 updates of one
+  fixed feedback).  The fourth feature is signed:
+      side:   tanh(((E_xy(y) - O_k,xy) . l_k) / SIDE_WIDTH) * (d_k + CLEARANCE + beside)
+  i.e. the sign of the offset across the motion (smooth within SIDE_WIDTH = 2 cm of the centre line) times
+  how far the point is out of the vertical cylinder, up to d_k + CLEARANCE where 'beside' is cleared, times
+  a gate that is 1 up to the obstacle's top and 0 from CLEARANCE over it (linear between, soft_clip: the
+  side of a path beside the obstacle, not of one over it; flat below the top, so that
+  w_side does not pull a path beside it downward: a gate growing down to the centre's height did, the
+  paths around a bottle dived to its upper sphere's centre, evidence_ch3).  The feature is flat once the
+  path is clear beside the obstacle, like 'beside' (the offset across the motion clipped to d_k +
+  CLEARANCE instead kept the paths out by that much over the whole window: with w_beside 30 and w_side
+  -20, 4.3 cm off the imitation 5 cm past the obstacle against 3.3 cm, test_mpc_adapter's imitation), in
+  the same window and scale, where l_k
+  is the horizontal unit vector to the LEFT of the imitation's motion where it passes closest to
+  obstacle k (left_of_motion on E(y_D): fixed per context, so the feedback and the adapted path are
+  measured against the same direction).  It is + (d_k + CLEARANCE) beside the obstacle on the left, - on
+  the right and 0 over it, flat once the path is beside it, so a positive w_side rewards passing on the
+  left, a negative one on the right, and an "around" correction on one side moves w_side toward that
+  side (Algorithm 2).  Hence w_O,k = [w_clear, w_above, w_beside, w_side]; as in Sec. 3.5.2 the last two
+  may be in [-100, 100], w_clear and w_above in [0, 100]: a correction toward one side must also be able
+  to teach "not beside it".  With w_beside in [0, 100] (measured, evidence_ch3, knife): a correction from a
+  path around the duck on the right to one over it raised w_above and, as the side feature of the feedback
+  (0) exceeds that of the path (-), w_side toward the LEFT by about as much, so over and around-left scored
+  alike and e(i) went up and down (0.111 0.117 0.100 0.105 0.100 0.102 0.099); the negative w_beside the
+  same correction now teaches makes over it win.  A negative w_above (tried) pulled the paths beside a
+  bottle down toward the table within the window (the shortfall from its top grows without bound below
+  it), so w_above stays non-negative.  The hard sphere constraint (Eq. 3.10) keeps the arm out of the
   obstacle in any case; the features only choose how it passes (and passages.best_passage which side
   the MPC's short window starts on).
 * The window is evaluated on the imitation E(y_D), not on the adapted point: it is then a fixed time
@@ -73,19 +101,26 @@ Readings chosen where the thesis text (Eqs. 3.17-3.19) is garbled:
   surface features (every step contributes) made w_B reach ~30 in six updates, pulling the whole
   trajectory from its first step on (kinks at the start).
 * Obstacle slots: weights hold a fixed number of obstacle slots (default 3); obstacle k of a context
-  uses slot k and empty slots have zero features.
+  uses slot k and empty slots have zero features.  An object modelled as several spheres (a stack for a
+  bottle, a grid for a box: scenes.sphere_cover) is ONE obstacle of Eq. 3.17: `groups` gives each sphere
+  its object's slot, the object's features are the sums of its spheres' and its weights act on each of
+  them, so a correction teaches the object's weights whichever of its spheres the path passed closest.
 * phi_E = -sum_t [...] (Eq. 3.24), so w_B > 0 rewards staying away from the borders and w_S > 0 rewards
-  staying close to the table top; w_clear, w_above, w_beside > 0 reward being clear of the obstacle.
+  staying close to the table top; w_clear, w_above, w_beside > 0 reward being clear of the obstacle
+  (w_beside < 0: penalises being beside it), w_side > 0 (< 0) passing it on the left (right) of the
+  motion.
 """
 import casadi as ca
 import numpy as np
 
 N_OBSTACLES_MAX = 3
+N_OBSTACLE_FEATURES = 4   # per obstacle: clear, above, beside, side (module docstring)
 FEATURE_SCALE = 0.25    # m: length unit of the gripper path feature phi_P
 OBSTACLE_SCALE = 0.1    # m: length unit of the obstacle features (sets what a w_O is worth, module docstring)
 WINDOW = 0.03           # m: width of the obstacle features' window outside the obstacle (module docstring)
 CLEARANCE = 0.035       # m past the obstacle surface where the obstacle features reach zero (module docstring)
 SOFTNESS = 0.01         # m: rounding of soft_shortfall
+SIDE_WIDTH = 0.02       # m: across the motion, the signed side feature turns from one side to the other within this
 W_P_INITIAL = 50.0      # initial weight of the gripper path imitation phi_P (module docstring)
 ETA_OBSTACLE = 1.5      # Algorithm 2 step factor of the obstacle weights (module docstring)
 D_MIN = 0.1
@@ -94,13 +129,13 @@ SURFACE = np.array([0.0, 0.0, -0.1])
 
 
 class _Ops:
-    def __init__(self, exp, sqrt, comp, logaddexp, fmax):
-        self.exp, self.sqrt, self.comp, self.logaddexp, self.fmax = exp, sqrt, comp, logaddexp, fmax
+    def __init__(self, exp, sqrt, comp, logaddexp, fmax, tanh):
+        self.exp, self.sqrt, self.comp, self.logaddexp, self.fmax, self.tanh = exp, sqrt, comp, logaddexp, fmax, tanh
 
 
-NUMPY_OPS = _Ops(np.exp, np.sqrt, lambda v, j: v[..., j], np.logaddexp, np.maximum)
+NUMPY_OPS = _Ops(np.exp, np.sqrt, lambda v, j: v[..., j], np.logaddexp, np.maximum, np.tanh)
 CASADI_OPS = _Ops(ca.exp, ca.sqrt, lambda v, j: v[j],
-                  lambda a, b: ca.fmax(a, b) + ca.log(1.0 + ca.exp(-ca.fabs(a - b))), ca.fmax)   # overflow-free
+                  lambda a, b: ca.fmax(a, b) + ca.log(1.0 + ca.exp(-ca.fabs(a - b))), ca.fmax, ca.tanh)   # overflow-free
 
 
 class WeightLayout:
@@ -111,13 +146,16 @@ class WeightLayout:
         self.D = slice(0, self.d)
         self.C = self.d
         self.P = self.d + 1
-        self.O = [slice(self.d + 2 + 3 * k, self.d + 5 + 3 * k) for k in range(self.n_obstacles)]
-        self.B = self.d + 2 + 3 * self.n_obstacles
+        self.O = [slice(self.d + 2 + N_OBSTACLE_FEATURES * k, self.d + 2 + N_OBSTACLE_FEATURES * (k + 1))
+                  for k in range(self.n_obstacles)]
+        self.B = self.d + 2 + N_OBSTACLE_FEATURES * self.n_obstacles
         self.S = self.B + 1
         self.size = self.S + 1
         self.E = slice(self.d + 1, self.size)
         lo, hi = np.zeros(self.size), np.full(self.size, 100.0)
         lo[self.D], lo[self.C] = 1.0, 1.0
+        for o in self.O:   # the signed direction weights w_beside, w_side: the last two (module docstring)
+            lo[o.stop - 2:o.stop] = -100.0
         self.lower, self.upper = lo, hi
 
     def learning_rates(self, n_steps):
@@ -155,8 +193,22 @@ class WeightLayout:
         """Name of each entry of the weight vector, in order."""
         out = [f'w_D{j}' for j in range(self.d)] + ['w_C', 'w_P']
         for k in range(self.n_obstacles):
-            out += [f'w_O{k}_clear', f'w_O{k}_above', f'w_O{k}_beside']
+            out += [f'w_O{k}_clear', f'w_O{k}_above', f'w_O{k}_beside', f'w_O{k}_side']
         return out + ['w_B', 'w_S']
+
+
+def check_groups(groups, n_spheres, n_slots=N_OBSTACLES_MAX):
+    """Weight slot of each of n_spheres obstacle spheres (int array): `groups` (one object index per sphere,
+    all below n_slots) or, when None, sphere k in slot k."""
+    if groups is None:
+        return np.arange(n_spheres)
+    groups = np.asarray(groups).reshape(-1)
+    if groups.shape != (n_spheres,) or not np.all(groups == np.round(groups)):
+        raise ValueError(f'groups must be one integer slot per obstacle sphere ({n_spheres}), got {groups}')
+    groups = groups.astype(int)
+    if np.any(groups < 0) or np.any(groups >= n_slots):
+        raise ValueError(f'obstacle groups must be in 0..{n_slots - 1}, got {groups.tolist()}')
+    return groups
 
 
 def check_obstacles(obstacles, n_max=N_OBSTACLES_MAX):
@@ -199,17 +251,52 @@ def soft_shortfall(ops, x):
     return -SOFTNESS * ops.logaddexp(0.0 * x, -x / SOFTNESS)
 
 
-def obstacle_step(ops, p, p_D, centre, radius):
-    """Per-step obstacle features [clear, above, beside] of one obstacle (Eq. 3.18 as read in the module
-    docstring): the soft shortfall of E(y) = p from CLEARANCE past the sphere, its top and its vertical
-    cylinder, in the window of the imitation point p_D's distance to the obstacle."""
+def soft_floor(ops, x, bound):
+    """Smooth max(x, -bound) (soft_shortfall rounding; exact far from -bound)."""
+    return -bound - soft_shortfall(ops, -x - bound)
+
+
+def soft_clip(ops, x, bound):
+    """Smooth clip of x to [-bound, bound] from two soft_shortfall roundings (exact far from the bounds)."""
+    return bound + soft_shortfall(ops, soft_floor(ops, x, bound) - bound)   # smooth min(max(x, -bound), bound)
+
+
+def left_of_motion(positions, t):
+    """Horizontal unit vector (2,) to the left of the path positions (N, 3) at step t (central difference;
+    the whole path's direction where the path stands still)."""
+    positions = np.asarray(positions, dtype=float)
+    heading = positions[min(t + 1, len(positions) - 1), :2] - positions[max(t - 1, 0), :2]
+    if np.linalg.norm(heading) < 1e-9:
+        heading = positions[-1, :2] - positions[0, :2]
+    return np.array([-heading[1], heading[0]]) / max(np.linalg.norm(heading), 1e-12)
+
+
+def obstacle_lefts(p_D, obstacles):
+    """(K, 2): for each obstacle sphere the left of the imitation E(y_D) = p_D where it passes closest to
+    that sphere (the direction of the signed side feature, module docstring)."""
+    obstacles = np.asarray(obstacles, dtype=float).reshape(-1, 4)
+    return np.array([left_of_motion(p_D, int(np.argmin(np.linalg.norm(p_D - ob[:3], axis=1))))
+                     for ob in obstacles]).reshape(-1, 2)
+
+
+def obstacle_step(ops, p, p_D, centre, radius, left):
+    """Per-step obstacle features [clear, above, beside, side] of one obstacle (Eq. 3.18 as read in the
+    module docstring): the soft shortfall of E(y) = p from CLEARANCE past the sphere, its top and its
+    vertical cylinder, and its signed offset beside the sphere along `left` (2,), in the window of the
+    imitation point p_D's distance to the obstacle."""
     diff = [ops.comp(p, j) - centre[j] for j in range(3)]
     horizontal = ops.sqrt(diff[0] ** 2 + diff[1] ** 2 + 1e-12)
     distance = ops.sqrt(diff[0] ** 2 + diff[1] ** 2 + diff[2] ** 2 + 1e-12)
     diff_D = [ops.comp(p_D, j) - centre[j] for j in range(3)]
     outside = ops.fmax(ops.sqrt(diff_D[0] ** 2 + diff_D[1] ** 2 + diff_D[2] ** 2) - radius, 0.0)
     window = ops.exp(-outside ** 2 / (2.0 * WINDOW ** 2)) / OBSTACLE_SCALE
-    return [soft_shortfall(ops, x - radius - CLEARANCE) * window for x in (distance, diff[2], horizontal)]
+    reach = radius + CLEARANCE
+    clear, beside = (soft_shortfall(ops, x - reach) for x in (distance, horizontal))
+    above = soft_shortfall(ops, diff[2] - reach)
+    half = 0.5 * CLEARANCE   # gate: 1 up to the top, 0 from CLEARANCE over it, linear between (flat below the top)
+    gate = 0.5 - soft_clip(ops, diff[2] - radius - half, half) / CLEARANCE
+    side = ops.tanh((diff[0] * left[0] + diff[1] * left[1]) / SIDE_WIDTH) * (reach + beside) * gate
+    return [clear * window, above * window, beside * window, side * window]
 
 
 def border_step(ops, p):
@@ -232,10 +319,11 @@ def _check_traj(name, a, shape):
     return a
 
 
-def trajectory_features(y, y_D, sigma_D, obstacles, arm, layout=None, p=None, p_D=None):
+def trajectory_features(y, y_D, sigma_D, obstacles, arm, layout=None, p=None, p_D=None, groups=None):
     """phi = [phi_D, phi_C, phi_E] of a whole trajectory y (T+1, d) (Eqs. 3.22-3.24).
 
-    p, p_D: optional precomputed gripper positions E(y), E(y_D) (T+1, 3).
+    p, p_D: optional precomputed gripper positions E(y), E(y_D) (T+1, 3); groups: the weight slot of each
+    obstacle sphere (check_groups; module docstring: an object of several spheres).
     """
     layout = layout or WeightLayout()
     y = np.asarray(y, dtype=float)
@@ -252,8 +340,8 @@ def trajectory_features(y, y_D, sigma_D, obstacles, arm, layout=None, p=None, p_
     phi[layout.D] = np.sum(np.stack(imitation_step(ops, y, y_D, np.exp(-sigma_D), layout.d)), axis=1)
     phi[layout.C] = np.sum(control_step(ops, y[1:], y[:-1], layout.d))
     phi[layout.P] = np.sum(path_step(ops, p, p_D))
-    for k, ob in enumerate(obs):
-        phi[layout.O[k]] = np.sum(np.stack(obstacle_step(ops, p, p_D, ob[:3], ob[3])), axis=1)
+    for k, ob, left in zip(check_groups(groups, len(obs), layout.n_obstacles), obs, obstacle_lefts(p_D, obs)):
+        phi[layout.O[k]] += np.sum(np.stack(obstacle_step(ops, p, p_D, ob[:3], ob[3], left)), axis=1)
     phi[layout.B] = np.sum(border_step(ops, p))
     phi[layout.S] = np.sum(surface_step(ops, p))
     return phi
@@ -268,7 +356,8 @@ def reward(w, phi):
 def casadi_step_reward(y, y_prev, y_D, exp_neg_var, p, p_D, obstacles, w, layout=None):
     """Symbolic f_t (Eq. 3.13) for one step: w^T phi_t with casadi y, p and parameter symbols.
 
-    obstacles: casadi (K, 4) symbol/matrix of [x, y, z, radius] for the K weight slots;
+    obstacles: casadi (K, 6) symbol/matrix of [x, y, z, radius, l_x, l_y] for the K weight slots (l: the
+    left of the imitation's motion at the obstacle, obstacle_lefts);
     w: casadi vector of the layout size (inactive slots must carry zero weights).
     """
     layout = layout or WeightLayout()
@@ -278,7 +367,8 @@ def casadi_step_reward(y, y_prev, y_D, exp_neg_var, p, p_D, obstacles, w, layout
         f += w[i] * term
     f += w[layout.C] * control_step(ops, y, y_prev, layout.d) + w[layout.P] * path_step(ops, p, p_D)
     for k in range(layout.n_obstacles):
-        terms = obstacle_step(ops, p, p_D, [obstacles[k, j] for j in range(3)], obstacles[k, 3])
+        terms = obstacle_step(ops, p, p_D, [obstacles[k, j] for j in range(3)], obstacles[k, 3],
+                              [obstacles[k, 4], obstacles[k, 5]])
         for j, term in enumerate(terms):
             f += w[layout.O[k].start + j] * term
     f += w[layout.B] * border_step(ops, p) + w[layout.S] * surface_step(ops, p)
@@ -292,6 +382,7 @@ def casadi_step_features(y, y_prev, y_D, exp_neg_var, p, p_D, obstacles, layout=
     terms = imitation_step(ops, y, y_D, exp_neg_var, layout.d)
     terms += [control_step(ops, y, y_prev, layout.d), path_step(ops, p, p_D)]
     for k in range(layout.n_obstacles):
-        terms += obstacle_step(ops, p, p_D, [obstacles[k, j] for j in range(3)], obstacles[k, 3])
+        terms += obstacle_step(ops, p, p_D, [obstacles[k, j] for j in range(3)], obstacles[k, 3],
+                               [obstacles[k, 4], obstacles[k, 5]])
     terms += [border_step(ops, p), surface_step(ops, p)]
     return ca.vertcat(*terms)

@@ -105,21 +105,13 @@ def load_demos(path):
     return out
 
 
-def obstacle_situation(rng, promp, arm, radius, depth=(0.55, 0.8), gripper_size=0.03, min_transfer=0.38,
-                       min_end_clearance=0.05, tries=10000):
-    """A new transfer situation with an obstacle sphere of `radius` in the way (thesis section 3.5.2):
-    (start (d,), target (d,), y_D, Sigma_D, obstacle centre (3,)).
-
-    Start and target gripper positions are drawn from the demonstration boxes, at least min_transfer apart,
-    and solved by IK with the gripper pointing down; the imitation y_D is the ProMP conditioned on them; the
-    obstacle is centred under the imitation at a random phase 0.45-0.55, a fraction `depth` of its radius
-    below the path, so the imitation cuts through it (by 1 cm or more) while start and target stay
-    min_end_clearance outside the sphere inflated by the gripper's size (what the MPC keeps E(y) out of), and
-    the whole arm (kinematics.BODY_SPHERES) at start and target min_end_clearance outside the sphere (the MPC
-    refuses a start or goal posture in collision).
-    """
+def transfer_situation(rng, promp, arm, min_transfer=0.38):
+    """A new transfer situation without obstacles: (start (d,), target (d,), y_D, Sigma_D).  Start and target
+    gripper positions are drawn from the demonstration boxes, at least min_transfer apart, and solved by IK
+    with the gripper pointing down; the imitation y_D is the ProMP conditioned on them (within the joint
+    limits)."""
     prior, _ = promp.prior()
-    for _ in range(tries):
+    while True:
         start, target = rng.uniform(*START_BOX), rng.uniform(*TARGET_BOX)
         if np.linalg.norm(start[:2] - target[:2]) < min_transfer:
             continue
@@ -128,8 +120,23 @@ def obstacle_situation(rng, promp, arm, radius, depth=(0.55, 0.8), gripper_size=
         if not (r0.success and r1.success):
             continue
         y_D, sigma_D = promp.condition(r0.q, r1.q)
-        if not (np.all(y_D >= arm.lower) and np.all(y_D <= arm.upper)):
-            continue
+        if np.all(y_D >= arm.lower) and np.all(y_D <= arm.upper):
+            return r0.q, r1.q, y_D, sigma_D
+
+
+def obstacle_situation(rng, promp, arm, radius, depth=(0.55, 0.8), gripper_size=0.03, min_transfer=0.38,
+                       min_end_clearance=0.05, tries=10000):
+    """A new transfer situation with an obstacle sphere of `radius` in the way (thesis section 3.5.2):
+    (start (d,), target (d,), y_D, Sigma_D, obstacle centre (3,)).
+
+    Start, target and y_D as in transfer_situation; the obstacle is centred under the imitation at a random
+    phase 0.45-0.55, a fraction `depth` of its radius below the path, so the imitation cuts through it (by
+    1 cm or more) while start and target stay min_end_clearance outside the sphere inflated by the gripper's
+    size (what the MPC keeps E(y) out of), and the whole arm (kinematics.BODY_SPHERES) at start and target
+    min_end_clearance outside the sphere (the MPC refuses a start or goal posture in collision).
+    """
+    for _ in range(tries):
+        q0, q1, y_D, sigma_D = transfer_situation(rng, promp, arm, min_transfer)
         path = arm.fk_positions(y_D)
         above = path[int(rng.uniform(0.45, 0.55) * promp.n_steps)]
         centre = np.r_[above[:2] + rng.normal(0.0, 0.01, 2), above[2] - rng.uniform(*depth) * radius]
@@ -137,6 +144,6 @@ def obstacle_situation(rng, promp, arm, radius, depth=(0.55, 0.8), gripper_size=
         ends = clearance[[0, -1]] - gripper_size
         if clearance.min() < -0.01 and ends.min() > min_end_clearance:
             sphere = np.array([[*centre, radius]])
-            if min(arm.body_clearance(q, sphere).min() for q in (r0.q, r1.q)) > min_end_clearance:
-                return r0.q, r1.q, y_D, sigma_D, centre
+            if min(arm.body_clearance(q, sphere).min() for q in (q0, q1)) > min_end_clearance:
+                return q0, q1, y_D, sigma_D, centre
     raise ValueError(f'no situation with an obstacle of radius {radius:.3f} m in the way found in {tries} tries')

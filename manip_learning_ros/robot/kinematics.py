@@ -18,13 +18,26 @@ RIGHT_ARM_JOINTS = [name.replace('left_', 'right_') for name in LEFT_ARM_JOINTS]
 GRIPPER_DOWN = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])  # gripper z axis pointing down
 STALL_WINDOW, STALL_RATIO = 20, 0.9  # IK start abandoned: error not 10 % lower after 20 iterations
 # Arm links kept out of obstacles by the MPC (thesis Eq. 3.10 extended from the gripper to the arm): spheres
-# (label, frame a, frame b, fraction along a -> b, radius m) on the elbow, forearm, wrist and hand, radii from
-# the URDF's collision cylinders (0.06 m for the arm links); the finger-tip point E(y) is the last one, with
-# the reach of the open fingers beside it (3 cm, see scripts/evidence_ch3.py).  Frame names without the limb.
-BODY_SPHERES = (('elbow', 'e1', 'e1', 0.0, 0.07), ('forearm', 'w0', 'w0', 0.0, 0.06),
-                ('forearm', 'w0', 'w1', 0.5, 0.06), ('wrist', 'w1', 'w1', 0.0, 0.06),
-                ('wrist', 'w2', 'w2', 0.0, 0.06), ('hand', 'gripper_base_link', 'gripper_base_link', 0.0, 0.05),
-                ('fingers', 'gripper_base_link', 'gripper', 0.5, 0.045), ('gripper', 'gripper', 'gripper', 0.0, 0.03))
+# (label, frame a, frame b, fraction along a -> b, radius m, offset (3,) in frame a's axes) on the elbow, forearm,
+# wrist, hand, the gripper's base cylinder and the two open fingers, radii from the URDF's collision shapes
+# (0.06 m cylinders for the arm links).  Each open finger (URDF boxes of l_gripper_l/r_finger and its paddle
+# tip, finger joint at its open limit 0.0208 m) is three spheres in the gripper-tip frame: two over the paddle
+# (x +-10.5 mm, 34 mm beside the axis, 15 mm behind the tip, r 24 mm) and two along the shaft (36.5 mm beside
+# the axis, 53 and 90 mm behind the tip, r 20 / 21 mm); with the hand sphere they cover every point of those
+# boxes to within 0.6 mm (sampled on an 11^3 grid per box).  The former single finger-tip sphere (3 cm) missed
+# the paddles' outer edges 4.4-4.9 cm from E(y): a finger touched the bowl in evidence_ch3 (README).  The
+# finger-tip point E(y) is the last sphere (3 cm: what the gripper holds between the fingers).  Frame names
+# without the limb.
+_FINGER_Y = (('l', 1.0), ('r', -1.0))
+BODY_SPHERES = (('elbow', 'e1', 'e1', 0.0, 0.07, (0, 0, 0)), ('forearm', 'w0', 'w0', 0.0, 0.06, (0, 0, 0)),
+                ('forearm', 'w0', 'w1', 0.5, 0.06, (0, 0, 0)), ('wrist', 'w1', 'w1', 0.0, 0.06, (0, 0, 0)),
+                ('wrist', 'w2', 'w2', 0.0, 0.06, (0, 0, 0)),
+                ('hand', 'gripper_base_link', 'gripper_base_link', 0.0, 0.05, (0, 0, 0)),
+                ('gripper base', 'gripper_base_link', 'gripper', 0.5, 0.045, (0, 0, 0))) + tuple(
+    (f'{side} finger', 'gripper', 'gripper', 0.0, r, (x, sign * y, z)) for side, sign in _FINGER_Y
+    for x, y, z, r in ((0.0105, 0.034, -0.015, 0.024), (-0.0105, 0.034, -0.015, 0.024),
+                       (0.0, 0.0365, -0.053, 0.02), (0.0, 0.0365, -0.09, 0.021))) + (
+    ('gripper', 'gripper', 'gripper', 0.0, 0.03, (0, 0, 0)),)
 _AXES = {'JointModelRX': (1.0, 0.0, 0.0), 'JointModelRY': (0.0, 1.0, 0.0), 'JointModelRZ': (0.0, 0.0, 1.0)}
 
 
@@ -70,8 +83,9 @@ class BaxterArm:
         self.body_labels = [b[0] for b in BODY_SPHERES]
         self.body_radii = np.array([b[4] for b in BODY_SPHERES])
         self._body = [(self.model.getFrameId(f'{limb}_{a}' if a != 'gripper' else self.frame_name),
-                       self.model.getFrameId(f'{limb}_{b}' if b != 'gripper' else self.frame_name), frac)
-                      for _, a, b, frac, _ in BODY_SPHERES]
+                       self.model.getFrameId(f'{limb}_{b}' if b != 'gripper' else self.frame_name), frac,
+                       np.asarray(offset, dtype=float))
+                      for _, a, b, frac, _, offset in BODY_SPHERES]
         self._casadi_fk = None
         self._casadi_body = None
 
@@ -115,7 +129,8 @@ class BaxterArm:
         q = self.check_configuration(q)
         pin.framesForwardKinematics(self.model, self.data, q)
         oMf = self.data.oMf
-        return np.array([(1.0 - f) * oMf[a].translation + f * oMf[b].translation for a, b, f in self._body])
+        return np.array([(1.0 - f) * oMf[a].translation + f * oMf[b].translation + oMf[a].rotation @ offset
+                         for a, b, f, offset in self._body])
 
     def body_clearance(self, q, obstacles):
         """(K, n) clearance of the BODY_SPHERES at q to obstacle spheres (K, 4) [x, y, z, radius]: distance
@@ -225,10 +240,12 @@ class BaxterArm:
             q = ca.SX.sym('q', self.dof)
             R_world, p_world = self._joint_placements(q)
 
-            def frame(fid):
+            def frame(fid, offset=np.zeros(3)):   # the point at `offset` (frame axes) from frame fid's origin
                 fr = self.model.frames[fid]
-                return p_world[fr.parentJoint] + R_world[fr.parentJoint] @ ca.DM(fr.placement.translation)
-            points = [(1.0 - f) * frame(a) + f * frame(b) for a, b, f in self._body]
+                local = fr.placement.translation + fr.placement.rotation @ offset
+                return p_world[fr.parentJoint] + R_world[fr.parentJoint] @ ca.DM(local)
+            points = [(1.0 - f) * frame(a) + f * frame(b) + frame(a, offset) - frame(a)
+                      for a, b, f, offset in self._body]
             self._casadi_body = ca.Function('body', [q], [ca.horzcat(*points)], ['q'], ['points'])
         return self._casadi_body
 

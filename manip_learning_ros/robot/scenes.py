@@ -41,6 +41,7 @@ import xml.etree.ElementTree as ElementTree
 import numpy as np
 import pybullet as pb
 import yaml
+from scipy.spatial import ConvexHull, QhullError
 
 from manip_learning_ros.paths import share_path
 from manip_learning_ros.storage import read_input_file
@@ -216,10 +217,18 @@ def _rpy_matrix(rpy):
     return _quat_matrix(pb.getQuaternionFromEuler(list(rpy)))
 
 
-def collision_balls(urdf_path):
+def _levels(half, spacing):
+    """Coordinates -half..half: both ends (spacing None) or every `spacing` at most (both ends included)."""
+    n = 2 if spacing is None else max(2, int(math.ceil(2 * half / spacing)) + 1)
+    return np.linspace(-half, half, n)
+
+
+def collision_balls(urdf_path, spacing=None):
     """{link name: (n, 4) [x, y, z, r] in the link frame} whose union of balls encloses the link's URDF
     collision primitives: box corners (r = 0), cylinder rims on their circumscribed RIM_POINTS-gons (r = 0),
-    spheres (their centre and radius); None if a link has another geometry (a mesh)."""
+    spheres (their centre and radius); None if a link has another geometry (a mesh).  With `spacing` (m)
+    the boxes' faces are sampled on a grid and the cylinders' rims repeated along their axis and, on the
+    end caps, on concentric circles, every `spacing` at most (for sphere_cover, which splits them)."""
     root = ElementTree.fromstring(read_input_file(urdf_path, MAX_MODEL_BYTES, 'object model'))
     out = {}
     for link in root.iter('link'):
@@ -232,13 +241,16 @@ def collision_balls(urdf_path):
             box, cyl, sph = geom.find('box'), geom.find('cylinder'), geom.find('sphere')
             if box is not None:
                 half = 0.5 * np.array([float(v) for v in box.get('size').split()])
-                local = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
-                balls += [np.r_[xyz + R @ c, 0.0] for c in local]
+                grid = np.stack(np.meshgrid(*(_levels(hw, spacing) for hw in half), indexing='ij'), -1).reshape(-1, 3)
+                local = grid[np.any(np.isclose(np.abs(grid), half), axis=1)]   # on a face
+                balls += list(np.c_[xyz + local @ R.T, np.zeros(len(local))])
             elif cyl is not None:
                 r = float(cyl.get('radius')) / math.cos(math.pi / RIM_POINTS)
                 h = 0.5 * float(cyl.get('length'))
                 ang = 2 * math.pi * np.arange(RIM_POINTS) / RIM_POINTS
-                local = [[r * math.cos(a), r * math.sin(a), z] for a in ang for z in (-h, h)]
+                radii = [r] if spacing is None else np.linspace(r, 0.0, max(2, int(math.ceil(r / spacing)) + 1))
+                local = [[rr * math.cos(a), rr * math.sin(a), z] for a in ang for z in _levels(h, spacing)
+                         for rr in (radii if abs(z) == h else radii[:1])]   # the end caps' discs, the mantle
                 balls += [np.r_[xyz + R @ np.array(c), 0.0] for c in local]
             elif sph is not None:
                 balls.append(np.r_[xyz, float(sph.get('radius'))])
@@ -264,6 +276,47 @@ def enclosing_sphere(balls, iterations=2000):
         tip = balls[far, :3] + balls[far, 3] * offsets[far] / max(dist[far], 1e-12)
         centre = centre + (tip - centre) / (i + 1)
     return best[1], best[0]
+
+
+COVER_SPACING = 0.004   # m: sampling of the collision shapes that sphere_cover splits
+_COVERS = {}            # (model path, n) -> n spheres [(centre in the body frame, radius)] (obstacle_sphere_sets)
+
+
+def sphere_cover(balls, n, spacing=COVER_SPACING):
+    """[(centre (3,), radius)] of n spheres that together enclose the balls (m, 4) [x, y, z, r] (a shape
+    sampled by collision_balls(..., spacing)): the part with the largest enclosing sphere is halved across
+    its longest extent until there are n parts (so a bottle becomes a stack, a box a row or grid), each part
+    enclosed by enclosing_sphere, every radius then grown by the largest distance of a ball outside all
+    spheres (0 up to rounding) plus spacing / sqrt(2), the farthest a point of a sampled face can lie from
+    its nearest sample."""
+    balls = np.asarray(balls, dtype=float).reshape(-1, 4)
+    def enclose(part):   # a sphere encloses points iff it encloses their convex hull: fit the hull's vertices
+        points, round_balls = part[part[:, 3] == 0], part[part[:, 3] > 0]
+        if len(points) > 8:
+            try:
+                points = points[ConvexHull(points[:, :3]).vertices]
+            except QhullError:   # flat or degenerate: all of them
+                pass
+        return enclosing_sphere(np.concatenate([points, round_balls]))
+
+    parts = [balls]
+    spheres = [enclose(balls)]
+    while len(parts) < n:
+        i = int(np.argmax([r for _, r in spheres]))
+        part = parts[i]
+        extent = part[:, :3].max(axis=0) - part[:, :3].min(axis=0)
+        axis = int(np.argmax(extent))
+        cut = part[:, axis].min() + 0.5 * extent[axis]
+        halves = [part[part[:, axis] <= cut], part[part[:, axis] > cut]]
+        if extent[axis] < 1e-9 or not all(len(h) for h in halves):
+            break   # nothing left to split (a single ball)
+        parts[i:i + 1] = halves
+        spheres[i:i + 1] = [enclose(h) for h in halves]
+    centres = np.array([c for c, _ in spheres])
+    radii = np.array([r for _, r in spheres])
+    gap = np.linalg.norm(balls[:, None, :3] - centres[None], axis=2) + balls[:, 3:4] - radii[None]
+    pad = max(float(np.max(np.min(gap, axis=1))), 0.0) + spacing / math.sqrt(2.0)
+    return [(c, float(r + pad)) for c, r in zip(centres, radii)]
 
 
 class SceneObject:
@@ -445,11 +498,7 @@ class Scene:
         moved with it; for a body with joints or mesh geometry the sphere around its axis-aligned bounding
         box.  For the bowl (16 x 16 x 6 cm) this is 8.5 cm instead of the bounding box's 11.8 cm."""
         spheres = {}
-        for name, obj in self.objects.items():
-            if obj.role != 'obstacle':
-                continue
-            pos, quat = self.object_pose(name)
-            R = _quat_matrix(quat)
+        for name, obj, pos, R in self._obstacle_poses():
             if name not in self._spheres:
                 self._spheres[name] = self._fitted_sphere(obj, pos, R)
             if self._spheres[name] is not None:
@@ -464,10 +513,33 @@ class Scene:
             spheres[name] = (0.5 * (lo + hi), float(0.5 * np.linalg.norm(hi - lo) + margin))
         return spheres
 
-    def _fitted_sphere(self, obj, pos, R):
-        """(centre in the body's base frame, radius) of the sphere enclosing its collision primitives, or None
+    def obstacle_sphere_sets(self, n, margin=0.0):
+        """{name: [(centre (3,), radius), ...]} of the obstacles each as n spheres fitted to its shape
+        (sphere_cover of its collision primitives: a stack for a bottle, a row or grid for a box), grown by
+        `margin`; computed in the body's frame and moved with it.  ValueError for a body with joints or
+        mesh geometry."""
+        out = {}
+        for name, obj, pos, R in self._obstacle_poses():
+            key = (obj.spec['model'], int(n))   # a body without joints: its cover depends on its model alone
+            if key not in _COVERS:
+                balls = self._local_balls(obj, pos, R, COVER_SPACING)
+                if balls is None:
+                    raise ValueError(f'object {name!r}: no sphere cover for joints or mesh geometry')
+                _COVERS[key] = sphere_cover(balls, n)
+            out[name] = [(pos + R @ c, float(r + margin)) for c, r in _COVERS[key]]
+        return out
+
+    def _obstacle_poses(self):
+        """(name, SceneObject, position (3,), rotation (3, 3)) of each obstacle."""
+        for name, obj in self.objects.items():
+            if obj.role == 'obstacle':
+                pos, quat = self.object_pose(name)
+                yield name, obj, pos, _quat_matrix(quat)
+
+    def _local_balls(self, obj, pos, R, spacing=None):
+        """Balls (m, 4) of the body's collision primitives in its base frame (collision_balls), or None
         (joints, or geometry other than boxes, cylinders and spheres)."""
-        balls = collision_balls(obj.spec['model'])
+        balls = collision_balls(obj.spec['model'], spacing)
         if obj.joints or balls is None:
             return None
         local = []
@@ -480,7 +552,13 @@ class Scene:
             R_l = _quat_matrix(state[5])
             world = np.asarray(state[4]) + b[:, :3] @ R_l.T
             local.append(np.c_[(world - pos) @ R, b[:, 3]])
-        return enclosing_sphere(np.concatenate(local))
+        return np.concatenate(local)
+
+    def _fitted_sphere(self, obj, pos, R):
+        """(centre in the body's base frame, radius) of the sphere enclosing its collision primitives, or None
+        (joints, or geometry other than boxes, cylinders and spheres)."""
+        balls = self._local_balls(obj, pos, R)
+        return None if balls is None else enclosing_sphere(balls)
 
     def joint_position(self, name, joint):
         """Angle / position of a joint of an articulated object (e.g. ('microwave', 'door_hinge'))."""

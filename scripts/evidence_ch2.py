@@ -264,13 +264,16 @@ NOISE_SEEDS = 5
 
 
 def segment_real(demo):
-    """Repetitions of one accepted demonstration: [(grasp time, release time, manipulation segments,
-    J_whole)] in session time, or [(None, None, 0, reason)] when segmentation fails."""
+    """Repetitions of one accepted demonstration in their order: (grasp time, release time, manipulation
+    segments, J_whole) in session time, or (None, None, 0, reason) for one that does not segment; [(None,
+    None, 0, reason)] when none does."""
     try:
-        return [(demo.stamps[a + r.t_grasp], demo.stamps[a + r.t_release], r.n_manipulation_segments, r.j_whole)
-                for a, _, r in segment_repetitions(demo.stamps, demo.palm, demo.finger_gap)]
+        found, failed = segment_repetitions(demo.stamps, demo.palm, demo.finger_gap)
     except ValueError as exc:
         return [(None, None, 0, str(exc))]
+    rows = [(a, (demo.stamps[a + r.t_grasp], demo.stamps[a + r.t_release], r.n_manipulation_segments, r.j_whole))
+            for a, _, r in found] + [(a, (None, None, 0, reason)) for a, _, reason in failed]
+    return [row for _, row in sorted(rows, key=lambda item: item[0])]
 
 
 def structure(found):

@@ -62,11 +62,11 @@ def test_one_skill_per_back_to_back_repetition():
     from manip_learning_ros.demonstration.tracker_processing import process_session
     session, truth = generate_session('place', 'train', seed=2, repetitions=3)
     (demo,) = process_session(session, *default_setup())
-    skills = learn_skills(demo.stamps, demo.palm, demo.finger_gap, name='place')
-    assert len(skills) == 3 and all(s.open_gap > s.grasp_gap for s in skills)
-    assert [s.n_keys for s in skills] == [learn_skills(demo.stamps, demo.palm, demo.finger_gap)[k].n_keys
-                                          for k in range(3)]
-    assert len(learn_skills(demo.stamps[:200], demo.palm[:200], demo.finger_gap[:200])) == 1
+    skills, skipped = learn_skills(demo.stamps, demo.palm, demo.finger_gap, name='place')
+    assert len(skills) == 3 and skipped == [] and all(s.open_gap > s.grasp_gap for s in skills)
+    again, _ = learn_skills(demo.stamps, demo.palm, demo.finger_gap)
+    assert [s.n_keys for s in skills] == [s.n_keys for s in again]
+    assert len(learn_skills(demo.stamps[:200], demo.palm[:200], demo.finger_gap[:200])[0]) == 1
 
 
 def test_gripper_follows_the_demonstrations_own_gap_range(chop):

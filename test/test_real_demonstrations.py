@@ -56,8 +56,8 @@ def test_carried_box_grasp_and_release_within_3_frames_on_the_tuning_people():
         path = os.path.join(REAL, f'vmci_pnp_subject{subject}.csv')
         truth = read_json(path[:-4] + '.groundtruth.json')
         for demo, gt in zip(load_demonstrations(path), truth['demos']):
-            found = segment_repetitions(demo.stamps, demo.palm, demo.finger_gap)
-            assert len(found) == len(gt['cycles']), gt['run']
+            found, failed = segment_repetitions(demo.stamps, demo.palm, demo.finger_gap)
+            assert len(found) == len(gt['cycles']) and not failed, gt['run']
             for (a, _, res), cycle in zip(found, gt['cycles']):
                 errors = (30.0 * (demo.stamps[a + res.t_grasp] - cycle['grasp']),
                           30.0 * (demo.stamps[a + res.t_release] - cycle['release']))
@@ -72,10 +72,11 @@ def test_segment_structure_survives_3_mm_of_added_noise():
 
     def structure(demo):
         try:
-            found = segment_repetitions(demo.stamps, demo.palm, demo.finger_gap)
+            found, failed = segment_repetitions(demo.stamps, demo.palm, demo.finger_gap)
         except ValueError:
             return None
-        return tuple(res.n_manipulation_segments for _, _, res in found)
+        rows = [(a, res.n_manipulation_segments) for a, _, res in found] + [(a, None) for a, _, _ in failed]
+        return tuple(n for _, n in sorted(rows, key=lambda row: row[0]))
     clean = {demo.name: structure(demo) for demo in load_demonstrations(path)}
     same = dict.fromkeys(clean, 0)
     session = read_session(path)

@@ -265,8 +265,10 @@ def _ingest(task, seed, **kw):
 
 def _cycles(demo):
     """(grasp time, release time, strokes, one_dwell) of every repetition split_repetitions finds."""
+    found, failed = segment_repetitions(demo.stamps, demo.palm, demo.finger_gap)
+    assert failed == []
     return [(demo.stamps[a + res.t_grasp], demo.stamps[a + res.t_release], res.stroke_count, res.one_dwell)
-            for a, _, res in segment_repetitions(demo.stamps, demo.palm, demo.finger_gap)]
+            for a, _, res in found]
 
 
 def _within(t, truth_time, frames=3):
@@ -317,6 +319,22 @@ def test_finger_gap_blip_during_the_transport_ends_no_hold(seed, sign):
     gap = demo.finger_gap.copy()
     mid = (truth['grasp_index'] + truth['release_index']) // 2
     gap[mid - 6:mid + 7] += sign * 0.5 * gap_range(gap) * np.hanning(13)
-    ((a, _, res),) = segment_repetitions(demo.stamps, demo.palm, gap)
+    ((a, _, res),), failed = segment_repetitions(demo.stamps, demo.palm, gap)
+    assert failed == []
     assert _within(demo.stamps[a + res.t_grasp], truth['grasp_time'])
     assert _within(demo.stamps[a + res.t_release], truth['release_time'])
+
+
+def test_a_repetition_that_does_not_segment_loses_only_itself():
+    """Back-to-back Place: the second hold's palm frozen (no transport to find a release in) leaves its part
+    without a valid pair; the other repetitions are still segmented and the failure names where it is."""
+    demo, truth = _ingest('place', 2, repetitions=3)
+    (a, b, (g, r, _, _)) = split_repetitions(demo.stamps, demo.palm, demo.finger_gap)[1]
+    palm = demo.palm.copy()
+    palm[a + g:a + r + 1] = palm[a + g]
+    found, failed = segment_repetitions(demo.stamps, palm, demo.finger_gap)
+    assert len(found) == 2 and len(failed) == 1
+    assert all(res.t_release > res.t_grasp for _, _, res in found)
+    assert 'no valid GRASP/RELEASE pair' in failed[0][2]
+    with pytest.raises(ValueError, match='GRASP/RELEASE'):
+        segment_repetitions(demo.stamps[failed[0][0]:], palm[failed[0][0]:], demo.finger_gap[failed[0][0]:])

@@ -32,8 +32,8 @@ import numpy as np
 
 from manip_learning_ros.demonstration.dmp import DEFAULT_N_BASIS, DMP
 from manip_learning_ros import storage
-from manip_learning_ros.demonstration.segmentation import check_demonstration, segment_demonstration, \
-    segment_repetitions
+from manip_learning_ros.demonstration.segmentation import check_demonstration, repetition_span, \
+    segment_demonstration, segment_repetitions
 
 FORMAT = 'manip_learning_ros.demonstration.hand_skill'
 FORMAT_VERSION = 1
@@ -127,11 +127,15 @@ def learn_skill(stamps, palm, finger_gap, lam=0.5, n_basis=DEFAULT_N_BASIS, name
 
 def learn_skills(stamps, palm, finger_gap, lam=0.5, n_basis=DEFAULT_N_BASIS, name='skill', **kwargs):
     """One HandSkill per back-to-back repetition of the task in the demonstration
-    (segmentation.segment_repetitions); a demonstration of one repetition gives one skill."""
+    (segmentation.segment_repetitions); a demonstration of one repetition gives one skill.
+
+    Returns (skills, skipped): skipped = ['repetition at 12.3-20.1 s: <reason>'] for the repetitions that
+    do not segment (the others are still learned). Raises ValueError when none does."""
     _check_name(name)
     stamps, palm, finger_gap, dt = check_demonstration(stamps, palm, finger_gap)
-    return [_skill(seg, stamps[a:b + 1], palm[a:b + 1], finger_gap[a:b + 1], lam, name, dt)
-            for a, b, seg in segment_repetitions(stamps, palm, finger_gap, lam=lam, n_basis=n_basis, **kwargs)]
+    found, failed = segment_repetitions(stamps, palm, finger_gap, lam=lam, n_basis=n_basis, **kwargs)
+    skills = [_skill(seg, stamps[a:b + 1], palm[a:b + 1], finger_gap[a:b + 1], lam, name, dt) for a, b, seg in found]
+    return skills, [f'{repetition_span(stamps, a, b)}: {reason}' for a, b, reason in failed]
 
 
 def _check_name(name):

@@ -754,11 +754,26 @@ SPLIT_KEYS = ('lam', 'lam_gap', 'smoothing', 'gap_smoothing', 'gap_prominence', 
 
 
 def segment_repetitions(stamps, palm, finger_gap, **kwargs):
-    """split_repetitions, then segment_demonstration on every repetition with its hold: [(a, b, result)],
-    result indices relative to a. kwargs go to both (each takes the ones it knows)."""
+    """split_repetitions, then segment_demonstration on every repetition with its hold.
+
+    Returns (found, failed): found = [(a, b, result)] of the repetitions that segment, result indices
+    relative to a; failed = [(a, b, reason)] of those that do not, so one bad repetition does not lose the
+    others. Raises ValueError only when none segments. kwargs go to both (each takes the ones it knows)."""
     split = {k: v for k, v in kwargs.items() if k in SPLIT_KEYS}
-    out = []
+    found, failed = [], []
     for a, b, hold in split_repetitions(stamps, palm, finger_gap, **split):
         part = slice(a, b + 1)
-        out.append((a, b, segment_demonstration(stamps[part], palm[part], finger_gap[part], hold=hold, **kwargs)))
-    return out
+        try:
+            found.append((a, b, segment_demonstration(stamps[part], palm[part], finger_gap[part], hold=hold,
+                                                      **kwargs)))
+        except ValueError as exc:
+            failed.append((a, b, str(exc)))
+    if not found:
+        raise ValueError(failed[0][2] if len(failed) == 1 else 'no repetition segments: ' + '; '.join(
+            f'{repetition_span(stamps, a, b)}: {reason}' for a, b, reason in failed))
+    return found, failed
+
+
+def repetition_span(stamps, a, b):
+    """'repetition at 12.3-20.1 s': where frames a..b lie in the demonstration, for messages."""
+    return f'repetition at {stamps[a] - stamps[0]:.1f}-{stamps[b] - stamps[0]:.1f} s'

@@ -133,11 +133,14 @@ class SegmenterDmpLearnerNode(Node):
         if self.learned.intersection(ids):
             return
         started = time.perf_counter()
-        learn = learn_skills if self.split else (lambda *a, **k: [learn_skill(*a, **k)])
+        learn = learn_skills if self.split else (lambda *a, **k: ([learn_skill(*a, **k)], []))
         try:
-            skills = learn(times, palm, gap, lam=self.lam, n_basis=self.n_basis, name=skill_name, **self.segmentation)
+            skills, skipped = learn(times, palm, gap, lam=self.lam, n_basis=self.n_basis, name=skill_name,
+                                    **self.segmentation)
         except ValueError as exc:
             raise ValueError(f'cannot learn {skill_name} from {name}: {exc}') from exc
+        for reason in skipped:
+            self.status.report('warn', f'{name}: {reason} (not learned; the other repetitions are)')
         for k, skill in enumerate(skills):
             # each repetition is one write that records the demonstration and which part of it it is: a
             # crash between two of them leaves the demonstration incomplete, so it is learned on (part by part)

@@ -116,11 +116,11 @@ def side_by_side(arm, promp, adapters, n):
     """RTI vs ipopt on n evidence_ch3 situations per scenario, initial weights and the preferred side's."""
     rows = []
     folder = tempfile.mkdtemp(prefix='bench_ch3_')   # the evidence's generated box models
-    for seed, (name, mode, kinds) in enumerate(evidence_ch3.SCENARIOS):
+    for seed, (name, mode, kinds, box_size) in enumerate(evidence_ch3.SCENARIOS):
         world = evidence_ch3.World(folder)
         rng = np.random.default_rng(100 + seed)
         for i in range(n):
-            y_D, sigma_D, true, perceived, _ = evidence_ch3.make_situation(rng, promp, arm, world, kinds)
+            y_D, sigma_D, true, perceived, _ = evidence_ch3.make_situation(rng, promp, arm, world, kinds, box_size)
             P_D = arm.fk_positions(y_D)
             for weights in ('initial', mode):
                 lay = adapters['rti'].layout

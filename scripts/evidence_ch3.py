@@ -20,7 +20,8 @@
 * Situations: start/target gripper positions drawn from the demo boxes, joint start/target by IK with the
   gripper pointing down, the imitation y_D by ProMP conditioning (transfer_demonstrations.
   transfer_situation), start and target at least MIN_TRANSFER = 0.38 m apart.  The object (the shipped
-  bottle, 21 cm tall, or a box of random width and depth 5-14 cm and height 16-30 cm) rests on the table
+  bottle, 21 cm tall, or a box of random width and depth 5-14 cm and height 16-30 cm; for the knife a box
+  of 5-10 cm and 20-34 cm: shorter ones are passed over with the initial weights already) rests on the table
   (fixed body) at a random point under the imitation (phase 0.3-0.7, 2 cm spread across it, random yaw),
   and the situation is drawn again until the imitation's arm enters the object by 1 cm or more (nothing to
   adapt otherwise; a bowl on the table lies below every demonstrated path, gripper z 0.0-0.17 m) while the
@@ -69,11 +70,10 @@ from manip_learning_ros.adaptation.promp import ProMP, resample_demo  # noqa: E4
 from manip_learning_ros.adaptation.transfer_demonstrations import load_demos, transfer_situation  # noqa: E402
 from manip_learning_ros.robot.scenes import models_dir  # noqa: E402
 
-# name, preference, the objects that may stand in the way (module docstring)
-SCENARIOS = (('leaking_bottle', 'around', ('bottle', 'box')),
-             ('knife_fragile', 'above', ('box',)))
+# name, preference, the objects that may stand in the way, the range of a box's width, depth, height (m)
+SCENARIOS = (('leaking_bottle', 'around', ('bottle', 'box'), ((0.05, 0.05, 0.16), (0.14, 0.14, 0.30))),
+             ('knife_fragile', 'above', ('box',), ((0.05, 0.05, 0.20), (0.10, 0.10, 0.34))))
 N_SPHERES = 3                                           # spheres per object (scenes.sphere_cover)
-BOX_SIZE = np.array([[0.05, 0.05, 0.16], [0.14, 0.14, 0.30]])   # m: random box width, depth, height
 PHASE = (0.3, 0.7)                                      # where along the imitation the object stands
 OBJECT = 'object'
 BOX_URDF = """<?xml version="1.0"?>
@@ -147,7 +147,7 @@ class World:
         return status, self.sim.contact_events(objects=[OBJECT]), tracking, duration
 
 
-def make_situation(rng, promp, arm, world, kinds):
+def make_situation(rng, promp, arm, world, kinds, box_size):
     """A random transfer (transfer_demonstrations.transfer_situation) and one of `kinds` resting on the table
     at a random point under the imitation's phase PHASE (2 cm spread across, random yaw; a box of random
     size), drawn again until the imitation's arm enters the object's spheres by 1 cm or more and is
@@ -156,7 +156,7 @@ def make_situation(rng, promp, arm, world, kinds):
         _, _, y_D, sigma_D = transfer_situation(rng, promp, arm, MIN_TRANSFER)
         P_D = arm.fk_positions(y_D)
         kind = kinds[int(rng.integers(len(kinds)))]
-        size = rng.uniform(*BOX_SIZE) if kind == 'box' else None
+        size = rng.uniform(*box_size) if kind == 'box' else None
         placed = {'kind': kind, 'model': world.box(size) if kind == 'box' else os.path.join(models_dir(), 'bottle.urdf'),
                   'size': None if size is None else size.tolist(),
                   'position': (P_D[int(rng.uniform(*PHASE) * (len(P_D) - 1)), :2] + rng.normal(0.0, 0.02, 2)).tolist(),
@@ -276,7 +276,7 @@ def evaluate(arm, adapter, situations, w, mode):
     return rows
 
 
-def scenario(name, mode, kinds, promp, arm, adapter, out, iterations, corrections, n_new, seed, peer):
+def scenario(name, mode, kinds, box_size, promp, arm, adapter, out, iterations, corrections, n_new, seed, peer):
     """Fig. 3.6b (fixed feedback in one situation) and the operator's corrections over new situations."""
     folder = os.path.join(out, f'{name}_models')
     os.makedirs(folder, exist_ok=True)
@@ -284,7 +284,7 @@ def scenario(name, mode, kinds, promp, arm, adapter, out, iterations, correction
     rng = np.random.default_rng(seed)
 
     def situation():
-        return make_situation(rng, promp, arm, world, kinds)
+        return make_situation(rng, promp, arm, world, kinds, box_size)
 
     # Fig. 3.6b: Algorithm 2 with one fixed feedback in one situation where the robot is not as preferred
     fixed = CoactiveLearner(None, arm=arm)
@@ -294,19 +294,22 @@ def scenario(name, mode, kinds, promp, arm, adapter, out, iterations, correction
         first = adapt(adapter, y_D, sigma_D, perceived, w0)
         if first.success and path_quality.passage_side(arm.fk_positions(first.y), true) != mode:
             break
-    else:
-        raise RuntimeError(f'{name}: no learning situation where the initial adaptation avoids differently')
+    else:   # every one tried already passes as preferred: the curve is measured on the last (printed)
+        print(f'{name}: the initial adaptation passed {mode} in all 40 situations tried; learning curve on the last')
     P_D = arm.fk_positions(y_D)
     y_bar = nudge(arm, first.y, seen(rng, true, OPERATOR_NOISE), mode, margin=FEEDBACK_MARGIN)
     P_bar = arm.fk_positions(y_bar)
-    curve, adapted = [], first
+    curve, adapted, curve_failure = [], first, ''
     for i in range(iterations):
         fixed.set_adapted(adapted.y, y_D, sigma_D, perceived, groups=np.zeros(len(perceived), int))
         curve.append(fixed.feedback(y_bar)['error'])
         adapted = adapt(adapter, y_D, sigma_D, perceived, fixed.weights)
-        if not adapted.success:
-            raise RuntimeError(f'{name}: adaptation at iteration {i + 1} failed: {adapted.reason}')
-    curve.append(learning_error(y_bar, adapted.y))
+        if not adapted.success:   # the curve ends here (its check fails)
+            curve_failure = f'adaptation at iteration {i + 1} failed: {adapted.reason}'
+            adapted = first
+            break
+    else:
+        curve.append(learning_error(y_bar, adapted.y))
     learn = {'imitation_clearance_m': arm_clearance(arm, y_D, true), 'obstacle': true.tolist(), 'placed': placed,
              'initial_side': path_quality.passage_side(arm.fk_positions(first.y), true),
              'initial_min_clearance_m': float(np.min(first.step_clearance)),
@@ -314,7 +317,7 @@ def scenario(name, mode, kinds, promp, arm, adapter, out, iterations, correction
              'feedback_min_clearance_m': clearance(P_bar, true),
              'feedback_quality': path_quality.summary(P_bar, P_D, true),
              'learned_side': path_quality.passage_side(arm.fk_positions(adapted.y), true),
-             'learning_curve_e': curve}
+             'learning_curve_e': curve, 'learning_curve_failure': curve_failure}
     fig, axes = plt.subplots(2, 2, figsize=(11, 8))
     plot_paths(axes[0, 0], axes[1, 0], [('imitation', P_D, 'k:'), ('adapted, initial w', arm.fk_positions(first.y), 'b-'),
                                         (f'feedback nudge {mode}', P_bar, 'g--'),
@@ -414,6 +417,7 @@ def checks_for(name, mode, res):
     preferred = sum(r['learned']['side'] == mode for r in rows)
     ratios = [r['learned']['quality']['length_ratio'] for r in rows if r['learned']['success']]
     e = np.asarray(res['learning_curve_e'])
+    complete = not res['learning_curve_failure'] and len(e) >= 2
     return {
         f'{name}: imitation penetrates the obstacle (learning + all new situations)':
             res['imitation_clearance_m'] < 0 and all(r['imitation_clearance_m'] < 0 for r in rows),
@@ -433,7 +437,7 @@ def checks_for(name, mode, res):
         f'{name}: back on the imitation within {100 * BACK_ON_PATH:.0f} cm away from the obstacle':
             all(r['learned']['quality'].get('excess_deviation_m', 1.0) <= BACK_ON_PATH for r in rows),
         f'Fig 3.6b ({name}): e(i) decreases and converges (e_last <= 0.9 e_1, no rise > 0.02 e_1, '
-        f'|e_last - e_prev| <= 0.02 e_1)': bool(e[-1] <= 0.9 * e[0] and np.all(np.diff(e) <= 0.02 * e[0])
+        f'|e_last - e_prev| <= 0.02 e_1)': bool(complete and e[-1] <= 0.9 * e[0] and np.all(np.diff(e) <= 0.02 * e[0])
                                                 and abs(e[-1] - e[-2]) <= 0.02 * e[0]),
     }
 
@@ -466,17 +470,18 @@ def main():
     checks = {'Fig 3.4: conditioning meets start/target (< 1e-3 rad) and beats the prior':
               f34['start_error_rad'] < 1e-3 and f34['target_error_rad'] < 1e-3
               and f34['rms_error_conditioned_rad'] < f34['rms_error_prior_rad']}
-    for seed, (name, mode, kinds) in enumerate(SCENARIOS):
+    for seed, (name, mode, kinds, box_size) in enumerate(SCENARIOS):
         if args.only and name != args.only:
             continue
-        res = scenario(name, mode, kinds, promp, arm, adapter, args.out, args.iterations, args.corrections,
+        res = scenario(name, mode, kinds, box_size, promp, arm, adapter, args.out, args.iterations, args.corrections,
                        args.situations, seed + 11, peer)
         results[name] = res
         print(f'\n{name} (preference {mode}): learning situation: imitation clearance '
               f'{res["imitation_clearance_m"]:+.3f} m, initial adaptation {res["initial_side"]} '
               f'(clearance {res["initial_min_clearance_m"]:+.3f} m), feedback {res["feedback_side"]}, after '
               f'{args.iterations} updates {res["learned_side"]}')
-        print('  e(i): ' + ' '.join(f'{e:.4f}' for e in res['learning_curve_e']))
+        print('  e(i): ' + ' '.join(f'{e:.4f}' for e in res['learning_curve_e']) + (
+            f' (then {res["learning_curve_failure"]})' if res['learning_curve_failure'] else ''))
         fq = res['feedback_quality']
         print(f'  feedback path: length {fq["length_ratio"]:.2f}x, loops {fq["backtracks"]}, '
               f'max deviation {fq["max_deviation_m"]:.3f} m, excess {fq["excess_deviation_m"]:.3f} m')

@@ -235,3 +235,23 @@ def test_compiled_nlp_matches_the_virtual_machine_and_is_cached(arm, imitation, 
     assert np.max(np.abs(a.y - b.y)) < 1e-6
     again = MPCAdapter(arm, horizon=3, n_obstacles=1, compiled=True, cache_dir=str(tmp_path))
     assert again.compile_status.startswith('cached')
+
+
+def test_the_signed_side_weight_chooses_left_or_right(arm, adapter, imitation):
+    """Eq. 3.18's signed direction weight (w_side in [-100, 100]): with the same w_beside a positive w_side
+    passes the obstacle on the left of the motion, a negative one on the right (passage choice and MPC)."""
+    from manip_learning_ros.adaptation.reward_features import obstacle_lefts
+    y_D, sigma_D, P_D = imitation
+    obstacle = np.array([[*P_D[T // 2] - [0.0, 0.0, 0.03], 0.05]])
+    left = obstacle_lefts(P_D, obstacle)[0]
+    lay = adapter.layout
+    for w_side, sign in ((40.0, 1.0), (-40.0, -1.0)):
+        w = lay.initial()
+        w[lay.O[0].start + 2], w[lay.O[0].start + 3] = 30.0, w_side
+        res = adapter.adapt(y_D, sigma_D, obstacle, w)
+        assert res.success, res.reason
+        P = arm.fk_positions(res.y)
+        assert res.passage == ('around left' if sign > 0 else 'around right')
+        assert path_quality.passage_side(P, obstacle[0]) == 'around'
+        across = (P[:, :2] - obstacle[0, :2]) @ left
+        assert sign * across[np.argmin(np.linalg.norm(P[:, :2] - obstacle[0, :2], axis=1))] > 0.05

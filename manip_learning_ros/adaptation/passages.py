@@ -22,7 +22,14 @@ that side's reward, never above a learned weight), which makes that side the loc
 signed w_side (reward_features: the left / right of the imitation's motion where it passes the obstacle,
 the direction the candidates 'around left / right' are nudged in) is not raised so: with w_beside 30 and
 w_side committed to -20 on 'around right' the path stayed out longer, 3.3 cm off the imitation 5 cm past
-the obstacle against 1.1 cm (test_mpc_adapter's imitation).  With the initial weights (w_E = 0) the
+the obstacle against 1.1 cm (test_mpc_adapter's imitation).  Over the obstacle w_side is 0 while the MPC
+adapts: it only says which side around it, and an "above" correction of a path that went around on the
+right raises it toward the left (the feedback's side feature, 0, exceeds the path's), which pulled the knife's
+MPC around the left of a 32 cm box although the passage chosen was over it (evidence_ch3; 1.58x long);
+and a negative w_beside (an "above" correction's "not beside it") is raised to 0 there: pulling the path
+toward the obstacle's axis below its top, with w_above 84, it made ipopt fail (maximum iterations) at
+steps 59-78 in 9 of 10 knife situations over boxes (evidence_ch3).  Both still count in the choice of
+the passage.  With the initial weights (w_E = 0) the
 shorter detour wins, as in thesis Fig. 3.5b; the learned obstacle weights then pick the preferred side
 (Fig. 3.5c), the learned w_side which side around it.  The comparison is over rough passages (not optimised), so a side wins only by what its
 features are worth under w: a learned preference must outweigh the longer detour's imitation cost.
@@ -59,11 +66,15 @@ def passage_candidates(arm, y_D, obstacles, margin=GUIDE_MARGIN, p_D=None):
 
 def committed_weights(w, layout, label, k):
     """The weights the MPC uses on passage `label` of obstacle k: w with the chosen side's obstacle
-    feature (w_Ok_above for 'above', w_Ok_beside for 'around ...') at least W_COMMIT (module docstring)."""
+    feature (w_Ok_above for 'above', w_Ok_beside for 'around ...') at least W_COMMIT and, over it, the
+    signed w_Ok_side 0 and w_Ok_beside at least 0 (module docstring)."""
     w = np.array(w, dtype=float)
     if label is not None:
         j = layout.O[k].start + (1 if label == 'above' else 2)
         w[j] = max(w[j], W_COMMIT)
+        if label == 'above':
+            w[layout.O[k].start + 3] = 0.0
+            w[layout.O[k].start + 2] = max(w[layout.O[k].start + 2], 0.0)
     return w
 
 

@@ -9,21 +9,26 @@ subgoals and the learned policy's subgoal fall in them.
 
 Held-out evaluation: candidate poses are drawn uniformly from the task's training range (seed 123); a pose
 is reachable if EpisodeRunner.reachable (the pre-grasp of some grasp height has IK and a collision-free
-approach on the true pose), the unreachable fraction is reported apart and the first --poses reachable
-poses are evaluated. Three subgoal distributions N(mu_g(s), Sigma_g): the fixed initial mu0, the constant
-mean of the tuned subgoals (the mean over the training states of the shipped run's tuned means: learning
-without a state dependence) and the learned policy; each alone (one episode with its mean subgoals) and
+approach on the true pose) and feasible if EpisodeRunner.feasible (some subgoal sequence of a grid has every
+primitive's entry and motion: the planner could find a plan); the unreachable and the reachable-but-infeasible
+fractions are reported apart and the first --poses feasible poses are evaluated. Three subgoal distributions
+N(mu_g(s), Sigma_g): the fixed initial mu0, the constant mean of the tuned subgoals (the mean over the
+training states of the shipped run's tuned means: learning without a state dependence) and the learned policy; each alone (one episode with its mean subgoals) and
 inside the planner (Algorithm 4 closed loop, 10 samples per primitive), --episodes times per pose (the PRM*
 roadmaps keep growing and the planner's seed changes, so repeated episodes are not copies; the order of
 the three rotates). Success rates per pose, 95 % intervals by a bootstrap over poses; paired comparisons
 over the same poses: the mean per-pose difference of success rates with its bootstrap interval and a
 sign-flip permutation test of it (accounts for the repeated stochastic outcomes of one pose). The planner
-also reports planning time (perception updates plus searches) and edge evaluations per run.
+also reports planning time (perception updates plus searches), edge evaluations and the subgoal samples drawn
+(the first set and every resample of run_closed_loop) per run.
 
-Figs 4.4-4.5: the inner loop of Algorithm 3 at --curve-states random reachable training states, for each lambda in
+Figs 4.4-4.5: the inner loop of Algorithm 3 at --curve-states random feasible training states, for each lambda in
 --lambdas (the same sampling seeds), --iterations iterations of 10 episodes: mean sequential cost
-J(Gamma_1) and success per iteration, averaged over the states with a 95 % t-band; or (--curves-from) the
-same from the records of a learning run (its lambda, its states where an episode succeeded).
+J(Gamma_1) and success per iteration of the sampled episodes and of the noise-free rollout of the mean
+(before each update and after the last: the cost of the policy itself, as PI2 learning curves show it),
+averaged over the states with a 95 % t-band, and the last-minus-first change over the states with a paired
+sign-flip test; or (--curves-from) the sampled curves from the records of a learning run (its lambda, its
+states where an episode succeeded).
 
 Perception error: the closed loop with the task's perception error (config/tasks/<task>.yaml `perception`,
 task_model.PoseEstimator) on --noise-poses reachable poses, and runs in which the estimate is drawn anew
@@ -46,6 +51,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import matplotlib  # noqa: E402
+import matplotlib.ticker  # noqa: E402
 matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 
@@ -71,7 +77,11 @@ def runner(task, noisy):
 
 
 def classify(task, state):
-    return bool(runner(task, False).reachable(np.asarray(state)))
+    """(reachable, feasible) of a pose on the truth: EpisodeRunner.reachable (the first primitive can start) and,
+    if so, EpisodeRunner.feasible (some subgoal sequence has every primitive's entry and motion)."""
+    r = runner(task, False)
+    reachable = bool(r.reachable(np.asarray(state)))
+    return reachable, reachable and bool(r.feasible(np.asarray(state)))
 
 
 def policies(task, learned, constant):
@@ -100,6 +110,7 @@ def evaluate_pose(task, state, learned, constant, episodes, seed, planner=True):
             out['planner'][b].append({'success': bool(info['success']), 'reason': info['reason'][:120],
                                       'planning_s': float(sum(info['plan_times']) + sum(info['update_times'])),
                                       'evaluations': info.get('stats', {}).get('evaluations'),
+                                      'subgoal_samples': info['subgoal_samples'],
                                       'subgoals': info.get('subgoals'), 'wall_s': time.time() - t0})
     return out
 
@@ -161,15 +172,22 @@ def summarise_sweeps(task, sweeps, learned, constant):
 
 
 def curve(task, state, lam, iterations, seed):
-    return curve_of(learn_state(task, state, iterations, 10, lam, seed), lam)
+    return curve_of(learn_state(task, state, iterations, 10, lam, seed, evaluate_mean=True), lam)
 
 
 def curve_of(rec, lam):
-    """Learning curve (mean J(Gamma_1) and success per iteration) of one state's Algorithm 3 record."""
-    return {'state': list(rec['state']), 'lambda': lam,
-            'mean_J1': [float(np.mean(np.array(h['sequential_costs'])[:, 0])) for h in rec['history']],
-            'success': [float(np.mean(h['success'])) for h in rec['history']], 'history': rec['history'],
-            'mu': rec['mu']}
+    """Learning curve of one state's Algorithm 3 record: mean J(Gamma_1) and success of the K sampled episodes
+    per iteration, and (records with mean rollouts, learn_state(evaluate_mean=True)) J(Gamma_1) and success of
+    the noise-free rollout of the mean before each update and after the last one."""
+    hist = rec['history']
+    out = {'state': list(rec['state']), 'lambda': lam,
+           'mean_J1': [float(np.mean(np.array(h['sequential_costs'])[:, 0])) for h in hist],
+           'success': [float(np.mean(h['success'])) for h in hist], 'history': hist, 'mu': rec['mu']}
+    if rec.get('final_rollout'):
+        rollouts = [h['mean_rollout'] for h in hist] + [rec['final_rollout']]
+        out['rollout_J1'] = [float(r['sequential_costs'][0]) for r in rollouts]
+        out['rollout_success'] = [float(r['success']) for r in rollouts]
+    return out
 
 
 # ------------------------------------------------------------------ statistics
@@ -208,9 +226,12 @@ def summarise(rows, part, rng):
             runs = [e for r in rows for e in r[part][b]]
             out[b]['planning_s_median'] = float(np.median([e['planning_s'] for e in runs]))
             out[b]['evaluations_median'] = float(np.median([e['evaluations'] or 0 for e in runs]))
+            out[b]['subgoal_samples_mean'] = float(np.mean([e['subgoal_samples'] for e in runs]))
         out['planning_time_ratio_learned_to_mu0'] = out['learned']['planning_s_median'] / out['mu0']['planning_s_median']
         out['evaluations_ratio_learned_to_mu0'] = (out['learned']['evaluations_median'] /
                                                    max(out['mu0']['evaluations_median'], 1.0))
+        out['samples_ratio_learned_to_mu0'] = (out['learned']['subgoal_samples_mean'] /
+                                               out['mu0']['subgoal_samples_mean'])
     return out
 
 
@@ -243,29 +264,51 @@ def savefig(fig, path):
     atomic_write_bytes(path, buf.getvalue())
 
 
-def figures(task, curves, out):
-    """Fig 4.5: mean J(Gamma_1) and success over iterations per lambda (mean over states, 95 % t-band);
-    Fig 4.4: the subgoal samples of the first state at lambda = 1 (or the first lambda), coloured by cost."""
+CURVE_KEYS = {'mean_J1': ('J(Gamma_1)', 'K sampled episodes', '--'), 'success': ('success', 'K sampled episodes', '--'),
+              'rollout_J1': ('J(Gamma_1)', 'rollout of the mean', '-'),
+              'rollout_success': ('success', 'rollout of the mean', '-')}
+
+
+def figures(task, curves, out, rng):
+    """Fig 4.5: J(Gamma_1) and success over iterations per lambda, of the K sampled episodes and (if recorded)
+    of the noise-free rollout of the mean (mean over states, 95 % t-band), with the first-to-last change of
+    each over the states (mean, 95 % t-interval, paired sign-flip p); Fig 4.4: the subgoal samples of the
+    first state with a successful episode at lambda = 1 (or the first lambda), coloured by cost."""
     from scipy.stats import t as student
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    lams = sorted({c['lambda'] for c in curves})
+    fig, axes = plt.subplots(2, len(lams), figsize=(4.4 * len(lams), 6.4), squeeze=False, sharey='row')
     summary = {}
-    for lam in sorted({c['lambda'] for c in curves}):
+    for n, lam in enumerate(lams):
         cs = [c for c in curves if c['lambda'] == lam]
-        for ax, key in zip(axes, ('mean_J1', 'success')):
+        for key, (what, of, style) in CURVE_KEYS.items():
+            if key not in cs[0]:
+                continue
             Y = np.array([c[key] for c in cs])
             m = Y.mean(axis=0)
-            h = student.ppf(0.975, len(Y) - 1) * Y.std(axis=0, ddof=1) / np.sqrt(len(Y)) if len(Y) > 1 else 0 * m
-            ax.plot(range(len(m)), m, '-o', label=f'lambda={lam}')
-            ax.fill_between(range(len(m)), m - h, m + h, alpha=0.2)
-            summary.setdefault(str(lam), {})[key] = {'mean': m.tolist(), 'ci95_half': np.asarray(h).tolist()}
-    axes[0].set_ylabel('mean sequential cost J(Gamma_1)')
-    axes[1].set_ylabel('episode success')
-    for ax in axes:
-        ax.set_xlabel('iteration')
-        ax.legend()
-    fig.suptitle(f'Fig 4.5: Algorithm 3 over {len(curves) // max(len(summary), 1)} training states (95 % bands)')
+            tq = student.ppf(0.975, len(Y) - 1) if len(Y) > 1 else 0.0
+            h = tq * Y.std(axis=0, ddof=1) / np.sqrt(len(Y)) if len(Y) > 1 else 0 * m
+            d = Y[:, -1] - Y[:, 0]
+            dh = tq * d.std(ddof=1) / np.sqrt(len(d)) if len(d) > 1 else 0.0
+            ax = axes[0 if what.startswith('J') else 1, n]
+            colour = 'C0' if style == '-' else 'C1'
+            ax.plot(range(len(m)), m, style, marker='o', color=colour, label=of)
+            ax.fill_between(range(len(m)), m - h, m + h, color=colour, alpha=0.15)
+            summary.setdefault(f'{lam:g}', {'states': len(cs)})[key] = {
+                'mean': m.tolist(), 'ci95_half': np.asarray(h).tolist(),
+                'last_minus_first': {'mean': float(d.mean()), 'ci95': [float(d.mean() - dh), float(d.mean() + dh)],
+                                     'p_sign_flip': sign_flip_p(d, rng)}}
+        axes[0, n].set_title(f'lambda = {lam:g}')
+        axes[1, n].set_xlabel('iteration (number of mean updates)')
+    axes[0, 0].set_ylabel('sequential cost J(Gamma_1)')
+    axes[1, 0].set_ylabel('episode success')
+    for ax in axes.ravel():
+        ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
+        ax.legend(fontsize=7)
+    fig.suptitle(f'Fig 4.5: Algorithm 3 at {len(curves) // max(len(summary), 1)} training states '
+                 f'(mean, 95 % bands; sigma_g {np.round(task.sigma, 3).tolist()})')
     savefig(fig, os.path.join(out, 'fig4_5_learning_curve.png'))
     ref = [c for c in curves if c['lambda'] == 1.0] or curves
+    ref = [c for c in ref if any(any(h['success']) for h in c['history'])] or ref  # the first state with a success
     hist = ref[0]['history']
     fig, axes = plt.subplots(1, len(task.primitives), figsize=(4.6 * len(task.primitives), 3.8))
     for i, ax in enumerate(axes):
@@ -293,7 +336,7 @@ def main():
     ap.add_argument('--episodes', type=int, default=3, help='episodes per pose and distribution')
     ap.add_argument('--workers', type=int, default=2)
     ap.add_argument('--iterations', type=int, default=4)
-    ap.add_argument('--curve-states', type=int, default=4)
+    ap.add_argument('--curve-states', type=int, default=8)
     ap.add_argument('--lambdas', type=float, nargs='+', default=[0.1, 1.0, 10.0])
     ap.add_argument('--noise-poses', type=int, default=20)
     ap.add_argument('--sweep-states', type=float, nargs='+', default=[0.8, 0.2, -0.1, -0.5, 0.8, 0.2, -0.1, -0.25,
@@ -328,11 +371,15 @@ def main():
         sweep_jobs, curve_jobs, pose_jobs, noise_jobs, change_jobs = [], [], [], [], []
         if parts & {'held_out', 'perception'}:
             candidates = random_states(task, args.candidates, np.random.default_rng(args.seed))
-            reach = list(ex.map(classify, [task.name] * len(candidates), candidates.tolist()))
-            poses = candidates[np.array(reach, bool)][:args.poses]
-            results['reachability'] = {'candidates': len(candidates), 'reachable': int(np.sum(reach)),
-                                       'unreachable_fraction': 1.0 - float(np.mean(reach)),
-                                       'unreachable': candidates[~np.array(reach, bool)].tolist()}
+            reach, feasible = np.array(list(ex.map(classify, [task.name] * len(candidates), candidates.tolist())),
+                                       bool).reshape(-1, 2).T
+            poses = candidates[feasible][:args.poses]
+            results['reachability'] = {'candidates': len(candidates), 'reachable': int(reach.sum()),
+                                       'feasible': int(feasible.sum()),
+                                       'unreachable_fraction': 1.0 - float(reach.mean()),
+                                       'reachable_infeasible_fraction': float(np.mean(reach & ~feasible)),
+                                       'unreachable': candidates[~reach].tolist(),
+                                       'reachable_infeasible': candidates[reach & ~feasible].tolist()}
         if 'sweep' in parts:
             lo, hi = task.bounds[args.sweep_subgoal]
             values = np.round(np.linspace(lo, hi, args.sweep_values), 4).tolist()
@@ -347,10 +394,10 @@ def main():
             grid = training_states(task)
             order = grid[np.random.default_rng(7).permutation(len(grid))]
             curve_states = []
-            for s in order:  # the first --curve-states reachable grid states of a random order
+            for s in order:  # the first --curve-states feasible grid states of a random order
                 if len(curve_states) == args.curve_states:
                     break
-                if classify(task.name, s.tolist()):
+                if classify(task.name, s.tolist())[1]:
                     curve_states.append(s)
             curve_jobs = [ex.submit(curve, task.name, s.tolist(), lam, args.iterations, 7 + j)
                           for j, s in enumerate(curve_states) for lam in args.lambdas]
@@ -382,7 +429,7 @@ def main():
                                'planner': summarise([r for r in rows if r['planner']['mu0']], 'planner', rng),
                                'rows': rows}
     if 'figs' in parts:
-        results['figs_4_4_4_5'] = figures(task, curves, args.out)
+        results['figs_4_4_4_5'] = figures(task, curves, args.out, rng)
         results['curves'] = [{k: v for k, v in c.items() if k != 'history'} for c in curves]
     if 'perception' in parts:
         ok = np.array([n['success'] for n in noisy], float)
@@ -415,8 +462,9 @@ def report(results):
 def held_out_report(results):
     r, h = results['reachability'], results['held_out']
     lines = [f"reachable: {r['reachable']} of {r['candidates']} candidate poses (unreachable fraction "
-             f"{r['unreachable_fraction']:.2f}); {h['poses']} reachable poses ({h['planner_poses']} in the planner) x "
-             f"{h['episodes_per_pose']} episodes"]
+             f"{r['unreachable_fraction']:.2f}), feasible {r['feasible']} (reachable but infeasible fraction "
+             f"{r['reachable_infeasible_fraction']:.2f}); {h['poses']} feasible poses ({h['planner_poses']} in the "
+             f"planner) x {h['episodes_per_pose']} episodes"]
     for part in ('alone', 'planner'):
         s = h[part]
         cells = [f"{b} {s[b]['success']:.2f} [{s[b]['ci95'][0]:.2f}, {s[b]['ci95'][1]:.2f}]" for b in BASELINES]
@@ -428,7 +476,10 @@ def held_out_report(results):
     p = h['planner']
     lines.append('planner planning time median ' + ', '.join(f"{b} {p[b]['planning_s_median']:.2f} s" for b in BASELINES)
                  + f"; learned/mu0 {p['planning_time_ratio_learned_to_mu0']:.2f}; edge evaluations median "
-                 + ', '.join(f"{b} {p[b]['evaluations_median']:.0f}" for b in BASELINES))
+                 + ', '.join(f"{b} {p[b]['evaluations_median']:.0f}" for b in BASELINES)
+                 + '; subgoal samples drawn per run, mean ' + ', '.join(f"{b} {p[b]['subgoal_samples_mean']:.1f}"
+                                                                        for b in BASELINES)
+                 + f"; learned/mu0 {p['samples_ratio_learned_to_mu0']:.2f}")
     for name, d in results['state_dependence'].items():
         lines.append(f"state dependence of {name} (first iteration, {d['states']} states): ANOVA F = {d['F']:.2f}, "
                      f"p = {d['p']:.2g}, eta^2 {d['eta2']:.2f}; sd of the state means {d['sd_of_state_means']:.3f} vs "
@@ -437,9 +488,16 @@ def held_out_report(results):
 
 
 def figs_report(results):
-    return [f"lambda {lam}: mean J(Gamma_1) per iteration {np.round(c['mean_J1']['mean'], 2).tolist()} "
-            f"(+- {np.round(c['mean_J1']['ci95_half'], 2).tolist()}), success {np.round(c['success']['mean'], 2).tolist()}"
-            for lam, c in results['figs_4_4_4_5'].items()]
+    lines = []
+    for lam, c in results['figs_4_4_4_5'].items():
+        for key, (what, of, _) in CURVE_KEYS.items():
+            if key in c:
+                d = c[key]['last_minus_first']
+                lines.append(f"lambda {lam} ({c['states']} states), {what} of the {of}: "
+                             f"{np.round(c[key]['mean'], 2).tolist()} (+- {np.round(c[key]['ci95_half'], 2).tolist()});"
+                             f" last - first {d['mean']:+.2f} [{d['ci95'][0]:+.2f}, {d['ci95'][1]:+.2f}], "
+                             f"p = {d['p_sign_flip']:.3g}")
+    return lines
 
 
 def perception_report(results):

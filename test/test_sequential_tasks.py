@@ -132,6 +132,17 @@ def test_episode_success_and_failure(runner):
         runner.run(np.array([0.0, np.nan, 0.0]))
 
 
+def test_reachable_and_feasible_poses(runner):
+    """A pose where episodes succeed is reachable (the pre-grasp exists) and feasible (a whole subgoal sequence
+    has its entries and motions); at [0.7, 0.1, -0.1, 0.5] (turned away, near the robot) no grasp height has a
+    pre-grasp; at [0.85, 0.25, 0.1, 0.5] the pre-grasp exists but no subgoal sequence of the grid gets through
+    (none of 135 episodes of Algorithm 3 succeeded there): reachable, not feasible."""
+    assert runner.reachable(GOOD_STATE) and runner.feasible(GOOD_STATE)
+    assert not runner.reachable(np.array([0.7, 0.1, -0.1, 0.5]))
+    starts_only = np.array([0.85, 0.25, 0.1, 0.5])
+    assert runner.reachable(starts_only) and not runner.feasible(starts_only)
+
+
 def test_pick_place_task_runs_with_the_same_machinery():
     runner = EpisodeRunner('pick_place')
     runner.set_state(np.array([0.6, 0.2, -0.1, 0.0]))

@@ -10,8 +10,9 @@ from manip_learning_ros import storage
 from manip_learning_ros.paths import share_path
 from manip_learning_ros.sequential.task_model import load_task
 from manip_learning_ros.storage import atomic_write_json, read_json
-from manip_learning_ros.sequential.subgoal_learning import (SubgoalPolicy, fit_policy, learn_policy, probability_weights,
-                                                 sample_subgoals, state_explained, update_mean)
+from manip_learning_ros.sequential.subgoal_learning import (SubgoalPolicy, fit_policy, improve, learn_policy,
+                                                            probability_weights, sample_subgoals, state_explained,
+                                                            update_mean)
 
 
 def test_probability_weights_eq_4_10():
@@ -37,6 +38,44 @@ def test_mean_update_uses_each_primitives_sequential_cost():
     assert mu[0] == pytest.approx(1.0, abs=1e-6) and mu[1] == pytest.approx(1.0, abs=1e-6)
     with pytest.raises(ValueError):
         update_mean(G, J[:, :1], 1.0)
+
+
+def window_episode(target, window, w_T=10.0, w_c=0.1):
+    """A synthetic sequential task of two primitives: the episode succeeds when every subgoal lies within
+    `window` of `target`; a primitive costs w_c (1 + its squared miss) when it succeeds, w_T when it or an
+    earlier one fails (as in episodes.EpisodeRunner: the episode stops at the first failure)."""
+    def episode(g):
+        miss = np.abs(np.asarray(g) - target) / window
+        ok = miss < 1.0
+        failed = np.cumsum(~ok) > 0
+        costs = np.where(failed, w_T, w_c * (1.0 + miss ** 2))
+        return np.cumsum(costs[::-1])[::-1], bool(ok.all()), '' if ok.all() else 'outside the window'
+    return episode
+
+
+def test_the_inner_loop_lowers_the_cost_of_the_mean_and_of_the_samples():
+    """Algorithm 3's inner loop (improve) on the synthetic window task, the mean starting outside the
+    window (its rollout fails): over 20 seeds the update of eq. 4.11 carries the mean into the window within
+    4 iterations of K = 10 (its noise-free rollout succeeds), and the mean cost of the sampled episodes falls
+    from the first to the last iteration. Weights that ignored the costs (a random walk of the mean) or
+    pointed away from the cheap samples fail this."""
+    target, window = np.array([0.3, -0.2]), np.array([0.25, 0.25])
+    episode = window_episode(target, window)
+    bounds = np.array([[-1.0, 1.0], [-1.0, 1.0]])
+    first, last, final_ok = [], [], []
+    for seed in range(20):
+        mu, history, final = improve(episode, [0.0, 0.0], [0.12, 0.12], bounds, iterations=4, k=10, lam=1.0,
+                                     rng=np.random.default_rng(seed), evaluate_mean=True)
+        assert history[0]['mean_rollout']['success'] is False and len(history) == 4
+        first.append(np.mean(np.array(history[0]['sequential_costs'])[:, 0]))
+        last.append(np.mean(np.array(history[-1]['sequential_costs'])[:, 0]))
+        final_ok.append(final['success'])
+        assert np.allclose(final['sequential_costs'], episode(mu)[0])
+    assert np.mean(final_ok) >= 0.9
+    assert np.mean(last) < 0.5 * np.mean(first)
+    _, history, final = improve(episode, [0.0, 0.0], [0.12, 0.12], bounds, iterations=1, k=4,
+                                rng=np.random.default_rng(0))
+    assert final is None and 'mean_rollout' not in history[0]
 
 
 def test_sampling_respects_bounds():

@@ -5,16 +5,24 @@
 # door angle is g2 + yaw, microwave.py "Subgoal frames"): in the microwave's frame (the thesis' wording) the
 # same door angles (near 0.7 rad) succeeded at every pose swept and a constant subgoal did as well as a learned
 # one; in the robot's frame the best g2 moves with the yaw (about 0.6 at yaw 0, 1.2-1.4 at yaw -0.5), so it
-# has to be learned per state. Its sigma (0.35, was 0.15) lets the samples of Algorithm 3 reach the best g2
-# of the range's edges from mu0; its bounds hold the useful door angles (0.4-1.1 rad) at every yaw of the range.
+# has to be learned per state. Sigma_g is the thesis' "known independent standard covariance", read as the
+# exploration width the subgoals' success windows allow: one-episode sweeps of one subgoal (the others at a
+# successful sample) at 4 training states succeeded over spans of 0.14-0.18 m of grasp height (0.02 m steps;
+# the lower edge 0-0.04 m below mu0), 0.3-0.4 rad of g2 (0.1 rad steps) and 0-0.2 rad of pitch (0.1 steps):
+# sigma is a quarter of the narrowest window with half a step either side for g2 and the pitch, and half the
+# margin below mu0 for the grasp height. Episodes sampled around those successful subgoals
+# succeeded in 5 of 40 with the sigmas before (0.04, 0.35, 0.2), in 69 of 120 with these (0.02, 0.12, 0.05);
+# over 80 each, 39 with the grasp height's 0.04, 49 with a pitch sigma of 0.1, 37 with a g2 sigma of 0.2
+# (README, chapter 4). With the sigmas before, eq. 4.10's weights rested on one or two successes per
+# iteration and the mean did not improve. The bounds hold the useful door angles (0.4-1.1 rad) at every yaw.
 name: microwave
 scene: microwave
 object: microwave
 implementation: manip_learning_ros.sequential.microwave:MicrowaveTask   # the TaskImplementation of its primitives
 primitives:
-  - {name: reach_grasp, subgoal: grasp_z_offset, unit: m, mu0: -0.1, sigma: 0.04, bounds: [-0.16, 0.16]}
-  - {name: pull_open, subgoal: pull_angle, unit: rad, mu0: 0.8, sigma: 0.35, bounds: [0.0, 1.8]}
-  - {name: insert_push, subgoal: insert_pitch, unit: rad, mu0: 0.0, sigma: 0.2, bounds: [-0.9, 0.9]}
+  - {name: reach_grasp, subgoal: grasp_z_offset, unit: m, mu0: -0.1, sigma: 0.02, bounds: [-0.16, 0.16]}
+  - {name: pull_open, subgoal: pull_angle, unit: rad, mu0: 0.8, sigma: 0.12, bounds: [0.0, 1.8]}
+  - {name: insert_push, subgoal: insert_pitch, unit: rad, mu0: 0.0, sigma: 0.05, bounds: [-0.9, 0.9]}
 # training states: microwave position grid and yaw grid (thesis: 5 cm, 0.25 rad -> 625 states)
 training:
   position_min: [0.7, 0.1, -0.1]

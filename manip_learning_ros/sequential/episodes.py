@@ -111,6 +111,37 @@ class EpisodeRunner:
         grids = [np.linspace(*self.task.bounds[j], int(n)) for j in deps]
         return any(scene.entry(0, dict(zip(deps, map(float, g))))[0] is not None for g in itertools.product(*grids))
 
+    def feasible(self, state, n=9):
+        """Whether the planner can find a subgoal sequence at `state` (on the true pose): some subgoal vector of
+        an n-point grid over each subgoal's bounds has every primitive's entry and constrained motion
+        (PlanScene.entry, PlanScene.motion: the IK and collision-checked Cartesian motions the spatiotemporal
+        roadmap evaluates), each motion starting where the previous primitive's ended; the free-space transits
+        (PRM* queries) are not checked. Depth-first over the primitives, the scene caching what the subgoal
+        combinations share. A pose that is reachable but not feasible has a first primitive the arm can start
+        and no sequence the planner could complete."""
+        self.set_state(state)
+        self.sim.reset()
+        ctx = self.sim.task_context()
+        self.checker.update_from_context(ctx)
+        scene = self.task.impl.plan_scene(self, ctx)
+        plans = [self.task.planning(i) for i in range(len(self.task.primitives))]
+        grids = [np.linspace(*b, int(n)) for b in self.task.bounds]
+
+        def search(i, chosen, q):
+            if i == len(plans):
+                return True
+            for g in grids[i]:
+                values = {**chosen, i: float(g)}
+                sub = {j: values[j] for j in plans[i].depends}
+                q_start = q if plans[i].transit is None else scene.entry(i, sub)[0]
+                if q_start is None:
+                    continue
+                steps, q_end, _ = scene.motion(i, sub, q_start)
+                if steps is not None and search(i + 1, values, q_end):
+                    return True
+            return False
+        return search(0, {}, self.sim.joint_positions(LIMB))
+
     def planner(self, key):
         """The PRM* planner of roadmap `key` (one per primitive motion), created on first use."""
         if key not in self.planners:

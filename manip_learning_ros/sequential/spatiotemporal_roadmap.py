@@ -405,7 +405,8 @@ def run_closed_loop(runner, policy, state, perturb=None, update_period=0.5, n_sa
     costs keep using sigma_g, so the likeliest feasible subgoals still win). After the object moved, the
     samples kept from before were drawn at the old pose: the first new set is then drawn at the moved pose's
     own spread. Returns a dict: success, reason, outcome (the task's success check), subgoals, re-plans (all,
-    and those at the entry: entry_replans), every look (sim time, at the entry or not, change of the
+    and those at the entry: entry_replans), the subgoal sets drawn after the first (resamples) and the subgoal
+    samples drawn in all (subgoal_samples), every look (sim time, at the entry or not, change of the
     estimate since the plan, re-planned), the estimates planned on ('poses'; their grasp link positions
     'grasp_links'), planning times, the p1 roadmap's configurations ('roadmap') and the joint path of the
     last plan ('path').
@@ -416,8 +417,8 @@ def run_closed_loop(runner, policy, state, perturb=None, update_period=0.5, n_sa
     sim.clear_contacts()
     runner.estimator.redraw()
     st = SpatiotemporalRoadmap(runner, policy, n_samples, seed)
-    info = {'replans': 0, 'entry_replans': 0, 'plan_times': [], 'update_times': [], 'success': False, 'reason': '',
-            'poses': [], 'grasp_links': [], 'looks': []}
+    info = {'replans': 0, 'entry_replans': 0, 'resamples': 0, 'subgoal_samples': 0, 'plan_times': [],
+            'update_times': [], 'success': False, 'reason': '', 'poses': [], 'grasp_links': [], 'looks': []}
     last_pose = plan_edges = None
     touching = ()
     at_entry = False  # the transit into the first primitive's entry has ended
@@ -444,8 +445,10 @@ def run_closed_loop(runner, policy, state, perturb=None, update_period=0.5, n_sa
             st.update(ctx, grow_seconds=0.3 if last_pose is None else 0.05)
             info['update_times'].append(time.time() - t0)
             t0 = time.time()
-            cost, plan_edges, _ = st.plan_or_resample(sim.joint_positions(LIMB), last_pose is not None, resample)
+            cost, plan_edges, drawn = st.plan_or_resample(sim.joint_positions(LIMB), last_pose is not None, resample)
             info['plan_times'].append(time.time() - t0)
+            info['resamples'] += drawn
+            info['subgoal_samples'] = int(n_samples) * (1 + info['resamples'])
             info['replans'] += last_pose is not None
             info['entry_replans'] += at_entry
             info['poses'].append(pose.tolist())

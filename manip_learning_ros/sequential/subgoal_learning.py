@@ -1,24 +1,28 @@
 """Subgoal learning by practice (thesis 4.3.2-4.3.3, Algorithm 3).
 
 Inner loop (per training state s^j): in each iteration K subgoal vectors are drawn from N(mu_g, Sigma_g)
-(diagonal Sigma_g from the task model, samples clipped to the subgoal bounds), each is planned and executed
-as an episode (episodes.EpisodeRunner), the per-primitive costs J(T_i) (eqs. 4.6-4.8) give the
-sequential costs J(Gamma_i) (eq. 4.9), the probability weights P(Gamma_i)_k = softmax_k(-J(Gamma_i)_k / lambda)
-(eq. 4.10) and the mean of every primitive's subgoal is updated with its own weights (eq. 4.11).
+(diagonal Sigma_g from the task model: the thesis' "known independent standard covariance", read as the
+exploration width the subgoals' success windows allow, config/tasks/microwave.yaml; samples clipped to the
+subgoal bounds), each is planned and executed as an episode (episodes.EpisodeRunner), the per-primitive
+costs J(T_i) (eqs. 4.6-4.8) give the sequential costs J(Gamma_i) (eq. 4.9), the probability weights
+P(Gamma_i)_k = softmax_k(-J(Gamma_i)_k / lambda) (eq. 4.10) and the mean of every primitive's subgoal is
+updated with its own weights (eq. 4.11); improve() is this loop on any episode function.
 Outer loop: regression mu_g = W phi(s) (eq. 4.12) on the tuned means, 4:1 train/test split, with one of two
 feature maps phi: the handle pose (x, y, z, cos/sin yaw, bias; least squares, a small ridge term with the
 bias unpenalised keeps it well-posed on a reduced grid), or normalised Gaussian kernels of the pose around
 the training states (W = their tuned means: Nadaraya-Watson regression, fit_policy(bandwidth=...)).
 Readings chosen here: states in which no episode succeeded in any iteration are left out of the regression
 (all their costs are equal, so eq. 4.11 only averages random samples and carries no information). The
-tools default to kernels 0.5 grid spacings wide (on the 625-state grid of the microwave's earlier model, its
-pull angle in the microwave's frame, they carried the tuned subgoals to validation poses better than the
-linear map); the shipped microwave policy is the linear map of the thesis (bandwidth 0), since with the pull
-angle in the robot's frame the tuned pull angle is about linear in the yaw (README, chapter 4), and regresses
-only the subgoals the state explains (learn_policy(explained_only=True), state_explained: a one-way ANOVA of
-the first iteration's successful samples, where every state samples from N(mu0, Sigma_g)); the others keep
-the constant mean of the tuned subgoals, since regressing them carried only sampling noise to new poses
-(README). L = 2 iterations by default: a third one did not improve the tuned means (README).
+kernels (bandwidth > 0) carried the tuned subgoals of the microwave's earlier model (its pull angle in the
+microwave's frame, 625-state grid) to validation poses better than the linear map; the shipped microwave
+policy, and the default of the tools (learn_subgoals.py, the subgoal_learner node), is the linear map of the
+thesis (bandwidth 0), since with the pull angle in the robot's frame the tuned pull angle is about linear in
+the yaw (README, chapter 4), and regresses only the subgoals the state explains (learn_policy(explained_only=
+True), state_explained: a one-way ANOVA of the first iteration's successful samples, where every state
+samples from N(mu0, Sigma_g)); the others keep the constant mean of the tuned subgoals, since regressing them
+carried only sampling noise to new poses (README). L = 2 iterations by default (the full 625-state grid
+took 28 min with them); the shipped policy used L = 3 on the stride-2 grid, where the sampled episodes'
+success rose over all three (README).
 
 Parallelism: the unit of work is one training state (all its iterations run in one worker, so the per-state
 PRM* roadmaps are reused by all K x L episodes). `learn_policy(executor=...)` takes anything with a
@@ -85,28 +89,56 @@ def _runner(task):
     return _RUNNERS[key]
 
 
-def learn_state(task, state, iterations=2, k=10, lam=1.0, seed=0, mu0=None):
-    """Algorithm 3 inner loop for one training state; returns a JSON-able record with the history."""
+def improve(episode, mu0, sigma, bounds, iterations=2, k=10, lam=1.0, rng=None, evaluate_mean=False):
+    """Algorithm 3's inner loop (eqs. 4.9-4.11) on any episode function episode(g) -> (sequential costs
+    J(Gamma_i) (N,), success, reason): per iteration K samples of N(mu, Sigma_g) (sample_subgoals), their
+    episodes, the mean update of eq. 4.11. Returns (final mean, history, final_rollout): history has per
+    iteration the mean, samples, sequential costs, successes and reasons.
+
+    evaluate_mean: also roll out each iteration's mean and the final one without exploration noise (the
+    cost of the policy itself, what PI2 learning curves report beside the noisy samples): each history entry
+    gets 'mean_rollout' {sequential_costs, success, reason} of its mean; final_rollout is that of the final
+    mean (None without evaluate_mean). The rollouts do not enter the update."""
+    rng = np.random.default_rng() if rng is None else rng
+
+    def rollout(g):
+        J, ok, why = episode(g)
+        return {'sequential_costs': np.asarray(J, float).tolist(), 'success': bool(ok), 'reason': why}
+    mu = np.asarray(mu0, float).copy()
+    history = []
+    for _ in range(int(iterations)):
+        G = sample_subgoals(mu, sigma, bounds, k, rng)
+        results = [episode(g) for g in G]
+        J = np.array([r[0] for r in results], float)
+        entry = {'mu': mu.tolist(), 'samples': G.tolist(), 'sequential_costs': J.tolist(),
+                 'success': [bool(r[1]) for r in results], 'reasons': [r[2] for r in results]}
+        if evaluate_mean:
+            entry['mean_rollout'] = rollout(mu)
+        history.append(entry)
+        mu = update_mean(G, J, lam)
+    return mu, history, rollout(mu) if evaluate_mean else None
+
+
+def learn_state(task, state, iterations=2, k=10, lam=1.0, seed=0, mu0=None, evaluate_mean=False):
+    """Algorithm 3 inner loop (improve) for one training state, its episodes run by this process's
+    EpisodeRunner; returns a JSON-able record with the history (and the mean rollouts: evaluate_mean)."""
     task = load_task(task)
-    rng = np.random.default_rng(seed)
     runner = _runner(task)
     runner.set_state(np.asarray(state, float))
     phi = features(runner.perceive(), task)
-    mu = task.mu0.copy() if mu0 is None else np.asarray(mu0, float)
-    history = []
+
+    def episode(g):
+        res = runner.run(g)
+        return res.sequential_costs(), res.success, res.reason[:120]
     t0 = time.time()
-    for _ in range(int(iterations)):
-        G = sample_subgoals(mu, task.sigma, task.bounds, k, rng)
-        results = [runner.run(g) for g in G]
-        J = np.array([r.sequential_costs() for r in results])
-        new_mu = update_mean(G, J, lam)
-        history.append({'mu': mu.tolist(), 'samples': G.tolist(), 'sequential_costs': J.tolist(),
-                        'success': [bool(r.success) for r in results],
-                        'reasons': [r.reason[:120] for r in results]})
-        mu = new_mu
-    return {'state': np.asarray(state, float).tolist(), 'features': phi.tolist(), 'mu': mu.tolist(),
-            'history': history, 'seconds': time.time() - t0, 'episodes': int(iterations) * int(k),
-            'worker': f'{socket.gethostname()}:{os.getpid()}'}
+    mu, history, final = improve(episode, task.mu0 if mu0 is None else mu0, task.sigma, task.bounds, iterations,
+                                 k, lam, np.random.default_rng(seed), evaluate_mean)
+    rec = {'state': np.asarray(state, float).tolist(), 'features': phi.tolist(), 'mu': mu.tolist(),
+           'history': history, 'seconds': time.time() - t0, 'episodes': int(iterations) * int(k),
+           'worker': f'{socket.gethostname()}:{os.getpid()}'}
+    if evaluate_mean:
+        rec['final_rollout'] = final
+    return rec
 
 
 def kernel_features(phi, centres, bandwidth):

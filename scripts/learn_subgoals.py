@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """Learn the subgoal policy of a sequential task (thesis Algorithm 3 + eq. 4.12) and save it atomically.
 
-Example (the shipped policy, stopped after 61 of the 81 states):  .venv/bin/python scripts/learn_subgoals.py \
-    --grid-stride 2 --iterations 2 --samples 10 --bandwidth 0 --explained-only --workers 2 \
+Example (the shipped policy; the defaults are its recipe: eq. 4.12 linear, only the subgoals the state explains
+regressed):  .venv/bin/python scripts/learn_subgoals.py --grid-stride 2 --iterations 3 --samples 10 --workers 2 \
     --out data/subgoal_policies/microwave.json
 Per-state results go to <out>.states.json as they finish; --resume continues a stopped run.
 """
@@ -23,10 +23,11 @@ def main():
     ap.add_argument('--iterations', type=int, default=2)
     ap.add_argument('--samples', type=int, default=10, help='K episodes per iteration')
     ap.add_argument('--lam', type=float, default=1.0)
-    ap.add_argument('--bandwidth', type=float, default=0.5,
-                    help='eq. 4.12 with kernel features this many grid spacings wide (0: linear features)')
-    ap.add_argument('--explained-only', action='store_true',
-                    help='regress only the subgoals the state explains (subgoal_learning.state_explained)')
+    ap.add_argument('--bandwidth', type=float, default=0.0,
+                    help='eq. 4.12 with kernel features this many grid spacings wide (0, the default: linear features)')
+    ap.add_argument('--explained-only', action=argparse.BooleanOptionalAction, default=True,
+                    help='regress only the subgoals the state explains (subgoal_learning.state_explained; the '
+                         'default), the others keep the constant mean of the tuned subgoals')
     ap.add_argument('--workers', type=int, default=2)
     ap.add_argument('--resume', action='store_true')
     ap.add_argument('--seed', type=int, default=0)
@@ -49,8 +50,8 @@ def main():
     finally:
         if executor is not None:
             executor.close()
-    policy.save(out, {'grid_stride': args.grid_stride, 'iterations': args.iterations, 'k': args.samples,
-                      'lambda': args.lam, 'fit': fit})
+    policy.save(out, {'grid_stride': args.grid_stride, 'grid_states': len(states), 'iterations': args.iterations,
+                      'k': args.samples, 'lambda': args.lam, 'explained_only': args.explained_only, 'fit': fit})
     print(f'saved {out}: train RMSE {fit["train_rmse"]}, test RMSE {fit["test_rmse"]}, {fit["seconds"]:.0f} s')
 
 

@@ -5,7 +5,9 @@ Publishes the task's subgoal distribution N(mu_g(s), Sigma_g), mu_g = W phi(s), 
 ones are set aside with a warning), else the policy shipped with the package.
 ~/learn runs Algorithm 3 in the background over the training grid (grid_stride 1 = the thesis' 625 states):
 K subgoal samples per iteration, each planned and executed as an episode in an in-process simulator,
-probability-weighted mean updates, then the linear regression of eq. 4.12. Episodes run in parallel over
+probability-weighted mean updates, then the linear regression of eq. 4.12 (by default the shipped policy's
+recipe: linear in the handle pose, only the subgoals the state explains regressed; parameters
+kernel_bandwidth, explained_only). Episodes run in parallel over
 `workers` processes; finished states are kept, so learning stopped by a restart resumes where it was.
 Progress and ETA go to /diagnostics. On shutdown (SIGINT) the run stops at once: the episode processes are
 terminated, the states finished so far stay in the results file, and ~/learn with resume continues there.
@@ -57,9 +59,15 @@ class SubgoalLearnerNode(Node):
                                    1e-3, 100.0, on_change=setter(self, 'temperature'))
         self.workers = declare(self, 'workers', 2, 'parallel episode processes', 1, 64,
                                on_change=setter(self, 'workers'))
-        self.bandwidth = declare(self, 'kernel_bandwidth', 0.5, 'features of eq. 4.12: 0 linear in the handle '
-                                 'pose, > 0 normalised kernels around the training states, this many grid '
-                                 'spacings wide', 0.0, 10.0, on_change=setter(self, 'bandwidth'))
+        # the defaults are the shipped policy's recipe (data/subgoal_policies/microwave.json): eq. 4.12 linear in
+        # the handle pose, fitted to the subgoals the state explains (subgoal_learning.state_explained)
+        self.bandwidth = declare(self, 'kernel_bandwidth', 0.0, 'features of eq. 4.12: 0 linear in the handle '
+                                 'pose (the shipped recipe), > 0 normalised kernels around the training states, '
+                                 'this many grid spacings wide', 0.0, 10.0, on_change=setter(self, 'bandwidth'))
+        self.explained_only = declare(self, 'explained_only', True, 'regress only the subgoals the state explains '
+                                      '(first-iteration ANOVA p < 0.05), the others keep the constant mean of the '
+                                      'tuned subgoals (the shipped recipe); false: regress all',
+                                      on_change=setter(self, 'explained_only'))
         self.status = Status(self)
         self.pub = self.create_publisher(SubgoalPolicyMsg, '/subgoal_policy', LATCHED)
         serve(self, LearnSubgoals, '~/learn', self.on_learn)
@@ -113,7 +121,8 @@ class SubgoalLearnerNode(Node):
             policy, _, info = learn_policy(self.task, states, self.iterations, self.samples, self.temperature,
                                            executor=self.pool, results_path=results, resume=resume,
                                            progress=_ProgressToStatus(self.status),
-                                           bandwidth=self.bandwidth or None, stop=self.stopping)
+                                           bandwidth=self.bandwidth or None, stop=self.stopping,
+                                           explained_only=self.explained_only)
         except LearningStopped:
             return
         except Exception as exc:  # noqa: BLE001 - report any failure of the background run, keep the node

@@ -166,3 +166,19 @@ def test_bad_inputs(arm, scene):
         check_obstacles(np.vstack([obstacles, obstacles]))
     with pytest.raises(ValueError, match='radii'):
         check_obstacles([[0, 0, 0, 0.0]])
+
+
+def test_step_reward_has_finite_derivatives_where_the_imitation_meets_the_centre(arm):
+    """ipopt's multipliers need d f_t / d E(y_D): finite also where an imitation sample lies on an obstacle's
+    centre (bench_ch3 puts one there; sqrt(0) gave NaN before)."""
+    lay = WeightLayout()
+    w = lay.initial()
+    w[lay.O[0]] = [10.0, 10.0, 10.0, 10.0]
+    q, pd, obs = ca.SX.sym('q', 7), ca.SX.sym('pd', 3), ca.SX.sym('obs', 3, 6)
+    f = casadi_step_reward(q, q, q, ca.DM.ones(7), arm.casadi_fk_function()(q), pd, obs, ca.DM(w), lay)
+    grad = ca.Function('g', [q, pd, obs], [ca.gradient(f, pd), ca.gradient(f, q)])
+    q0 = np.array([-0.9, -1.0, 0.6, 1.8, -0.4, 0.9, -2.5])
+    centre = arm.fk_position(q0) + [0.0, 0.0, -0.02]
+    obstacles = np.array([[*centre, 0.05, 0.0, 1.0], [10.0, 10.0, 10.0, 1.0, 1.0, 0.0], [10.0, 10.0, 10.0, 1.0, 1.0, 0.0]])
+    for g in grad(q0, centre, obstacles):
+        assert np.all(np.isfinite(np.array(g)))

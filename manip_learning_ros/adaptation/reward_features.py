@@ -288,7 +288,7 @@ def obstacle_step(ops, p, p_D, centre, radius, left):
     horizontal = ops.sqrt(diff[0] ** 2 + diff[1] ** 2 + 1e-12)
     distance = ops.sqrt(diff[0] ** 2 + diff[1] ** 2 + diff[2] ** 2 + 1e-12)
     diff_D = [ops.comp(p_D, j) - centre[j] for j in range(3)]
-    outside = ops.fmax(ops.sqrt(diff_D[0] ** 2 + diff_D[1] ** 2 + diff_D[2] ** 2) - radius, 0.0)
+    outside = ops.fmax(ops.sqrt(diff_D[0] ** 2 + diff_D[1] ** 2 + diff_D[2] ** 2 + 1e-12) - radius, 0.0)
     window = ops.exp(-outside ** 2 / (2.0 * WINDOW ** 2)) / OBSTACLE_SCALE
     reach = radius + CLEARANCE
     clear, beside = (soft_shortfall(ops, x - reach) for x in (distance, horizontal))

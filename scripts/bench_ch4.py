@@ -5,7 +5,10 @@ policy's full 625-state run: its recorded wall and per-state worker seconds; Alg
 seconds of the same states), the speed-up of learning from 1 to 2 workers (local pool and Dask LocalCluster),
 planning / re-planning time of the spatiotemporal planner.
 
-.venv/bin/python scripts/bench_ch4.py [--episodes 20] [--workers 2] [--only-planner] [--replans 30] [--seed 1]
+.venv/bin/python scripts/bench_ch4.py [--episodes 20] [--workers 2] [--parts episodes speedup planner] [--replans 30]
+    [--seed 1]
+
+--parts runs only those parts (default all) and replaces only their entries of --out.
 """
 import argparse
 import json
@@ -21,6 +24,9 @@ from manip_learning_ros.paths import share_path  # noqa: E402
 from manip_learning_ros.sequential import EpisodeRunner, load_task, state_range, training_states  # noqa: E402
 from manip_learning_ros.storage import atomic_write_json, read_json  # noqa: E402
 from manip_learning_ros.sequential.subgoal_learning import SubgoalPolicy, learn_policy, sample_subgoals  # noqa: E402
+
+
+PARTS = ('episodes', 'speedup', 'planner')
 
 
 def episodes(runner, args):
@@ -189,17 +195,19 @@ def main():
     ap.add_argument('--speedup-states', type=int, default=4, help='grid states learned for the 1 -> 2 worker speed-up')
     ap.add_argument('--seed', type=int, default=1)
     ap.add_argument('--out', default='report/ch4/bench.json')
-    ap.add_argument('--only-planner', action='store_true',
-                    help='skip the episode part; only the spatiotemporal entry of --out is replaced')
+    ap.add_argument('--parts', nargs='+', choices=PARTS, default=list(PARTS),
+                    help='episodes: episode rate and learning run time; speedup: 1 -> 2 workers; planner: '
+                    're-planning; only their entries of --out are replaced')
     args = ap.parse_args()
     task = load_task('microwave')
     runner = EpisodeRunner(task)
-    if args.only_planner:
-        out = read_json(args.out) if os.path.isfile(args.out) else {}
-    else:
-        out = episodes(runner, args)
+    out = read_json(args.out) if os.path.isfile(args.out) else {}
+    if 'episodes' in args.parts:
+        out.update(episodes(runner, args))
+    if 'speedup' in args.parts:
         out['worker_speedup'] = worker_speedup(task, args)
-    out['spatiotemporal'] = replanning(runner, args)
+    if 'planner' in args.parts:
+        out['spatiotemporal'] = replanning(runner, args)
     atomic_write_json(args.out, out)
     for k, v in out.items():
         print(f"{k}: {v['summary'] if k == 'spatiotemporal' else v}")

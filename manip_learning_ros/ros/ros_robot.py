@@ -112,6 +112,16 @@ class RosRobot:
             raise RobotStopped('the robot interface was shut down')
         return result
 
+    def _fresh(self, attr, what):
+        """The latest message in `attr` once one stamped at or after the current sim time has arrived (within
+        `timeout` s of wall time, else TimeoutError): never an older reading (before, after 2 s of waiting
+        the older one was returned, e.g. of a gripper still closing)."""
+        now = self.sim_time
+        if not self._wait(lambda: cv.time_to_sec(getattr(self, attr).header.stamp) >= now, self.timeout):
+            raise TimeoutError(f'no {what} stamped after sim time {now:.2f} s within {self.timeout:.0f} s: '
+                               'is the robot (baxter_sim) running?')
+        return getattr(self, attr)
+
     # ------------------------------------------------------------------ state
     def _check(self, limb):
         if limb != self.limb:
@@ -129,9 +139,7 @@ class RosRobot:
         """The latest perception as scenes.Scene.task_context's dict: objects with position, yaw,
         orientation, joints and grasp link. Waits for perception taken after the current sim time, so that
         what the last motion did (e.g. the door angle) is seen."""
-        now = self.sim_time
-        self._wait(lambda: cv.time_to_sec(self._context.header.stamp) >= now, 2.0)
-        msg = self._context
+        msg = self._fresh('_context', 'perception')
         ctx = cv.task_context_to_dict(msg)
         objects = {}
         for name, (position, quaternion) in ctx['objects'].items():
@@ -168,9 +176,7 @@ class RosRobot:
     def gripper_state(self, limb):
         """The gripper as reported after the current sim time (a grip is detected while it closes)."""
         self._check(limb)
-        now = self.sim_time
-        self._wait(lambda: cv.time_to_sec(self._gripper.header.stamp) >= now, 2.0)
-        g = self._gripper
+        g = self._fresh('_gripper', 'gripper state')
         return {'position': g.position, 'command': self._gripper_command, 'gripping': g.gripping,
                 'missed': bool(self._gripper_command < 1.0 and g.position < 2.0 and not g.gripping),
                 'force': 0.0, 'object': g.gripped_object or None, 'attached': g.gripping}

@@ -60,7 +60,7 @@ Readings chosen where the thesis leaves room (each one needed for the method to 
   bottom of the speed dip).  The speed is the magnitude of the moving-averaged velocity VECTOR
   (velocity_speed), in which the tracker noise cancels; the average of the speed magnitudes keeps the
   noise's bias (about 1.1 x noise / dt on a resting hand), which on noisier recordings pushed the level up
-  and the release early.  Levels (carried_events): departure_fraction 0.02 (grasp) / arrival_fraction 0.01
+  and the release early.  Levels (carried_speed): departure_fraction 0.02 (grasp) / arrival_fraction 0.01
   (release) of the demonstration's 95th-percentile speed + rest_factor 8 x the speed's noise (velocity_noise:
   the noise_level seen through the smoothing).  The object starts moving once the hand has clearly left
   (lifted off its support) and comes to rest as the hand comes nearly to rest, hence the lower arrival
@@ -371,21 +371,26 @@ def velocity_noise(palm, dt, smoothing):
     return noise_level(palm) * float(np.linalg.norm(taps)) / dt
 
 
-def carried_events(palm, dt, grasp, releases, window, persist, smoothing=DEFAULT_SMOOTHING,
-                   departure_fraction=DEFAULT_DEPARTURE_FRACTION, arrival_fraction=DEFAULT_ARRIVAL_FRACTION,
-                   rest_factor=DEFAULT_REST_FACTOR):
-    """GRASP / RELEASE candidates of a carried hold (closing event `grasp`, release events `releases`):
-    the palm leaving the grasp dwell and arriving at the release dwell (dwell_departure, persisting for
-    `persist` samples), on velocity_speed smoothed over noise_width. Levels: departure_fraction (grasp) /
-    arrival_fraction (release) of the 95th-percentile speed + rest_factor x velocity_noise.
-    The object starts moving once the hand has clearly left (it is lifted off its support), and comes to
-    rest as the hand comes nearly to rest: the arrival level is the lower one."""
+def carried_speed(palm, dt, smoothing=DEFAULT_SMOOTHING, departure_fraction=DEFAULT_DEPARTURE_FRACTION,
+                  arrival_fraction=DEFAULT_ARRIVAL_FRACTION, rest_factor=DEFAULT_REST_FACTOR):
+    """The palm speed a carried hold is timed on (velocity_speed smoothed over noise_width) and its levels
+    (departure, arrival): departure_fraction (grasp) / arrival_fraction (release) of the 95th-percentile
+    speed + rest_factor x velocity_noise. The object starts moving once the hand has clearly left (it is
+    lifted off its support), and comes to rest as the hand comes nearly to rest: the arrival level is the
+    lower one."""
     width = noise_width(palm, smoothing)
     speed = velocity_speed(palm, dt, width)
     p95, floor = float(np.percentile(speed, 95)), rest_factor * velocity_noise(palm, dt, width)
-    return (np.array([dwell_departure(speed, grasp, window, departure_fraction * p95 + floor, persist)]),
-            np.unique([dwell_departure(speed, r, window, arrival_fraction * p95 + floor, persist, arrival=True)
-                       for r in releases]))
+    return speed, (departure_fraction * p95 + floor, arrival_fraction * p95 + floor)
+
+
+def carried_events(speed, levels, grasp, releases, window, persist):
+    """GRASP / RELEASE candidates of a carried hold (closing event `grasp`, release events `releases`):
+    the palm leaving the grasp dwell and arriving at the release dwell (dwell_departure, persisting for
+    `persist` samples), on the speed and levels of carried_speed."""
+    departure, arrival = levels
+    return (np.array([dwell_departure(speed, grasp, window, departure, persist)]),
+            np.unique([dwell_departure(speed, r, window, arrival, persist, arrival=True) for r in releases]))
 
 
 def find_holds(palm, finger_gap, dt, lam_gap=0.5, gap_smoothing=DEFAULT_GAP_SMOOTHING,
@@ -680,13 +685,13 @@ def segment_demonstration(stamps, palm, finger_gap, lam=0.5, lam_gap=None, n_bas
             c_release = np.array([gap_instant(v_gap, letting_go, event_fraction, closing=False)]) \
                 if letting_go is not None else np.asarray(releases, dtype=int)
         else:           # carried: the palm leaving the grasp dwell / arriving at the release dwell
-            levels = (smoothing, departure_fraction, arrival_fraction, rest_factor)
-            c_grasp, c_release = carried_events(palm, dt, g, releases, w, min_segment, *levels)
+            speed, levels = carried_speed(palm, dt, smoothing, departure_fraction, arrival_fraction, rest_factor)
+            c_grasp, c_release = carried_events(speed, levels, g, releases, w, min_segment)
             if not np.any(c_release >= c_grasp[0] + min_segment - 1):
                 # a finger-gap event during the transport (noise) ended the hold or posed as the letting go:
                 # the arrivals before the first palm-motion minima after the grasp instead, chosen by Eq. 2.10
                 after = motion_minima[motion_minima > c_grasp[0] + min_segment][:n_candidates]
-                c_release = carried_events(palm, dt, g, after, w, min_segment, *levels)[1]
+                c_release = carried_events(speed, levels, g, after, w, min_segment)[1]
     else:
         c_grasp, c_release = grasp_release_candidates(motion_minima, closing, opening, n_candidates)
     seg = ManipulationSegmenter(palm, minima, maxima, min_segment=min_segment, min_extent=min_extent,

@@ -126,7 +126,7 @@ def side_by_side(arm, promp, adapters, n):
                 lay = adapters['rti'].layout
                 w = lay.initial()
                 if weights != 'initial':
-                    w[lay.O[0].start + (1 if mode == 'above' else 2)] = 30.0
+                    w[lay.obstacle(0, 'above' if mode == 'above' else 'beside')] = 30.0
                 row = {'scenario': name, 'situation': i, 'weights': weights}
                 for key, adapter in adapters.items():
                     row[key] = path_row(arm, evidence_ch3.adapt(adapter, y_D, sigma_D, perceived, w), P_D, true)

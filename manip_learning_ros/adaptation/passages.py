@@ -70,11 +70,11 @@ def committed_weights(w, layout, label, k):
     signed w_Ok_side 0 and w_Ok_beside at least 0 (module docstring)."""
     w = np.array(w, dtype=float)
     if label is not None:
-        j = layout.O[k].start + (1 if label == 'above' else 2)
+        j = layout.obstacle(k, 'above' if label == 'above' else 'beside')
         w[j] = max(w[j], W_COMMIT)
         if label == 'above':
-            w[layout.O[k].start + 3] = 0.0
-            w[layout.O[k].start + 2] = max(w[layout.O[k].start + 2], 0.0)
+            beside = layout.obstacle(k, 'beside')
+            w[layout.obstacle(k, 'side')], w[beside] = 0.0, max(w[beside], 0.0)
     return w
 
 

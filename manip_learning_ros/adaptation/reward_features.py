@@ -114,7 +114,8 @@ import casadi as ca
 import numpy as np
 
 N_OBSTACLES_MAX = 3
-N_OBSTACLE_FEATURES = 4   # per obstacle: clear, above, beside, side (module docstring)
+OBSTACLE_FEATURES = ('clear', 'above', 'beside', 'side')   # per obstacle, in this order (module docstring)
+N_OBSTACLE_FEATURES = len(OBSTACLE_FEATURES)
 FEATURE_SCALE = 0.25    # m: length unit of the gripper path feature phi_P
 OBSTACLE_SCALE = 0.1    # m: length unit of the obstacle features (sets what a w_O is worth, module docstring)
 WINDOW = 0.03           # m: width of the obstacle features' window outside the obstacle (module docstring)
@@ -154,9 +155,13 @@ class WeightLayout:
         self.E = slice(self.d + 1, self.size)
         lo, hi = np.zeros(self.size), np.full(self.size, 100.0)
         lo[self.D], lo[self.C] = 1.0, 1.0
-        for o in self.O:   # the signed direction weights w_beside, w_side: the last two (module docstring)
-            lo[o.stop - 2:o.stop] = -100.0
+        for k in range(self.n_obstacles):   # the signed direction weights w_beside, w_side (module docstring)
+            lo[[self.obstacle(k, 'beside'), self.obstacle(k, 'side')]] = -100.0
         self.lower, self.upper = lo, hi
+
+    def obstacle(self, k, feature):
+        """Index in w of obstacle slot k's weight of `feature` (one of OBSTACLE_FEATURES)."""
+        return self.O[k].start + OBSTACLE_FEATURES.index(feature)
 
     def learning_rates(self, n_steps):
         """Per-weight step factors eta of the Algorithm 2 update for trajectories of n_steps = T + 1
@@ -193,7 +198,7 @@ class WeightLayout:
         """Name of each entry of the weight vector, in order."""
         out = [f'w_D{j}' for j in range(self.d)] + ['w_C', 'w_P']
         for k in range(self.n_obstacles):
-            out += [f'w_O{k}_clear', f'w_O{k}_above', f'w_O{k}_beside', f'w_O{k}_side']
+            out += [f'w_O{k}_{feature}' for feature in OBSTACLE_FEATURES]
         return out + ['w_B', 'w_S']
 
 

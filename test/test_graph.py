@@ -32,15 +32,49 @@ def test_every_graph_node_has_an_executable_and_its_own_parameter_block():
             assert spin_default_file(nodes[spec.executable]) == path, path
 
 
-def spin_default_file(target):
-    """The parameter file node_tools.spin loads by default for the node class of an entry point."""
+def node_class(target):
+    """The node class of an entry point (module:function)."""
     import importlib
     module = target.split(':')[0]
     classes = [v for v in vars(importlib.import_module(module)).values()
                if isinstance(v, type) and v.__module__ == module and v.__name__.endswith('Node')]
     assert len(classes) == 1, (module, classes)
-    return shipped_parameters(classes[0])
+    return classes[0]
 
+
+def spin_default_file(target):
+    """The parameter file node_tools.spin loads by default for the node class of an entry point."""
+    return shipped_parameters(node_class(target))
+
+
+def test_every_shipped_parameter_is_declared_with_the_same_default():
+    """A node always starts with its config/<node>.yaml, so a default changed in the code alone would be
+    overridden by the file without a word (it happened: rest_factor). Each node, created without a
+    parameter file, declares every parameter of its file with the file's value."""
+    import rclpy
+    started = not rclpy.ok()
+    if started:
+        rclpy.init(args=[])
+    try:
+        nodes = setup_py_nodes()
+        for spec in load_graph():
+            name, target = spec.name, nodes[spec.executable]
+            path = spin_default_file(target)
+            shipped = yaml.safe_load(open(path))['/**']['ros__parameters']
+            node = node_class(target)()
+            try:
+                undeclared = sorted(k for k in shipped if not node.has_parameter(k))
+                differ = {k: (node.get_parameter(k).value, v) for k, v in shipped.items()
+                          if node.has_parameter(k) and node.get_parameter(k).value != v}
+            finally:
+                if hasattr(node, 'close'):
+                    node.close()
+                node.destroy_node()
+            assert not undeclared, f'{path} sets parameters {name} does not declare: {undeclared}'
+            assert not differ, f'{path} overrides {name}\'s defaults (code, file): {differ}'
+    finally:
+        if started:
+            rclpy.shutdown()
 
 def test_every_executable_points_at_a_main_function():
     import importlib

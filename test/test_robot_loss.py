@@ -51,3 +51,23 @@ def test_a_goal_whose_robot_is_killed_ends_within_the_silence_limit():
         trajectories.close()
         client.close()
         sim.stop()
+
+
+def test_a_wait_for_sim_time_follows_a_slow_clock_and_raises_when_it_stops():
+    from manip_learning_ros.ros.ros_robot import RosRobot
+    robot = RosRobot.__new__(RosRobot)  # only the clock: run() reads sim_time, timeout and _stopped
+    robot.sim_time, robot.timeout, robot._stopped = 0.0, 0.5, threading.Event()
+    ticking = threading.Event()
+    ticking.set()
+
+    def clock():  # 0.1 x real time, as with real_time_factor 0.1, until ticking is cleared
+        while ticking.is_set():
+            robot.sim_time += 0.001
+            time.sleep(0.01)
+    threading.Thread(target=clock, daemon=True).start()
+    started = time.monotonic()
+    robot.run(0.2)  # 2 s of wall time: longer than the timeout, but the clock advances
+    assert robot.sim_time >= 0.2 and time.monotonic() - started > 1.5
+    ticking.clear()
+    with pytest.raises(TimeoutError, match='sim time stopped'):
+        robot.run(0.1)

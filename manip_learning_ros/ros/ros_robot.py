@@ -221,9 +221,18 @@ class RosRobot:
 
     # ------------------------------------------------------------------ time and contacts
     def run(self, seconds):
-        """Wait for `seconds` of robot (sim) time."""
+        """Wait for `seconds` of robot (sim) time, however slowly the clock runs (real_time_factor); raise
+        TimeoutError if it stops advancing for `timeout` s of wall time (before, after 10 + 3 x seconds of
+        wall time it returned as if the time had passed)."""
         end = self.sim_time + float(seconds)
-        self._wait(lambda: self.sim_time >= end, 10.0 + 3.0 * float(seconds))
+        while True:
+            start = self.sim_time
+            if self._wait(lambda: self.sim_time >= end or self.sim_time > start, self.timeout):
+                if self.sim_time >= end:
+                    return
+                continue
+            raise TimeoutError(f'the sim time stopped at {self.sim_time:.2f} s, {end - self.sim_time:.2f} s '
+                               f'short of the wait, for {self.timeout:.0f} s: is the robot (baxter_sim) running?')
 
     def step(self, n=1):
         self.run(0.01 * n)

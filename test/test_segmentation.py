@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 
 from manip_learning_ros.paths import share_path
-from manip_learning_ros.demonstration.segmentation import (ManipulationSegmenter, count_strokes, gap_episodes,
-                                                            gap_events, gap_instant, gap_range, local_maxima, local_minima,
+from manip_learning_ros.demonstration.segmentation import (ManipulationSegmenter, carried_events, count_strokes,
+                                                            gap_episodes, gap_events, gap_instant, gap_range,
+                                                            local_maxima, local_minima,
                                                             motion_reference, moving_average, noise_level,
                                                             noise_width, palm_extrema, palm_speed,
                                                             segment_demonstration, segment_repetitions,
@@ -177,6 +178,18 @@ def test_velocity_speed_of_a_resting_hand_is_its_smoothed_noise():
     assert np.mean(speed) == pytest.approx(np.sqrt(8.0 / np.pi) * floor, rel=0.1)   # mean of a 3-D chi
     # the average of the magnitudes keeps the noise: about 1.1 x noise / dt, whatever the smoothing
     assert np.mean(palm_speed(palm, dt, width)) > 0.9 * 0.001 * FPS > 3 * np.mean(speed)
+
+
+def test_the_release_arrival_is_searched_after_the_grasp_departure():
+    """A release event (a palm-motion minimum) 4 frames before a V-shaped set-down's speed minimum, with the
+    grasp dwell inside the 2 event windows before it: the arrival must not be found in the grasp dwell (an
+    object cannot come to rest before it was lifted); it is the set-down."""
+    speed = np.concatenate([np.full(40, 0.02), np.linspace(0.02, 1.0, 10), np.linspace(1.0, 0.10, 21),
+                            np.linspace(0.10, 0.5, 10), np.full(39, 0.5)])       # grasp dwell, transport, V at 70
+    window, persist = 18, 7
+    c_grasp, c_release = carried_events(speed, (0.05, 0.05), 35, [66], window, persist)
+    assert 40 <= c_grasp[0] <= 42                                    # the palm leaves the grasp dwell
+    assert c_release[0] >= c_grasp[0] + persist and 60 <= c_release[0] <= 70   # on the way into the set-down
 
 
 def test_a_small_closing_beside_a_large_relaxing_is_a_grasp():

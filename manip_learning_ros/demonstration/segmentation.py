@@ -326,26 +326,29 @@ def dwell_mask(palm, dt, smoothing=DEFAULT_SMOOTHING, dwell_speed=DEFAULT_DWELL_
     return speed < dwell_speed * np.percentile(speed, 95)
 
 
-def dwell_departure(speed, event, window, level, persist, arrival=False):
+def dwell_departure(speed, event, window, level, persist, arrival=False, after=0):
     """Carried object: the instant the palm leaves the grasp dwell (arrival=False) or arrives at the release
     dwell (arrival=True). speed: smoothed palm speed; event: the hold's closing / release opening (an s_gap
     maximum, gap_events); the dwell's minimum is the slowest sample, on the speed moving-averaged over
     `persist` samples (a dwell is slow for a while; the velocity of a stroke passes through zero at its
     turning point only for an instant), within `window` samples of the closing, or within 2 window samples
-    before the opening. Departure: from max(minimum, event) on (the gap is
-    closing), the first sample from which the speed stays above `level` for `persist` samples (a noise bump
-    inside the dwell is shorter than a movement); arrival, symmetric: walking back from min(minimum, event)
-    (before the gap opens), the last such sample. Without one within 2 window samples, the start."""
+    before the opening but not before `after` (arrival: the grasp's departure + persist; the object cannot
+    come to rest before it was lifted, and those persist samples move by the departure's definition; an
+    opening before that bound is searched after: the 2 window samples from the bound). Departure: from
+    max(minimum, event) on (the gap is closing), the first sample from which the speed stays above `level`
+    for `persist` samples (a noise bump inside the dwell is shorter than a movement); arrival, symmetric:
+    walking back from the minimum, the last such sample. Without one within 2 window samples, the start."""
     speed = np.asarray(speed, dtype=float)
     n, event = len(speed), int(event)
     if arrival:
-        lo, hi = max(event - 2 * window, 0), event
+        lo = min(max(event - 2 * window, int(after), 0), n - 1)
+        hi = event if event >= lo else min(lo + 2 * window, n - 1)
     else:
         lo, hi = max(event - window, 0), min(event + window, n - 1)
     minimum = lo + int(np.argmin(moving_average(speed, persist)[lo:hi + 1]))
     above = speed > level
     if arrival:
-        above, start = above[::-1], n - 1 - min(minimum, event)
+        above, start = above[::-1], n - 1 - minimum
     else:
         start = max(minimum, event)
     run = np.convolve(above.astype(int), np.ones(persist, dtype=int))[persist - 1:]   # above at k..k+persist-1
@@ -389,8 +392,10 @@ def carried_events(speed, levels, grasp, releases, window, persist):
     the palm leaving the grasp dwell and arriving at the release dwell (dwell_departure, persisting for
     `persist` samples), on the speed and levels of carried_speed."""
     departure, arrival = levels
-    return (np.array([dwell_departure(speed, grasp, window, departure, persist)]),
-            np.unique([dwell_departure(speed, r, window, arrival, persist, arrival=True) for r in releases]))
+    t_grasp = dwell_departure(speed, grasp, window, departure, persist)
+    return (np.array([t_grasp]),
+            np.unique([dwell_departure(speed, r, window, arrival, persist, arrival=True, after=t_grasp + persist)
+                       for r in releases]))
 
 
 def find_holds(palm, finger_gap, dt, lam_gap=0.5, gap_smoothing=DEFAULT_GAP_SMOOTHING,

@@ -351,3 +351,21 @@ def test_a_repetition_that_does_not_segment_loses_only_itself():
     assert 'no valid GRASP/RELEASE pair' in failed[0][2]
     with pytest.raises(ValueError, match='GRASP/RELEASE'):
         segment_repetitions(demo.stamps[failed[0][0]:], palm[failed[0][0]:], demo.finger_gap[failed[0][0]:])
+
+
+@pytest.mark.parametrize('seed', (0, 1))
+def test_a_hand_closing_during_the_reach_deceleration_keeps_its_cycle(seed):
+    """Back-to-back Place whose first closing comes 8 frames (0.27 s) earlier than the generator's
+    demonstrator: its fastest closing lies 19 frames before the palm is slow, its completion 13. The grasp
+    is tested against the dwell where the hand has closed; before, the first cycle was lost and the second
+    taken for it (one repetition)."""
+    demo, truth = _ingest('place', seed, repetitions=2)
+    gap = demo.finger_gap.copy()
+    g = truth['cycles'][0]['grasp_index']
+    gap[g - 70:g - 8] = gap[g - 62:g]            # the reach's pre-shaping and closing, 8 frames earlier
+    gap[g - 8:g] = gap[g]
+    found, failed = segment_repetitions(demo.stamps, demo.palm, gap)
+    assert failed == [] and len(found) == 2
+    for (a, _, res), cycle in zip(found, truth['cycles']):
+        assert _within(demo.stamps[a + res.t_grasp], cycle['grasp_time'])
+        assert _within(demo.stamps[a + res.t_release], cycle['release_time'])

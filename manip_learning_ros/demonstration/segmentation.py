@@ -40,7 +40,8 @@ Readings chosen where the thesis leaves room (each one needed for the method to 
   maximum of s_gap" of the literal text is the pre-shaping / relaxing, not the grasp / release.
   Following the text ("the GRASP point occurs after the human closes the hand", "the RELEASE point
   happens before the human opens the hand") the events are split by the sign of the gap velocity, and an
-  event counts only together with the palm (find_holds): a grasp is a closing near a palm dwell after a
+  event counts only together with the palm (find_holds; tested at the instant it takes effect, gap_instant:
+  a closing when completed, an opening at its onset): a grasp is a closing near a palm dwell after a
   reach, the hold ends at the next closing or pre-shaping opening after the palm travelled (carried /
   manipulated object), or at an opening in the same dwell (one dwell: squeeze, press, pick and put back).
   Where no hold exists the anchors are the literal first closing and last opening maxima.
@@ -90,9 +91,9 @@ Readings chosen where the thesis leaves room (each one needed for the method to 
   These candidates now serve a demonstration without a hold and a hold without a release opening; the
   grasp / release of a hold are its gap events (one dwell) or the palm's departure / arrival (carried).
   Measured on 66 synthetic Place / Chop / Saw demonstrations (the shipped six plus 60 other seeds, truth =
-  the generator's object-motion start / stop): grasp and release within 3 frames in 63 (the misses: a Place of
-  the slower test demonstrator, release 4 frames early; a Saw, release 4 frames late; a Saw whose hold is
-  misplaced and raises), stroke count right in all 65 others.
+  the generator's object-motion start / stop): grasp and release within 3 frames in 64 (the misses: a Place of
+  the slower test demonstrator, release 4 frames early; a Saw, release 4 frames late), stroke count right in
+  all 66.
 * Algorithm 1 is implemented as written (per dimension the smallest local minimum of s^i after the
   first local maximum of s^i inside (t_start, t_end); a split is kept when it lowers the error), but
   memoised: SEGMENT(t_start, t_end) and FITDMP(t_start, t_end) are each computed once.  Extrema are those
@@ -326,12 +327,13 @@ def dwell_mask(palm, dt, smoothing=DEFAULT_SMOOTHING, dwell_speed=DEFAULT_DWELL_
     return speed < dwell_speed * np.percentile(speed, 95)
 
 
-def dwell_departure(speed, event, window, level, persist, arrival=False, after=0):
+def dwell_departure(speed, event, window, level, persist, arrival=False, after=0, completion=None):
     """Carried object: the instant the palm leaves the grasp dwell (arrival=False) or arrives at the release
     dwell (arrival=True). speed: smoothed palm speed; event: the hold's closing / release opening (an s_gap
     maximum, gap_events); the dwell's minimum is the slowest sample, on the speed moving-averaged over
     `persist` samples (a dwell is slow for a while; the velocity of a stroke passes through zero at its
-    turning point only for an instant), within `window` samples of the closing, or within 2 window samples
+    turning point only for an instant), within `window` samples of the closing (from its s_gap maximum to its
+    `completion`, gap_instant: a hand may close during the reach's deceleration), or within 2 window samples
     before the opening but not before `after` (arrival: the grasp's departure + persist; the object cannot
     come to rest before it was lifted, and those persist samples move by the departure's definition; an
     opening before that bound is searched after: the 2 window samples from the bound). Departure: from
@@ -344,7 +346,8 @@ def dwell_departure(speed, event, window, level, persist, arrival=False, after=0
         lo = min(max(event - 2 * window, int(after), 0), n - 1)
         hi = event if event >= lo else min(lo + 2 * window, n - 1)
     else:
-        lo, hi = max(event - window, 0), min(event + window, n - 1)
+        closed = event if completion is None else max(event, int(completion))
+        lo, hi = max(event - window, 0), min(closed + window, n - 1)
     minimum = lo + int(np.argmin(moving_average(speed, persist)[lo:hi + 1]))
     above = speed > level
     if arrival:
@@ -387,12 +390,12 @@ def carried_speed(palm, dt, smoothing=DEFAULT_SMOOTHING, departure_fraction=DEFA
     return speed, (departure_fraction * p95 + floor, arrival_fraction * p95 + floor)
 
 
-def carried_events(speed, levels, grasp, releases, window, persist):
-    """GRASP / RELEASE candidates of a carried hold (closing event `grasp`, release events `releases`):
-    the palm leaving the grasp dwell and arriving at the release dwell (dwell_departure, persisting for
-    `persist` samples), on the speed and levels of carried_speed."""
+def carried_events(speed, levels, grasp, releases, window, persist, completion=None):
+    """GRASP / RELEASE candidates of a carried hold (closing event `grasp`, completed at `completion`, release
+    events `releases`): the palm leaving the grasp dwell and arriving at the release dwell (dwell_departure,
+    persisting for `persist` samples), on the speed and levels of carried_speed."""
     departure, arrival = levels
-    t_grasp = dwell_departure(speed, grasp, window, departure, persist)
+    t_grasp = dwell_departure(speed, grasp, window, departure, persist, completion=completion)
     return (np.array([t_grasp]),
             np.unique([dwell_departure(speed, r, window, arrival, persist, arrival=True, after=t_grasp + persist)
                        for r in releases]))
@@ -400,12 +403,15 @@ def carried_events(speed, levels, grasp, releases, window, persist):
 
 def find_holds(palm, finger_gap, dt, lam_gap=0.5, gap_smoothing=DEFAULT_GAP_SMOOTHING,
                gap_prominence=DEFAULT_GAP_PROMINENCE, smoothing=DEFAULT_SMOOTHING, dwell_speed=DEFAULT_DWELL_SPEED,
-               event_window=DEFAULT_EVENT_WINDOW):
+               event_window=DEFAULT_EVENT_WINDOW, event_fraction=DEFAULT_EVENT_FRACTION):
     """Grasp-hold-release cycles [(grasp, end, one_dwell, release)] (sample indices) from the finger gap and
     the palm; release is the opening event that lets go of the object (None when none was seen).
 
     grasp: a closing of the finger gap (an Eq. 2.7 event) within event_window seconds of a palm dwell
-    (dwell_mask), after the palm has moved (a reach, at least event_window long) since the previous hold
+    (dwell_mask) at the instant it takes effect (gap_instant with event_fraction: a closing when it has
+    completed, the hand closed, so at the object; an opening at its onset, the hand starting to let go; the
+    fastest closing lies in the reach's deceleration, and a hand closing a quarter second earlier than the
+    generator's demonstrator had lost its whole first cycle), after the palm has moved (a reach, at least event_window long) since the previous hold
     and, after a previous hold, after the hand opened again while moving (pre-shaping: an opening event
     while the palm moves), so the hand relaxing during the withdraw is no grasp. The hold ends at the next
     gap event that is not part of the closing itself: an opening near a dwell before the palm travelled
@@ -421,8 +427,12 @@ def find_holds(palm, finger_gap, dt, lam_gap=0.5, gap_smoothing=DEFAULT_GAP_SMOO
     closing, opening = gap_events(finger_gap, lam_gap, gap_smoothing, gap_prominence)
     slow = dwell_mask(palm, dt, smoothing, dwell_speed)
     n, w = len(slow), int(round(event_window / dt))
+    v_gap = gap_velocity(finger_gap, gap_smoothing)
+    effect = {int(i): gap_instant(v_gap, i, event_fraction, closing=True) for i in closing}
+    effect.update({int(i): gap_instant(v_gap, i, event_fraction, closing=False) for i in opening})
 
     def near_dwell(i):
+        i = effect[i]
         return bool(np.any(slow[max(i - w, 0):i + w + 1]))
     preshapes = np.array([o for o in opening if not slow[o]], dtype=int)
     events = sorted([(int(i), False) for i in closing] + [(int(i), True) for i in opening])
@@ -674,7 +684,8 @@ def segment_demonstration(stamps, palm, finger_gap, lam=0.5, lam_gap=None, n_bas
     lam_gap = DEFAULT_LAM_GAP if lam_gap is None else lam_gap
     closing, opening = gap_events(finger_gap, lam_gap, gap_smoothing, gap_prominence)
     holds = [tuple(hold)] if hold is not None else find_holds(
-        palm, finger_gap, dt, lam_gap, gap_smoothing, gap_prominence, smoothing, dwell_speed, event_window)
+        palm, finger_gap, dt, lam_gap, gap_smoothing, gap_prominence, smoothing, dwell_speed, event_window,
+        event_fraction)
     one_dwell = bool(holds and holds[0][2])
     motion = palm_motion(s_palm, dwell_window)
     motion_minima = local_minima(motion, prominence * float(np.max(motion)))
@@ -684,19 +695,20 @@ def segment_demonstration(stamps, palm, finger_gap, lam=0.5, lam_gap=None, n_bas
         w = int(round(event_window / dt))
         releases = [letting_go] if letting_go is not None else hold_candidates(motion_minima, (g, end), w,
                                                                                n_candidates)[1]
+        v_gap = gap_velocity(finger_gap, gap_smoothing)
+        closed = gap_instant(v_gap, g, event_fraction, closing=True)
         if one_dwell:   # grasp and release share one dwell: the finger-gap events (the palm does not move)
-            v_gap = gap_velocity(finger_gap, gap_smoothing)
-            c_grasp = np.array([gap_instant(v_gap, g, event_fraction, closing=True)])
+            c_grasp = np.array([closed])
             c_release = np.array([gap_instant(v_gap, letting_go, event_fraction, closing=False)]) \
                 if letting_go is not None else np.asarray(releases, dtype=int)
         else:           # carried: the palm leaving the grasp dwell / arriving at the release dwell
             speed, levels = carried_speed(palm, dt, smoothing, departure_fraction, arrival_fraction, rest_factor)
-            c_grasp, c_release = carried_events(speed, levels, g, releases, w, min_segment)
+            c_grasp, c_release = carried_events(speed, levels, g, releases, w, min_segment, closed)
             if not np.any(c_release >= c_grasp[0] + min_segment - 1):
                 # a finger-gap event during the transport (noise) ended the hold or posed as the letting go:
                 # the arrivals before the first palm-motion minima after the grasp instead, chosen by Eq. 2.10
                 after = motion_minima[motion_minima > c_grasp[0] + min_segment][:n_candidates]
-                c_release = carried_events(speed, levels, g, after, w, min_segment)[1]
+                c_release = carried_events(speed, levels, g, after, w, min_segment, closed)[1]
     else:
         c_grasp, c_release = grasp_release_candidates(motion_minima, closing, opening, n_candidates)
     seg = ManipulationSegmenter(palm, minima, maxima, min_segment=min_segment, min_extent=min_extent,
@@ -735,7 +747,7 @@ def segment_demonstration(stamps, palm, finger_gap, lam=0.5, lam_gap=None, n_bas
 def split_repetitions(stamps, palm, finger_gap, lam=0.5, lam_gap=DEFAULT_LAM_GAP, smoothing=DEFAULT_SMOOTHING,
                       gap_smoothing=DEFAULT_GAP_SMOOTHING, gap_prominence=DEFAULT_GAP_PROMINENCE,
                       dwell_window=DEFAULT_DWELL_WINDOW, dwell_speed=DEFAULT_DWELL_SPEED,
-                      event_window=DEFAULT_EVENT_WINDOW):
+                      event_window=DEFAULT_EVENT_WINDOW, event_fraction=DEFAULT_EVENT_FRACTION):
     """Back-to-back repetitions of a task in one demonstration: [(a, b, hold)], a..b an inclusive sample
     range and hold (closing event, end, one_dwell, release opening or None; find_holds) relative to a, or
     None when no hold was found.
@@ -746,7 +758,7 @@ def split_repetitions(stamps, palm, finger_gap, lam=0.5, lam_gap=DEFAULT_LAM_GAP
     """
     stamps, palm, finger_gap, dt = check_demonstration(stamps, palm, finger_gap)
     holds = find_holds(palm, finger_gap, dt, lam_gap, gap_smoothing, gap_prominence, smoothing, dwell_speed,
-                       event_window)
+                       event_window, event_fraction)
     motion = palm_motion(motion_reference(palm, lam, smoothing), dwell_window)
     cuts = []
     for (_, r, _, _), (g, _, _, _) in zip(holds[:-1], holds[1:]):
@@ -760,7 +772,7 @@ def split_repetitions(stamps, palm, finger_gap, lam=0.5, lam_gap=DEFAULT_LAM_GAP
 
 
 SPLIT_KEYS = ('lam', 'lam_gap', 'smoothing', 'gap_smoothing', 'gap_prominence', 'dwell_window', 'dwell_speed',
-              'event_window')
+              'event_window', 'event_fraction')
 
 
 def segment_repetitions(stamps, palm, finger_gap, **kwargs):

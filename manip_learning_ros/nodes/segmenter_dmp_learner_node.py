@@ -57,8 +57,9 @@ class SegmenterDmpLearnerNode(Node):
              '(frames); widened with the noise level estimated from the demonstration', 1, 61),
             ('gap_prominence', sg.DEFAULT_GAP_PROMINENCE, 'a finger-gap closing / opening changes the gap by at '
              'least this fraction of the demonstration\'s own range (5th-95th percentile)', 0.0, 1.0),
-            ('event_fraction', sg.DEFAULT_EVENT_FRACTION, 'one-dwell hold (press, squeeze): grasp / release at '
-             'the closing slowed to / the opening reached this fraction of its peak gap speed', 0.01, 0.99),
+            ('event_fraction', sg.DEFAULT_EVENT_FRACTION, 'a finger-gap closing takes effect when slowed to, an '
+             'opening when it reaches, this fraction of its peak gap speed: the grasp / release of a one-dwell '
+             'hold (press, squeeze), and where any gap event is tested against the palm dwell', 0.01, 0.99),
             ('departure_fraction', sg.DEFAULT_DEPARTURE_FRACTION, 'carried object: the grasp is where the palm '
              'leaves the grasp dwell, its speed (of the smoothed velocity vector) staying above this fraction of '
              'its 95th-percentile speed plus rest_factor x its noise', 0.0, 1.0),

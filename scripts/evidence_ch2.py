@@ -258,7 +258,7 @@ def grammar_report(demos, seg, out, check):
 
 REAL = share_path('data', 'real_demonstrations', 'vmci_pnp')
 REAL_SUBJECTS = (1, 2, 3)
-HELD_OUT = 3            # subject3: never used while choosing a threshold; reported (seventh look)
+HELD_OUT = 3            # subject3: never used while choosing a threshold; reported (ninth look)
 NOISE_LEVELS = (0.003, 0.005)
 NOISE_SEEDS = 5
 
@@ -357,7 +357,7 @@ def real_data_report(out, check):
     (3 people, Qualisys 60 Hz resampled to 30 Hz, placed in the camera frame of the shipped set-up) against
     the box-marker ground truth, decided before any run (grasp = the box starts moving, release = it comes to
     rest); the authors' manual phase labels as an unscored second truth. subject3 was held out: every
-    threshold was chosen on subject1 and subject2 only; this is its seventh look, not a clean hold-out."""
+    threshold was chosen on subject1 and subject2 only; this is its ninth look, not a clean hold-out."""
     if not os.path.isfile(os.path.join(REAL, 'vmci_pnp_subject1.csv')):
         print(f'\n== real_data.md skipped: no imported recordings in {REAL} '
               '(run scripts/import_vmci_pnp.py with the raw files in place)')
@@ -375,7 +375,7 @@ def real_data_report(out, check):
         total['runs'] += s['runs']
         total['accepted'] += s['accepted']
         total['both'] += both.tolist()
-        name = f'subject{subject}' + (' (held out, seventh look)' if subject == HELD_OUT else '')
+        name = f'subject{subject}' + (' (held out, ninth look)' if subject == HELD_OUT else '')
         rows.append([name, f"{s['accepted']}/{s['runs']}", f"{s['found']}/{s['cycles']}",
                      pct(g, lambda v: np.abs(v) <= FRAME_TOLERANCE), pct(r, lambda v: np.abs(v) <= FRAME_TOLERANCE),
                      f'{both.mean():.0%}' if both.size else '-',

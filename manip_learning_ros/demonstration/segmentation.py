@@ -327,13 +327,12 @@ def dwell_mask(palm, dt, smoothing=DEFAULT_SMOOTHING, dwell_speed=DEFAULT_DWELL_
     return speed < dwell_speed * np.percentile(speed, 95)
 
 
-def dwell_departure(speed, event, window, level, persist, arrival=False, after=0, completion=None):
+def dwell_departure(speed, event, window, level, persist, arrival=False, after=0):
     """Carried object: the instant the palm leaves the grasp dwell (arrival=False) or arrives at the release
     dwell (arrival=True). speed: smoothed palm speed; event: the hold's closing / release opening (an s_gap
     maximum, gap_events); the dwell's minimum is the slowest sample, on the speed moving-averaged over
     `persist` samples (a dwell is slow for a while; the velocity of a stroke passes through zero at its
-    turning point only for an instant), within `window` samples of the closing (from its s_gap maximum to its
-    `completion`, gap_instant: a hand may close during the reach's deceleration), or within 2 window samples
+    turning point only for an instant), within `window` samples of the closing, or within 2 window samples
     before the opening but not before `after` (arrival: the grasp's departure + persist; the object cannot
     come to rest before it was lifted, and those persist samples move by the departure's definition; an
     opening before that bound is searched after: the 2 window samples from the bound). Departure: from
@@ -346,8 +345,7 @@ def dwell_departure(speed, event, window, level, persist, arrival=False, after=0
         lo = min(max(event - 2 * window, int(after), 0), n - 1)
         hi = event if event >= lo else min(lo + 2 * window, n - 1)
     else:
-        closed = event if completion is None else max(event, int(completion))
-        lo, hi = max(event - window, 0), min(closed + window, n - 1)
+        lo, hi = max(event - window, 0), min(event + window, n - 1)
     minimum = lo + int(np.argmin(moving_average(speed, persist)[lo:hi + 1]))
     above = speed > level
     if arrival:
@@ -390,12 +388,12 @@ def carried_speed(palm, dt, smoothing=DEFAULT_SMOOTHING, departure_fraction=DEFA
     return speed, (departure_fraction * p95 + floor, arrival_fraction * p95 + floor)
 
 
-def carried_events(speed, levels, grasp, releases, window, persist, completion=None):
-    """GRASP / RELEASE candidates of a carried hold (closing event `grasp`, completed at `completion`, release
-    events `releases`): the palm leaving the grasp dwell and arriving at the release dwell (dwell_departure,
-    persisting for `persist` samples), on the speed and levels of carried_speed."""
+def carried_events(speed, levels, grasp, releases, window, persist):
+    """GRASP / RELEASE candidates of a carried hold (closing event `grasp`, release events `releases`):
+    the palm leaving the grasp dwell and arriving at the release dwell (dwell_departure, persisting for
+    `persist` samples), on the speed and levels of carried_speed."""
     departure, arrival = levels
-    t_grasp = dwell_departure(speed, grasp, window, departure, persist, completion=completion)
+    t_grasp = dwell_departure(speed, grasp, window, departure, persist)
     return (np.array([t_grasp]),
             np.unique([dwell_departure(speed, r, window, arrival, persist, arrival=True, after=t_grasp + persist)
                        for r in releases]))
@@ -695,20 +693,19 @@ def segment_demonstration(stamps, palm, finger_gap, lam=0.5, lam_gap=None, n_bas
         w = int(round(event_window / dt))
         releases = [letting_go] if letting_go is not None else hold_candidates(motion_minima, (g, end), w,
                                                                                n_candidates)[1]
-        v_gap = gap_velocity(finger_gap, gap_smoothing)
-        closed = gap_instant(v_gap, g, event_fraction, closing=True)
         if one_dwell:   # grasp and release share one dwell: the finger-gap events (the palm does not move)
-            c_grasp = np.array([closed])
+            v_gap = gap_velocity(finger_gap, gap_smoothing)
+            c_grasp = np.array([gap_instant(v_gap, g, event_fraction, closing=True)])
             c_release = np.array([gap_instant(v_gap, letting_go, event_fraction, closing=False)]) \
                 if letting_go is not None else np.asarray(releases, dtype=int)
         else:           # carried: the palm leaving the grasp dwell / arriving at the release dwell
             speed, levels = carried_speed(palm, dt, smoothing, departure_fraction, arrival_fraction, rest_factor)
-            c_grasp, c_release = carried_events(speed, levels, g, releases, w, min_segment, closed)
+            c_grasp, c_release = carried_events(speed, levels, g, releases, w, min_segment)
             if not np.any(c_release >= c_grasp[0] + min_segment - 1):
                 # a finger-gap event during the transport (noise) ended the hold or posed as the letting go:
                 # the arrivals before the first palm-motion minima after the grasp instead, chosen by Eq. 2.10
                 after = motion_minima[motion_minima > c_grasp[0] + min_segment][:n_candidates]
-                c_release = carried_events(speed, levels, g, after, w, min_segment, closed)[1]
+                c_release = carried_events(speed, levels, g, after, w, min_segment)[1]
     else:
         c_grasp, c_release = grasp_release_candidates(motion_minima, closing, opening, n_candidates)
     seg = ManipulationSegmenter(palm, minima, maxima, min_segment=min_segment, min_extent=min_extent,

@@ -80,7 +80,7 @@ Readings chosen where the thesis leaves room (each one needed for the method to 
   event_fraction 0.5, noise width 35, departure_fraction 0.02, arrival_fraction 0.01, rest_factor 8, depth
   0.6, min_extent 0.2) were chosen on the shipped synthetic sets plus the generated failure cases (one-dwell,
   back-to-back, finger dropouts) and on two of the three people of the real vMCI recordings
-  (scripts/evidence_ch2.py, real_data.md); the third person was held out (it has been looked at five times
+  (scripts/evidence_ch2.py, real_data.md); the third person was held out (it has been looked at nine times
   since, see the README).
 * Eq. 2.8 candidates come from the motion of the palm as a whole, sum_i s^i(t), moving-averaged over the
   dwell time scale (dwell_window = 17 frames, ~0.55 s): C_grasp = the first up to three of its local minima

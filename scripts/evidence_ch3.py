@@ -15,8 +15,9 @@
   nudge, seeing the executed path and the object where it looks to be (OPERATOR_NOISE = 1 cm per axis
   off its true pose), never its spheres; after 0, 1, 2, 3 corrections the robot adapts the same
   --situations new random situations (new start/target, new object and position), and the last ones are
-  EXECUTED in the simulator.  The MPC gets the object with PERCEPTION_NOISE = 1 cm per axis; sides,
-  clearances and contacts are those of the true object.
+  EXECUTED in the simulator.  The MPC gets the object with PERCEPTION_NOISE = 1 cm per axis and, knowing
+  that, grows its spheres by UNCERTAINTY_K = 2.5 times it (mpc_adapter.inflate_obstacles); sides, clearances
+  and contacts are those of the true object.
 * Situations: start/target gripper positions drawn from the demo boxes, joint start/target by IK with the
   gripper pointing down, the imitation y_D by ProMP conditioning (transfer_demonstrations.
   transfer_situation), start and target at least MIN_TRANSFER = 0.38 m apart.  The object (the shipped
@@ -25,7 +26,8 @@
   (fixed body) at a random point under the imitation (phase 0.3-0.7, 2 cm spread across it, random yaw),
   and the situation is drawn again until the imitation's arm enters the object by 1 cm or more (nothing to
   adapt otherwise; a bowl on the table lies below every demonstrated path, gripper z 0.0-0.17 m) while the
-  arm at start and target is END_CLEARANCE = 5 cm outside it.  The MPC and the clearances model the object
+  arm at start and target is END_CLEARANCE = 5 cm outside it (and outside the MPC's grown model of it, else
+  the adapter refuses the start or goal posture).  The MPC and the clearances model the object
   as N_SPHERES = 3 spheres fitted to its collision shapes (scenes.sphere_cover: a stack for the bottle, a
   row for a box), one obstacle of the reward (groups: one weight slot); the MPC keeps every sphere of the
   arm's body model out of them (kinematics.BODY_SPHERES: elbow, forearm, wrist, hand, gripper base, the two
@@ -64,7 +66,7 @@ from manip_learning_ros.adaptation import path_quality  # noqa: E402
 from manip_learning_ros.adaptation.feedback_trajectories import displace, nudge  # noqa: E402
 from manip_learning_ros.robot.kinematics import BaxterArm  # noqa: E402
 from manip_learning_ros.robot.arm_motion import execution_timing  # noqa: E402
-from manip_learning_ros.adaptation.mpc_adapter import MPCAdapter  # noqa: E402
+from manip_learning_ros.adaptation.mpc_adapter import MPCAdapter, UNCERTAINTY_K, inflate_obstacles  # noqa: E402
 from manip_learning_ros.paths import share_path  # noqa: E402
 from manip_learning_ros.adaptation.promp import ProMP, resample_demo  # noqa: E402
 from manip_learning_ros.adaptation.transfer_demonstrations import load_demos, transfer_situation  # noqa: E402
@@ -91,11 +93,16 @@ MIN_TRANSFER = 0.38   # m between start and target
 END_CLEARANCE = 0.05  # m of the arm at start / target outside the object's spheres
 MEDIAN_RATIO, MAX_RATIO = 1.3, 1.6   # path length over the imitation's an operator accepts (issue 18)
 BACK_ON_PATH = 0.03   # m: largest deviation from the imitation where no obstacle requires one
+FREE_REACH = 0.05     # m: the imitation's arm this far outside the object needs no detour (quality)
 
 
-def quality(arm, y, P_D, spheres):
-    """Whole-path measures (path_quality.summary) of the joint trajectory y, gripper path."""
-    return path_quality.summary(arm.fk_positions(y), P_D, spheres)
+def quality(arm, y, y_D, spheres):
+    """Whole-path measures (path_quality.summary) of the joint trajectory y, gripper path, and the deviation
+    beyond the object's extent for the arm (path_quality.deviation_where_free: where the imitation's whole arm
+    is FREE_REACH outside the object's spheres)."""
+    P, P_D = arm.fk_positions(y), arm.fk_positions(y_D)
+    free = np.array([np.min(arm.body_clearance(q, spheres)) >= FREE_REACH for q in y_D])
+    return dict(path_quality.summary(P, P_D, spheres), free_deviation_m=path_quality.deviation_where_free(P, P_D, free))
 
 
 def clearance(P, spheres):
@@ -109,8 +116,15 @@ def arm_clearance(arm, y, spheres):
 
 
 def adapt(adapter, y_D, sigma_D, spheres, w):
-    """The MPC adaptation around one object of several spheres (one weight slot: groups 0)."""
-    return adapter.adapt(y_D, sigma_D, adapter.make_context(y_D, sigma_D, spheres, np.zeros(len(spheres), int)), w)
+    """The MPC adaptation around one object of several perceived spheres (one weight slot: groups 0), grown by
+    the perception error (mpc_adapter.inflate_obstacles: UNCERTAINTY_K x PERCEPTION_NOISE)."""
+    return adapter.adapt(y_D, sigma_D, adapter.make_context(y_D, sigma_D, spheres, np.zeros(len(spheres), int),
+                                                            perception_std=PERCEPTION_NOISE), w)
+
+
+def model(spheres):
+    """The perceived spheres as the MPC models them (grown by the perception error): the context of the learner."""
+    return inflate_obstacles(spheres, PERCEPTION_NOISE)
 
 
 class World:
@@ -151,7 +165,8 @@ def make_situation(rng, promp, arm, world, kinds, box_size):
     """A random transfer (transfer_demonstrations.transfer_situation) and one of `kinds` resting on the table
     at a random point under the imitation's phase PHASE (2 cm spread across, random yaw; a box of random
     size), drawn again until the imitation's arm enters the object's spheres by 1 cm or more and is
-    END_CLEARANCE outside them at start and target: (y_D, Sigma_D, true spheres, perceived spheres, placed)."""
+    END_CLEARANCE outside them and outside the MPC's model of them (model: perceived and grown) at start and
+    target: (y_D, Sigma_D, true spheres, perceived spheres, placed)."""
     while True:
         _, _, y_D, sigma_D = transfer_situation(rng, promp, arm, MIN_TRANSFER)
         P_D = arm.fk_positions(y_D)
@@ -162,9 +177,11 @@ def make_situation(rng, promp, arm, world, kinds, box_size):
                   'position': (P_D[int(rng.uniform(*PHASE) * (len(P_D) - 1)), :2] + rng.normal(0.0, 0.02, 2)).tolist(),
                   'yaw': float(rng.uniform(-np.pi, np.pi))}
         true = world.put(placed)
-        ends = min(np.min(arm.body_clearance(q, true)) for q in (y_D[0], y_D[-1]))
-        if ends >= END_CLEARANCE and arm_clearance(arm, y_D, true) < -0.01:
-            return y_D, sigma_D, true, seen(rng, true, PERCEPTION_NOISE), placed
+        perceived = seen(rng, true, PERCEPTION_NOISE)
+        ends = min(np.min(arm.body_clearance(q, spheres)) - gap for q in (y_D[0], y_D[-1])
+                   for spheres, gap in ((true, END_CLEARANCE), (model(perceived), 0.0)))
+        if ends >= 0.0 and arm_clearance(arm, y_D, true) < -0.01:
+            return y_D, sigma_D, true, perceived, placed
 
 
 def fig_3_4(promp, arm, held, out):
@@ -264,11 +281,10 @@ def evaluate(arm, adapter, situations, w, mode):
     rows = []
     for y_D, sigma_D, true, perceived, _ in situations:
         res = adapt(adapter, y_D, sigma_D, perceived, w)
-        P_D = arm.fk_positions(y_D)
         row = {'success': bool(res.success), 'reason': res.reason, 'y': res.y,
                'side': path_quality.passage_side(arm.fk_positions(res.y), true) if res.success else 'failed',
                'min_clearance_m': arm_clearance(arm, res.y, true),
-               'quality': quality(arm, res.y, P_D, true) if res.success else {},
+               'quality': quality(arm, res.y, y_D, true) if res.success else {},
                'mpc_ms_p99': 1e3 * float(np.percentile(res.solve_times, 99)) if len(res.solve_times) else 0.0,
                'adapt_s': res.total_time + res.passage_time, 'passage': res.passage, 'passage_s': res.passage_time}
         row['preferred'] = row['side'] == mode
@@ -301,7 +317,7 @@ def scenario(name, mode, kinds, box_size, promp, arm, adapter, out, iterations, 
     P_bar = arm.fk_positions(y_bar)
     curve, adapted, curve_failure = [], first, ''
     for i in range(iterations):
-        fixed.set_adapted(adapted.y, y_D, sigma_D, perceived, groups=np.zeros(len(perceived), int))
+        fixed.set_adapted(adapted.y, y_D, sigma_D, model(perceived), groups=np.zeros(len(perceived), int))
         curve.append(fixed.feedback(y_bar)['error'])
         adapted = adapt(adapter, y_D, sigma_D, perceived, fixed.weights)
         if not adapted.success:   # the curve ends here (its check fails)
@@ -344,7 +360,7 @@ def scenario(name, mode, kinds, box_size, promp, arm, adapter, out, iterations, 
                 break
         else:
             break   # the robot already passes as preferred wherever it was tried
-        learner.set_adapted(res.y, yp, sp, pp, groups=np.zeros(len(pp), int))
+        learner.set_adapted(res.y, yp, sp, model(pp), groups=np.zeros(len(pp), int))
         record = learner.feedback(nudge(arm, res.y, seen(rng, tp, OPERATOR_NOISE), mode, margin=FEEDBACK_MARGIN))
         given.append({'error': record['error'], 'side_before': path_quality.passage_side(arm.fk_positions(res.y), tp)})
         stages.append(evaluate(arm, adapter, tests, learner.weights, mode))
@@ -366,7 +382,7 @@ def scenario(name, mode, kinds, box_size, promp, arm, adapter, out, iterations, 
                 status, contacts, _, _ = world.execute(arm, y_peer, placed_n)
                 row['peer'].update(contact=bool(contacts), sim_state=status.state,
                                    min_clearance_m=arm_clearance(arm, y_peer, true_n),
-                                   quality=quality(arm, y_peer, PnD, true_n),
+                                   quality=quality(arm, y_peer, yn, true_n),
                                    side=path_quality.passage_side(arm.fk_positions(y_peer), true_n))
         executed = None
         if res['success']:
@@ -461,7 +477,10 @@ def main():
     peer = load_peer()
     if peer is None:
         print('movement_primitives is not installed (pip install -r requirements-bench.txt): no peer table')
-    results = {'compile_status': adapter.compile_status, 'fig3_4': fig_3_4(promp, arm, held[0], args.out)}
+    results = {'compile_status': adapter.compile_status, 'fig3_4': fig_3_4(promp, arm, held[0], args.out),
+               'obstacle_growth_m': UNCERTAINTY_K * PERCEPTION_NOISE}
+    print(f'perception error {100 * PERCEPTION_NOISE:.0f} cm per axis: the MPC grows the perceived spheres by '
+          f'{UNCERTAINTY_K} x {100 * PERCEPTION_NOISE:.0f} cm')
     f34 = results['fig3_4']
     print('Fig 3.4: RMS conditioned {:.4f} rad vs prior {:.4f} rad, start/target error {:.1e}/{:.1e} rad, '
           '{:.0%} of held-out samples inside +-2 sigma, conditioning {:.3f} ms'.format(
@@ -492,13 +511,14 @@ def main():
         print('  weights initial -> final: ' + ', '.join(f'{names[j]} {w[0, j]:.1f}->{w[-1, j]:.1f}'
                                                          for j in changed))
         print('  sit | imit clear | initial side | learned side (passage chosen) | length ratio | loops | max dev | '
-              'excess dev | arm clear | contact | executed side | RMS track | MPC p99')
+              'excess dev | beyond arm | arm clear | contact | executed side | RMS track | MPC p99')
         for r in res['new_situations']:
             L = r['learned']
             Q = L.get('quality') or {}
             print(f'  {r["situation"]:3d} | {r["imitation_clearance_m"]:+9.3f}m | {r["initial"]["side"]:12s} | '
                   f'{L["side"]:12s} ({str(L.get("passage")):12s}) | {Q.get("length_ratio", np.nan):12.2f} | {Q.get("backtracks", -1):5d} | '
                   f'{Q.get("max_deviation_m", np.nan):6.3f}m | {Q.get("excess_deviation_m", np.nan):9.3f}m | '
+                  f'{Q.get("free_deviation_m", np.nan):9.3f}m | '
                   f'{L["min_clearance_m"]:+8.4f}m | {str(L.get("contact", "-")):7s} | '
                   f'{L.get("executed_side", "-"):13s} | {1e3 * L.get("rms_tracking_m", np.nan):6.2f}mm | '
                   f'{L.get("mpc_ms_p99", np.nan):5.1f}ms' + ('' if L.get('sim_state', 'succeeded') == 'succeeded'
@@ -508,7 +528,9 @@ def main():
         if ratios:
             print(f'  learned path length ratio: median {np.median(ratios):.2f}, max {max(ratios):.2f}; '
                   f'loops in {sum(r["learned"]["quality"].get("backtracks", 0) > 0 for r in res["new_situations"])}'
-                  f' of {len(res["new_situations"])} paths')
+                  f' of {len(res["new_situations"])} paths; deviation beyond the object\'s extent for the arm '
+                  f'(imitation arm {100 * FREE_REACH:.0f} cm clear) max '
+                  f'{max(r["learned"]["quality"]["free_deviation_m"] for r in res["new_situations"] if r["learned"]["success"]):.3f} m')
         if peer is not None:
             print_peer(res['new_situations'])
         checks.update(checks_for(name, mode, res))

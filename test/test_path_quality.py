@@ -37,6 +37,18 @@ def test_deviation_far_from_the_obstacle_is_excess():
     assert pq.excess_deviation(P_D + bump, P_D, far) == pytest.approx(0.1, abs=1e-3)
 
 
+def test_deviation_where_the_imitation_is_free():
+    P_D = line()
+    s = np.linspace(0.0, 1.0, 101)
+    bump = np.stack([0 * s, 0.1 * np.exp(-((s - 0.5) / 0.05) ** 2), 0 * s], 1)
+    middle = np.abs(s - 0.5) <= 0.15    # where the imitation's arm would touch the object
+    assert pq.deviation_where_free(P_D + bump, P_D, ~middle) < 0.002
+    assert pq.deviation_where_free(P_D + bump, P_D, np.ones(101, bool)) == pytest.approx(0.1, abs=1e-3)
+    assert pq.deviation_where_free(P_D + bump, P_D, np.zeros(101, bool)) == 0.0
+    with pytest.raises(ValueError):
+        pq.deviation_where_free(P_D, P_D, middle[:-1])
+
+
 def test_side_is_judged_over_the_whole_passage():
     obstacle = np.array([0.25, 0.0, 0.0, 0.05])
     s = np.linspace(0.0, 1.0, 101)

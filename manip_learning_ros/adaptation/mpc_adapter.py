@@ -66,6 +66,21 @@ Implementation choices:
   (its first node halfway from y(t)) comes right after the RTI, and elsewhere the warm start's new nodes
   start on it; and the chosen side's obstacle weight is at least passages.W_COMMIT while adapting, so
   that this side is also the window's local optimum.
+* Perception uncertainty: the obstacles come from perception, off by its error (evidence_ch3: 1 cm per axis,
+  one displacement per object).  Kept the 1 mm margin out of the perceived spheres, the arm was up to 2.0 cm
+  inside the true ones (evidence_ch3 at e6ea72a, 20 situations).  A context therefore carries perception_std
+  (m per axis, default 0) and the adapter keeps the arm out of the perceived spheres grown by UNCERTAINTY_K =
+  2.5 times it (inflate_obstacles; along one direction the error exceeds 2.5 sigma with probability 0.6 %):
+  the constraints, the reward's obstacle features, the passage candidates and the per-step check all use
+  the grown spheres (the obstacle model in effect, ctx.obstacles), and a learner given the adapted path
+  should get the same spheres (evidence_ch3.model).
+* Joint speed: every node j of the window is bounded to |y(t_j) - y(t)| <= (t_j - t) max_step, max_step =
+  SPEED_FRACTION = 0.5 of the URDF velocity limits over the nominal DURATION = 6 s / T (variable bounds, no
+  rebuild; joint_step_limit), so the movement runs in its nominal duration (arm_motion.execution_timing
+  stretches a faster step, with the same 0.5) and the gripper cannot jump: without it a path that the
+  obstacle held back behind the imitation's time caught up by 16-18 cm in ONE step once free (evidence_ch3's
+  bottle, 2 of 5 situations, the kinks of the figures); with it the largest step was 6.5 cm.  Nodes fixed
+  to y_D(T) are not bounded (Eq. 3.11 holds exactly).
 * Never stuck without a reason: a step whose solve does not converge or whose next state breaks a
   constraint is solved again (ATTEMPTS): the RTI, ipopt from the previous solution, from rest at y(t)
   (the first node is then feasible), from the guide, then with a 2x and 4x longer look-ahead (the
@@ -119,14 +134,36 @@ RTI_TRUST = 0.05           # rad: trust region of an SQP step, per predicted joi
 RTI_MAX_ITERATIONS = 3     # SQP steps while y(t+1) still moves by the trust region; then ipopt
 RTI_MIN_CURVATURE = 1e-4   # smallest eigenvalue of a node's Hessian block in the QP
 FAR_CENTRE = np.array([10.0, 10.0, 10.0])
+DURATION = 6.0         # s: nominal duration of an adapted movement (arm_motion.execution_timing's)
+SPEED_FRACTION = 0.5   # of the URDF joint velocity limits one step may use at DURATION (execution_timing's safety)
 KEEP_PASSAGE = 0.02   # m: an obstacle update within this keeps the passage chosen (AdaptationContext.with_obstacles)
+UNCERTAINTY_K = 2.5   # a perceived obstacle sphere is grown by this many standard deviations of the perception error
+
+
+def inflate_obstacles(obstacles, perception_std=0.0, k=UNCERTAINTY_K):
+    """The obstacle spheres (K, 4) the adapter keeps the arm out of: the perceived ones with their radii grown
+    by k * perception_std (module docstring, 'Perception uncertainty')."""
+    perception_std = float(perception_std)
+    if not np.isfinite(perception_std) or perception_std < 0:
+        raise ValueError(f'perception_std must be finite and >= 0, got {perception_std}')
+    obstacles = np.array(obstacles, dtype=float).reshape(-1, 4)
+    obstacles[:, 3] += k * perception_std
+    return obstacles
+
+
+def joint_step_limit(arm, T, duration=DURATION, speed_fraction=SPEED_FRACTION):
+    """Largest joint change (rad, (d,)) in one of T steps: speed_fraction of the URDF velocity limits over
+    the movement's nominal duration (module docstring, 'Joint speed')."""
+    return speed_fraction * arm.velocity_limits * duration / T
 
 
 class AdaptationContext:
-    """Imitation y_D (T+1, d), variance Sigma_D (T+1, d) and obstacles (K, 4), with FK precomputed; guide:
-    the path the window's new nodes start on (module docstring), y_D until adapt() chose a passage."""
+    """Imitation y_D (T+1, d), variance Sigma_D (T+1, d) and obstacles (K, 4) as perceived, with FK precomputed;
+    perception_std: the standard deviation (m per axis) of the perceived centres, self.obstacles the spheres
+    grown by UNCERTAINTY_K times it (inflate_obstacles); guide: the path the window's new nodes start on
+    (module docstring), y_D until adapt() chose a passage."""
 
-    def __init__(self, arm, y_D, sigma_D, obstacles, n_max, p_D=None, groups=None):
+    def __init__(self, arm, y_D, sigma_D, obstacles, n_max, p_D=None, groups=None, perception_std=0.0):
         y_D = np.asarray(y_D, dtype=float)
         sigma_D = np.asarray(sigma_D, dtype=float)
         if y_D.ndim != 2 or y_D.shape[1] != arm.dof or y_D.shape[0] < 2:
@@ -141,19 +178,21 @@ class AdaptationContext:
         self.T = y_D.shape[0] - 1
         self.exp_neg_var = np.exp(-sigma_D)
         self.p_D = arm.fk_positions(y_D) if p_D is None else np.asarray(p_D, dtype=float)
-        self.obstacles = check_obstacles(obstacles, n_max)
+        self.perception_std = float(perception_std)
+        self.obstacles = inflate_obstacles(check_obstacles(obstacles, n_max), self.perception_std)
         self.groups = check_groups(groups, len(self.obstacles), n_max)   # weight slot of each sphere
         self.lefts = obstacle_lefts(self.p_D, self.obstacles)   # the side features' directions
         self._arm, self._n_max = arm, n_max
         self.guide, self.passage, self.guided = y_D, None, np.zeros(len(y_D), dtype=bool)
 
     def with_obstacles(self, obstacles, groups=None):
-        """Same imitation, new obstacles (cheap: reuses E(y_D)).  The chosen passage and its guide are kept
+        """Same imitation and perception error, new (perceived) obstacles (cheap: reuses E(y_D)).  The chosen passage and its guide are kept
         when the obstacles moved or grew by at most KEEP_PASSAGE (a perception update of the same scene), and
         are the imitation's again otherwise."""
         if groups is None and np.asarray(obstacles).reshape(-1, 4).shape == self.obstacles.shape:
             groups = self.groups   # the same objects, moved
-        ctx = AdaptationContext(self._arm, self.y_D, self.sigma_D, obstacles, self._n_max, self.p_D, groups)
+        ctx = AdaptationContext(self._arm, self.y_D, self.sigma_D, obstacles, self._n_max, self.p_D, groups,
+                                self.perception_std)
         if ctx.obstacles.shape == self.obstacles.shape and \
                 np.all(np.abs(ctx.obstacles - self.obstacles) <= KEEP_PASSAGE):
             ctx.guide, ctx.passage, ctx.guided = self.guide, self.passage, self.guided
@@ -257,7 +296,8 @@ class MPCAdapter:
     with ipopt as its fallback; real_time_iteration=False solves every step with ipopt (bench_ch3 compares)."""
 
     def __init__(self, arm, horizon=11, n_obstacles=3, layout=None, margin=1e-3, tol=1e-6, max_iter=200,
-                 compiled=False, cache_dir=None, stride=STRIDE, real_time_iteration=True):
+                 compiled=False, cache_dir=None, stride=STRIDE, real_time_iteration=True, duration=DURATION,
+                 speed_fraction=SPEED_FRACTION):
         self.arm = arm
         self.d = arm.dof
         self.Tp = int(horizon)
@@ -269,6 +309,9 @@ class MPCAdapter:
         if self.layout.n_obstacles != self.n_max or self.layout.d != self.d:
             raise ValueError('weight layout does not match the arm dof / obstacle slots')
         self.margin = float(margin)
+        if not (duration > 0 and 0 < speed_fraction <= 1):
+            raise ValueError('duration must be > 0 and speed_fraction in (0, 1]')
+        self.duration, self.speed_fraction = float(duration), float(speed_fraction)
         self.n_g = self.n_max   # obstacle constraints per predicted state
         self.lower, self.upper = arm.lower.copy(), arm.upper.copy()
         self.compile_status = 'not requested'
@@ -385,14 +428,20 @@ class MPCAdapter:
             return library
 
     # ------------------------------------------------------------------ API
-    def make_context(self, y_D, sigma_D, obstacles=None, groups=None):
+    def make_context(self, y_D, sigma_D, obstacles=None, groups=None, perception_std=0.0):
         """AdaptationContext for this adapter's arm and obstacle slots (groups: the weight slot of each sphere,
-        reward_features.check_groups)."""
-        return AdaptationContext(self.arm, y_D, sigma_D, obstacles, self.n_max, groups=groups)
+        reward_features.check_groups; perception_std: m per axis of the perceived centres, inflate_obstacles)."""
+        return AdaptationContext(self.arm, y_D, sigma_D, obstacles, self.n_max, groups=groups,
+                                 perception_std=perception_std)
 
     def reset(self):
         """Forget the warm start (next step starts cold)."""
         self._warm = None
+
+    def max_step(self, T):
+        """Largest joint change (rad, (d,)) in one of T steps (joint_step_limit with this adapter's duration and
+        speed_fraction)."""
+        return joint_step_limit(self.arm, T, self.duration, self.speed_fraction)
 
     def _times(self, t, T, stride):
         """Time steps of the horizon's nodes at step t: t + 1, then every `stride` steps, clipped at T."""
@@ -433,7 +482,8 @@ class MPCAdapter:
         for stride, seed in attempts:
             times = self._times(t, ctx.T, stride * self.stride)
             p = self._params(t, y_t, ctx, weights, times)
-            lbx, ubx = np.tile(self.lower, (Tp, 1)), np.tile(self.upper, (Tp, 1))
+            reach = (times - t)[:, None] * self.max_step(ctx.T)[None, :]   # joint speed limit (module docstring)
+            lbx, ubx = np.maximum(self.lower, y_t - reach), np.minimum(self.upper, y_t + reach)
             fixed = times >= ctx.T
             lbx[fixed] = ubx[fixed] = ctx.y_D[-1]
             lam_x0, lam_g0 = np.zeros((Tp, d)), np.zeros((Tp, self.n_g))
@@ -518,14 +568,17 @@ class MPCAdapter:
         return result(f'y(t+1) still moved by the trust region ({RTI_TRUST} rad) after {RTI_MAX_ITERATIONS} '
                       'iterations', False, RTI_MAX_ITERATIONS)
 
-    def adapt(self, y_D, sigma_D, context=None, weights=None, y0=None, update=None):
+    def adapt(self, y_D, sigma_D, context=None, weights=None, y0=None, update=None, perception_std=0.0):
         """Adapt the imitation trajectory y_D (T+1, d) to the obstacles in `context` (Eqs. 3.7-3.12).
 
-        context: obstacles (K, 4) or an AdaptationContext; weights: layout vector (default: initial
-        weights of Sec. 3.5.2); y0: start state (default y_D(0)); update(t, y_t) may return a dict with
-        new 'obstacles' and/or 'weights' that take effect from step t on.
+        context: obstacles (K, 4) as perceived or an AdaptationContext (which has its own perception_std);
+        weights: layout vector (default: initial weights of Sec. 3.5.2); y0: start state (default y_D(0));
+        update(t, y_t) may return a dict with new 'obstacles' and/or 'weights' that take effect from step t
+        on; perception_std: m per axis of the perceived centres, the obstacles are grown by UNCERTAINTY_K
+        times it (inflate_obstacles).
         """
-        ctx = context if isinstance(context, AdaptationContext) else self.make_context(y_D, sigma_D, context)
+        ctx = context if isinstance(context, AdaptationContext) else \
+            self.make_context(y_D, sigma_D, context, perception_std=perception_std)
         w = self.layout.initial() if weights is None else self.layout.check(weights)
         y = np.empty((ctx.T + 1, self.d))
         y[0] = ctx.y_D[0] if y0 is None else self.arm.check_configuration(y0)

@@ -11,6 +11,9 @@ All functions take gripper paths as (N, 3) arrays in the base frame (E(y) of the
   detour the deviation rises; excess_deviation reports the largest deviation at points whose nearest
   imitation point is farther than `reach` from every obstacle surface (there nothing requires a
   detour, the path should be back on the imitation).
+* deviation_where_free: the largest deviation at points whose nearest imitation point lies where the
+  imitation itself needs no detour (a boolean per imitation sample, e.g. its whole arm `reach` clear of
+  the object): the deviation beyond the object's extent for the arm, not only for the gripper point.
 * passage_side: which side a path takes, judged from the whole passage over the obstacle's extent:
   the points whose horizontal distance to the obstacle's centre is within its radius cross its
   footprint; if the path has none (it passes beside the obstacle's vertical cylinder) the side is
@@ -83,6 +86,20 @@ def excess_deviation(P, P_D, obstacles, reach=0.05):
     else:
         near = np.zeros(len(P), dtype=bool)
     return float(np.max(dist[~near])) if np.any(~near) else 0.0
+
+
+def deviation_where_free(P, P_D, free):
+    """Largest deviation from the imitation P_D (N_D, 3) at points of P whose nearest imitation point lies
+    on a segment with both ends `free` (N_D bools: the imitation needs no detour there); 0 if none."""
+    free = np.asarray(free, dtype=bool).reshape(-1)
+    P_D = np.asarray(P_D, dtype=float)
+    if free.shape != (len(P_D),):
+        raise ValueError(f'free must have one entry per imitation point ({len(P_D)}), got {free.shape}')
+    s, dist = _project(P, P_D)
+    cum = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(P_D, axis=0), axis=1))]
+    k = np.clip(np.searchsorted(cum, s, side='right') - 1, 0, len(P_D) - 2)
+    ok = free[k] & free[k + 1]
+    return float(np.max(dist[ok])) if np.any(ok) else 0.0
 
 
 def passage_side(P, obstacle):

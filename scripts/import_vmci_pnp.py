@@ -47,10 +47,21 @@ Placement (lab frame -> robot base -> camera frame of kinect_extrinsics.yaml)
       demonstrator_centre (x, y) (1.45, 0.0 in the shipped kinect_extrinsics.yaml);
       vertical: the box's rest height on the table (its lowest rest position) -> base z = TABLE_Z (0.0 m).
     Then p_cam = R^T (p_base - t) with T_base_camera of the set-up file. The set-up used is written beside
-    the session CSVs as kinect_extrinsics.yaml (found there by tracker_sessions.load_demonstrations).
-    Note: the shelf is ~1 m in front of the subject, so after this placement the shelf-end of the movement
-    is ~0.3-0.5 m in front of the robot base and ~0.5 m above the table: it is in front of the robot, but
-    the human workspace is larger than the synthetic sets' (the README, chapter 2 real data).
+    the session CSVs as kinect_extrinsics.yaml (found there by tracker_sessions.load_demonstrations and by
+    the replay service: tracker_sessions.resolve_setup), with the robot centre c_r of its body frame set to
+    ROBOT_CENTRE (p_robot = c_r + M (p_base - c_d), Sec. 2.3.1): the person's movement is reproduced about a
+    point beside Baxter's left shoulder, 0.35 m below the base origin. About the base origin (the shipped
+    synthetic set-up's c_r) the shelf end lies 0.5-0.6 m above the table and 0.75-0.85 m in front of the
+    base, the table end 0.1 m in front of it: out of the left arm's reach with the gripper down at both ends
+    (34 of 40 samples of a generated subject2 movement have no IK solution). Translations on a 5 cm grid
+    (x -0.4..0.4, y -0.4..0.6, z -0.7..0.2 m) were ranked by the share of subject1-2 palm samples inside the
+    gripper-down reachable set (IK on a 10 cm grid); the best few were checked on the 30 repetitions learned
+    from subject1-2, 90 generated movements (own grasp / release, and both moved 3 cm in x or in y): with
+    ROBOT_CENTRE 85 of 90 have a continuous gripper-down IK path within 0.9 x the joint velocity limits at
+    4 x the demonstrated time (the other 5 exceed them by at most 1.06 x), 90 of 90 at 5 x; (0, 0.35, -0.35)
+    82 of 90 at 5 x (the shelf end at x 0.81-0.84 out of reach), (-0.1, 0.35, -0.35) 71 and (-0.05, 0.3, -0.4)
+    67 of 90 at 4 x. A translation only: every segmentation result is the same as about the base origin (a
+    rotation would change Algorithm 1's bounding-box extents). subject3 played no part.
 
 Ground truth (independent of the finger gap, written to <name>.groundtruth.json)
     From the box markers: the box's speed (5-frame centred moving average of the positions, 60 Hz), moving
@@ -81,7 +92,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from manip_learning_ros.demonstration.tracker_processing import TrackerSession  # noqa: E402
+from manip_learning_ros.demonstration.tracker_processing import BodyFrame, TrackerSession  # noqa: E402
 from manip_learning_ros.demonstration.tracker_sessions import SETUP_FILE, read_setup_yaml, write_session_csv, \
     write_setup_yaml  # noqa: E402
 from manip_learning_ros.paths import share_path  # noqa: E402
@@ -95,6 +106,7 @@ SOURCE = {'repository': 'https://github.com/dfki-ric/vMCI_segmentation',
 RATE = 30.0
 TABLE_Z = 0.0          # base-frame height of the box's rest position on the table (m)
 BODY_DEPTH = 0.10      # torso (back markers) -> body centre, along the subject's forward direction (m)
+ROBOT_CENTRE = (-0.05, 0.35, -0.35)  # body frame c_r: where the robot reproduces the movement (m)
 MOVE_ON, MOVE_OFF = 100.0, 20.0   # box speed thresholds (mm/s)
 MIN_DISPLACEMENT = 100.0          # a transport moves the box at least this far (mm)
 MERGE_GAP = 0.3                   # s
@@ -253,6 +265,7 @@ def main(argv=None):
               f'{SOURCE["commit"]} and copy its files (with the LICENSE) there', file=sys.stderr)
         return 2
     extrinsics, body = read_setup_yaml(args.setup)
+    body = BodyFrame(body.demonstrator_centre, ROBOT_CENTRE, body.mapping)
     R_bc, t_bc = extrinsics.rotation, extrinsics.translation
     os.makedirs(args.out, exist_ok=True)
     write_setup_yaml(os.path.join(args.out, SETUP_FILE), extrinsics, body,

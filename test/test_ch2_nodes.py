@@ -17,6 +17,8 @@ from manip_learning_ros.ros.node_tools import DEMONSTRATIONS_QOS, SKILLS_QOS
 from manip_learning_ros.paths import share_path
 from manip_learning_ros.demonstration.synthetic_demonstrations import generate_session
 from manip_learning_ros.demonstration.tracker_sessions import SETUP_FILE, read_session, write_session_csv
+from manip_learning_ros.robot.grasping import FINGER_SPEED
+from manip_learning_ros.robot.joint_interface import GRIPPER_STROKE
 from ros_harness import Client, NodeProcess, stop_all, wait_until
 
 pytestmark = pytest.mark.integration
@@ -114,6 +116,90 @@ def test_real_recording_with_occluded_finger_gives_one_skill_per_repetition(grap
     assert sorted(s.version for s in graph.skills if s.name == 'pnp') == [1, 2]
     assert any('bridged' == kv.key and 'index' in kv.value for d in graph.diagnostics for s in d.status
                for kv in s.values)
+
+
+# the sim's fingers follow their set-point at FINGER_SPEED: a full stroke (open -> closed) takes
+# GRIPPER_STROKE / FINGER_SPEED = 0.21 s, the opening crosses 50 % half-way; the learner switches the gripper
+# from the trajectory action's feedback (every 10 ms of wall time, 30 ms of sim time at the fixture's
+# real_time_factor 3) over two DDS hops: measured 0.19-0.31 s after the learned instant (sim time), so
+# closing / opening are allowed one full stroke plus 0.25 s of command latency
+GRIPPER_TOLERANCE = GRIPPER_STROKE / FINGER_SPEED + 0.25
+PATH_TOLERANCE = 0.015   # m, executed gripper vs generated path at every generated sample (measured 6.6 mm)
+
+
+def _stamp(msg):
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
+def test_real_recording_executes_with_the_gripper_closed_over_the_learned_hold(graph, tmp_path):
+    """vMCI subject2 run 2 (real) -> hand_tracker_ingest -> segmenter_dmp_learner -> generate(execute=true) of
+    its first repetition (box from the shelf to the table) for the demonstrated grasp / release and for the
+    box 3 cm further in y, from the demonstration's start, on the simulated left arm: the movement is
+    reachable with the gripper down (the set-up's robot centre, scripts/import_vmci_pnp.py), the gripper is
+    closed over the learned hold and the executed gripper follows the generated path."""
+    from manip_learning_msgs.msg import GripperState
+    from sensor_msgs.msg import JointState
+    from manip_learning_ros.demonstration.hand_skill import learn_skills
+    from manip_learning_ros.demonstration.tracker_sessions import load_demonstrations
+    from manip_learning_ros.robot.kinematics import LEFT_ARM_JOINTS, BaxterArm
+    session = read_session(os.path.join(share_path('data', 'real_demonstrations', 'vmci_pnp'),
+                                        'vmci_pnp_subject2.csv'))
+    reply = _replay_copy(graph, tmp_path, session.subset(session.demo == 1), 'vmci_run2', 'pnp')
+    assert reply.success and reply.rejected == 0, reply.message
+    wait_until(lambda: any(s.name == 'pnp' and s.version == 1 for s in graph.skills), 180.0, 'no pnp v1')
+    skill = next(s for s in graph.skills if s.name == 'pnp' and s.version == 1)
+    demo, = load_demonstrations(str(tmp_path / 'vmci_run2.csv'))        # the same set-up rule, offline
+    assert not demo.warnings, demo.warnings                              # inside the left arm's workspace
+    offline = learn_skills(demo.stamps, demo.palm, demo.finger_gap, name='pnp')[0][0]
+    assert np.allclose(skill.key_times, offline.key_times)
+    keys = np.array([[p.x, p.y, p.z] for p in skill.key_points])
+    start = demo.palm[0]
+    arm = BaxterArm('left')
+    joints = graph.collect(JointState, '/robot/joint_states')
+    states = graph.collect(GripperState, '/robot/end_effector/left_gripper/state')
+    for shift in ((0.0, 0.0, 0.0), (0.0, 0.03, 0.0)):
+        grasp, release = keys[0] + shift, keys[-1] + shift
+        assert graph.call(ResetScene, '/ch2_sim/reset_scene', ResetScene.Request()).success
+        time.sleep(0.5)
+        del joints[:], states[:], graph.contacts[:]
+        # the human carried the box 0.8 m in 1.3 s: at the demonstrated speed left_s0 would need up to
+        # 2.7 rad/s at twice the time (limit 1.5), so the movement gets 4.5 x the demonstrated time
+        request = GenerateMovement.Request(
+            skill_name='pnp', version=1, start=Point(x=start[0], y=start[1], z=start[2]),
+            grasp=Point(x=grasp[0], y=grasp[1], z=grasp[2]), release=Point(x=release[0], y=release[1], z=release[2]),
+            duration=4.5 * offline.duration, execute=True)
+        reply = graph.call(GenerateMovement, '/ch2_learner/generate', request, timeout=240.0)
+        assert reply.success, reply.message
+        time.sleep(0.5)
+        path, times = np.array([[p.x, p.y, p.z] for p in reply.positions]), np.array(reply.times)
+        assert np.min(np.linalg.norm(path - grasp, axis=1)) < 0.01
+        assert np.min(np.linalg.norm(path - release, axis=1)) < 0.01
+        phases, opening = np.array(reply.phases), np.array(reply.gripper_opening)
+        assert np.all(opening[phases == 'manipulation'] == 0.0) and np.all(opening[phases != 'manipulation'] == 100.0)
+        assert not [s for d in graph.diagnostics for s in d.status if 'saturated' in s.message]
+        # the arm starts moving when the trajectory starts; its first point follows a lead-in move
+        joint_states, gripper_states = list(joints), list(states)    # the sim keeps publishing
+        index = {n: i for i, n in enumerate(joint_states[0].name)}
+        t_joint = np.array([_stamp(m) for m in joint_states])
+        q = np.array([[m.position[index[n]] for n in LEFT_ARM_JOINTS] for m in joint_states])
+        speed = np.array([max(abs(m.velocity[index[n]]) for n in LEFT_ARM_JOINTS) for m in joint_states])
+        t0 = t_joint[np.flatnonzero(speed > 0.02)[0]]
+        first = reply.joint_trajectory.points[0].time_from_start
+        due = t0 + first.sec + 1e-9 * first.nanosec + times          # when each generated sample is due
+        executed = np.array([arm.fk_position(x) for x in q])
+        at_due = np.array([np.interp(due, t_joint, executed[:, k]) for k in range(3)]).T
+        error = np.linalg.norm(at_due - path, axis=1)
+        held = due[phases == 'manipulation']
+        t_state = np.array([_stamp(m) for m in gripper_states])
+        closed = np.flatnonzero(np.array([m.position for m in gripper_states]) < 50.0)
+        assert closed.size and np.all(np.diff(closed) == 1), 'the gripper did not close once'
+        t_close, t_open = t_state[closed[0]], t_state[min(closed[-1] + 1, len(t_state) - 1)]
+        print(f'pnp v1 executed, box moved {shift}: path error max {1000 * error.max():.1f} mm (mean '
+              f'{1000 * error.mean():.1f}) over {len(path)} samples; gripper closed {t_close - held[0]:+.2f} s / '
+              f'opened {t_open - held[-1]:+.2f} s from the learned grasp / release ({held[-1] - held[0]:.2f} s hold)')
+        assert error.max() < PATH_TOLERANCE
+        assert abs(t_close - held[0]) < GRIPPER_TOLERANCE and abs(t_open - held[-1]) < GRIPPER_TOLERANCE
+        assert not [e for c in graph.contacts for e in c.events], 'the arm touched something'
 
 
 def test_one_dwell_recording_executes_with_the_gripper_closing_and_opening_at_the_learned_times(graph, tmp_path):

@@ -6,5 +6,5 @@ extrinsics:
   rotation: [0.62721137512625, -0.62721137512625, 0.3265055756219769, -0.3265055756219769]
 body_frame:
   demonstrator_centre: [1.45, 0.0, 0.05]
-  robot_centre: [0.0, 0.0, 0.0]
+  robot_centre: [-0.05, 0.35, -0.35]
   mapping: mirror_facing

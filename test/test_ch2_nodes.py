@@ -20,6 +20,7 @@ from manip_learning_ros.demonstration.tracker_sessions import SETUP_FILE, read_s
 from manip_learning_ros.robot.grasping import FINGER_SPEED
 from manip_learning_ros.robot.joint_interface import GRIPPER_STROKE
 from ros_harness import Client, NodeProcess, stop_all, wait_until
+from test_ros_usage import set_parameter
 
 pytestmark = pytest.mark.integration
 DATA = share_path('data', 'demonstrations')
@@ -120,9 +121,10 @@ def test_real_recording_with_occluded_finger_gives_one_skill_per_repetition(grap
 
 # the sim's fingers follow their set-point at FINGER_SPEED: a full stroke (open -> closed) takes
 # GRIPPER_STROKE / FINGER_SPEED = 0.21 s, the opening crosses 50 % half-way; the learner switches the gripper
-# from the trajectory action's feedback (every 10 ms of wall time, 30 ms of sim time at the fixture's
-# real_time_factor 3) over two DDS hops: measured 0.19-0.31 s after the learned instant (sim time), so
-# closing / opening are allowed one full stroke plus 0.25 s of command latency
+# from the trajectory action's feedback (every 10 ms of wall time) over two DDS hops, a latency in wall time:
+# at the fixture's real_time_factor 3 it was 0.16-0.31 s of sim time on a busy machine (load 10), 0.64 s with
+# a second test process beside it. So this test runs the sim in real time, as the robot, and allows closing /
+# opening one full stroke plus 0.25 s of command latency
 GRIPPER_TOLERANCE = GRIPPER_STROKE / FINGER_SPEED + 0.25
 PATH_TOLERANCE = 0.015   # m, executed gripper vs generated path at every generated sample (measured 6.6 mm)
 
@@ -141,7 +143,7 @@ def test_real_recording_executes_with_the_gripper_closed_over_the_learned_hold(g
     from sensor_msgs.msg import JointState
     from manip_learning_ros.demonstration.hand_skill import learn_skills
     from manip_learning_ros.demonstration.tracker_sessions import load_demonstrations
-    from manip_learning_ros.robot.kinematics import LEFT_ARM_JOINTS, BaxterArm
+    from manip_learning_ros.robot.kinematics import BaxterArm
     session = read_session(os.path.join(share_path('data', 'real_demonstrations', 'vmci_pnp'),
                                         'vmci_pnp_subject2.csv'))
     reply = _replay_copy(graph, tmp_path, session.subset(session.demo == 1), 'vmci_run2', 'pnp')
@@ -157,13 +159,22 @@ def test_real_recording_executes_with_the_gripper_closed_over_the_learned_hold(g
     arm = BaxterArm('left')
     joints = graph.collect(JointState, '/robot/joint_states')
     states = graph.collect(GripperState, '/robot/end_effector/left_gripper/state')
+    assert set_parameter(graph, 'ch2_sim', 'real_time_factor', 1.0).successful
+    try:
+        _execute_real_pnp(graph, arm, offline, start, keys, joints, states)
+    finally:
+        set_parameter(graph, 'ch2_sim', 'real_time_factor', 3.0)
+
+
+def _execute_real_pnp(graph, arm, offline, start, keys, joints, states):
+    from manip_learning_ros.robot.kinematics import LEFT_ARM_JOINTS
     for shift in ((0.0, 0.0, 0.0), (0.0, 0.03, 0.0)):
         grasp, release = keys[0] + shift, keys[-1] + shift
         assert graph.call(ResetScene, '/ch2_sim/reset_scene', ResetScene.Request()).success
         time.sleep(0.5)
         del joints[:], states[:], graph.contacts[:]
-        # the human carried the box 0.8 m in 1.3 s: at the demonstrated speed left_s0 would need up to
-        # 2.7 rad/s at twice the time (limit 1.5), so the movement gets 4.5 x the demonstrated time
+        # the human carried the box 0.92 m in 1.27 s: at that speed left_s0 would need 3.7 rad/s (limit 1.5),
+        # at 4.5 x the demonstrated time 0.83 rad/s
         request = GenerateMovement.Request(
             skill_name='pnp', version=1, start=Point(x=start[0], y=start[1], z=start[2]),
             grasp=Point(x=grasp[0], y=grasp[1], z=grasp[2]), release=Point(x=release[0], y=release[1], z=release[2]),

@@ -1,5 +1,6 @@
 """Chapter 2 over DDS: ingest replays a tracker session, the learner learns and stores the skill, a new
 movement is generated for new object locations and executed on the simulated Baxter."""
+import contextlib
 import json
 import math
 import os
@@ -123,10 +124,22 @@ def test_real_recording_with_occluded_finger_gives_one_skill_per_repetition(grap
 # GRIPPER_STROKE / FINGER_SPEED = 0.21 s, the opening crosses 50 % half-way; the learner switches the gripper
 # from the trajectory action's feedback (every 10 ms of wall time) over two DDS hops, a latency in wall time:
 # at the fixture's real_time_factor 3 it was 0.16-0.31 s of sim time on a busy machine (load 10), 0.64 s with
-# a second test process beside it. So this test runs the sim in real time, as the robot, and allows closing /
-# opening one full stroke plus 0.25 s of command latency
+# a second test process beside it. So this test runs the sim in real time, as the robot (0.15-0.23 s measured
+# there, with and without that second process), and allows closing / opening one full stroke plus 0.25 s of
+# command latency
 GRIPPER_TOLERANCE = GRIPPER_STROKE / FINGER_SPEED + 0.25
 PATH_TOLERANCE = 0.015   # m, executed gripper vs generated path at every generated sample (measured 6.6 mm)
+
+
+@contextlib.contextmanager
+def real_time(graph):
+    """The sim in real time, as the robot, while a test times the gripper: the learner commands it from the
+    action feedback with a latency in wall time, which the fixture's real_time_factor 3 triples in sim time."""
+    assert set_parameter(graph, 'ch2_sim', 'real_time_factor', 1.0).successful
+    try:
+        yield
+    finally:
+        set_parameter(graph, 'ch2_sim', 'real_time_factor', 3.0)
 
 
 def _stamp(msg):
@@ -159,11 +172,8 @@ def test_real_recording_executes_with_the_gripper_closed_over_the_learned_hold(g
     arm = BaxterArm('left')
     joints = graph.collect(JointState, '/robot/joint_states')
     states = graph.collect(GripperState, '/robot/end_effector/left_gripper/state')
-    assert set_parameter(graph, 'ch2_sim', 'real_time_factor', 1.0).successful
-    try:
+    with real_time(graph):
         _execute_real_pnp(graph, arm, offline, start, keys, joints, states)
-    finally:
-        set_parameter(graph, 'ch2_sim', 'real_time_factor', 3.0)
 
 
 def _execute_real_pnp(graph, arm, offline, start, keys, joints, states):
@@ -229,7 +239,8 @@ def test_one_dwell_recording_executes_with_the_gripper_closing_and_opening_at_th
                                        grasp=Point(x=grasp[0], y=grasp[1], z=grasp[2]),
                                        release=Point(x=release[0], y=release[1], z=release[2]),
                                        duration=float(truth['duration']) * 2.5, execute=True)
-    reply = graph.call(GenerateMovement, '/ch2_learner/generate', request, timeout=180.0)
+    with real_time(graph):    # at 3 x real time one of three runs at a load average of 15 measured 1.61 s
+        reply = graph.call(GenerateMovement, '/ch2_learner/generate', request, timeout=180.0)
     assert reply.success, reply.message
     phases = np.array(reply.phases)
     times = np.array(reply.times)

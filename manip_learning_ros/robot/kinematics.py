@@ -5,6 +5,7 @@ locked at zero). The end effector is the `left_gripper` frame (electric gripper 
 URDF root `base`. The casadi FK (E(y) of thesis eq. 3.10/3.18, used by the MPC adapter) is built from
 the same model's joint placements and axes, so it agrees with pinocchio to machine precision.
 """
+import math
 from dataclasses import dataclass
 
 import casadi as ca
@@ -192,22 +193,27 @@ class BaxterArm:
 
     def _dls(self, q, target_p, target_R, tol, rot_tol, max_iter, damping, lower, upper):
         model, data, fid = self.model, self.data, self.frame_id
+        jacobians, placements, frame_jacobian = pin.computeJointJacobians, pin.updateFramePlacements, \
+            pin.getFrameJacobian
+        log3, solve, sqrt, aligned = pin.log3, np.linalg.solve, math.sqrt, pin.LOCAL_WORLD_ALIGNED
         rows = 6 if target_R is not None else 3
         regularizer = damping ** 2 * np.eye(rows)
         q = q.copy()
         checkpoint = np.inf
         for it in range(max_iter + 1):
-            pin.computeJointJacobians(model, data, q)  # forward kinematics and joint Jacobians in one pass
-            pin.updateFramePlacements(model, data)
+            jacobians(model, data, q)  # forward kinematics and joint Jacobians in one pass
+            placements(model, data)
             placement = data.oMf[fid]
             p, R = placement.translation, placement.rotation
             err = np.empty(rows)
             err[:3] = target_p - p
             rot_err = 0.0
             if target_R is not None:
-                err[3:] = R @ pin.log3(R.T @ target_R)
-                rot_err = float(np.linalg.norm(err[3:]))
-            pos_err = float(np.linalg.norm(err[:3]))
+                w = R @ log3(R.T @ target_R)
+                err[3:] = w
+                rot_err = sqrt(w.dot(w))  # = np.linalg.norm (sqrt of the dot product), without its overhead
+            e = err[:3]
+            pos_err = sqrt(e.dot(e))
             if pos_err < tol and rot_err < rot_tol:
                 return IKResult(True, q, pos_err, rot_err)
             if it == max_iter:
@@ -216,9 +222,9 @@ class BaxterArm:
                 if pos_err + rot_err > STALL_RATIO * checkpoint:
                     return IKResult(False, q, pos_err, rot_err)  # stalled (joint limits or singularity)
                 checkpoint = pos_err + rot_err
-            J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[:rows]
-            dq = J.T @ np.linalg.solve(J @ J.T + regularizer, err)
-            step = np.linalg.norm(dq)
+            J = frame_jacobian(model, data, fid, aligned)[:rows]
+            dq = J.T @ solve(J @ J.T + regularizer, err)
+            step = sqrt(dq.dot(dq))
             if step > 0.5:
                 dq *= 0.5 / step
             q = np.clip(q + dq, lower, upper)

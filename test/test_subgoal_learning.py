@@ -230,3 +230,31 @@ def test_unreadable_results_file_is_set_aside_and_the_run_starts_over(tmp_path):
         learn_policy('microwave', [[0.8, 0.2, 0.0, 0.0]], executor=NoWorkers(), results_path=results,
                      progress=lines)
     assert 'set aside' in lines.getvalue() and not os.path.exists(results)
+
+
+def test_states_are_submitted_longest_first_with_their_own_seeds(tmp_path):
+    """expected_seconds orders the submissions (longest first); state j keeps seed + j whatever the order and
+    whichever states a resumed run has finished already."""
+    import concurrent.futures
+    states = np.array([[0.7 + 0.05 * j, 0.2, 0.0, 0.0] for j in range(5)])
+    path = os.path.join(tmp_path, 'states.json')
+
+    def record(s):
+        return {'state': list(s), 'features': [s[0], s[1], s[2], 1.0, 0.0, 1.0], 'mu': [-0.1, 0.8, 0.0],
+                'history': [{'success': [True]}], 'seconds': 0.0, 'setup_seconds': 0.0, 'episodes': 1}
+    atomic_write_json(path, {'states': [record(states[1].tolist())]})
+    submitted = []
+
+    class Recorder:
+        def submit(self, fn, task, state, iterations, k, lam, seed):
+            submitted.append((state, seed))
+            f = concurrent.futures.Future()
+            f.set_result(record(state))
+            return f
+    learn_policy('microwave', states, executor=Recorder(), results_path=path, progress=None, seed=10,
+                 expected_seconds=[5.0, 1.0, 2.0, 9.0, 0.5])
+    order = [int(np.argmin(np.abs(states[:, 0] - s[0]))) for s, _ in submitted]
+    assert order == [3, 0, 2, 4]
+    assert [seed for _, seed in submitted] == [10 + j for j in order]
+    with pytest.raises(ValueError, match='one value per state'):
+        learn_policy('microwave', states, executor=Recorder(), progress=None, expected_seconds=[1.0])

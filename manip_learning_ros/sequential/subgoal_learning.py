@@ -121,7 +121,9 @@ def improve(episode, mu0, sigma, bounds, iterations=2, k=10, lam=1.0, rng=None, 
 
 def learn_state(task, state, iterations=2, k=10, lam=1.0, seed=0, mu0=None, evaluate_mean=False):
     """Algorithm 3 inner loop (improve) for one training state, its episodes run by this process's
-    EpisodeRunner; returns a JSON-able record with the history (and the mean rollouts: evaluate_mean)."""
+    EpisodeRunner; returns a JSON-able record with the history (and the mean rollouts: evaluate_mean), the
+    seconds of its episodes and the setup_seconds of loading the state's scene before them."""
+    t_setup = time.time()
     task = load_task(task)
     runner = _runner(task)
     runner.set_state(np.asarray(state, float))
@@ -134,7 +136,8 @@ def learn_state(task, state, iterations=2, k=10, lam=1.0, seed=0, mu0=None, eval
     mu, history, final = improve(episode, task.mu0 if mu0 is None else mu0, task.sigma, task.bounds, iterations,
                                  k, lam, np.random.default_rng(seed), evaluate_mean)
     rec = {'state': np.asarray(state, float).tolist(), 'features': phi.tolist(), 'mu': mu.tolist(),
-           'history': history, 'seconds': time.time() - t0, 'episodes': int(iterations) * int(k),
+           'history': history, 'seconds': time.time() - t0, 'setup_seconds': t0 - t_setup,
+           'episodes': int(iterations) * int(k),
            'worker': f'{socket.gethostname()}:{os.getpid()}'}
     if evaluate_mean:
         rec['final_rollout'] = final
@@ -328,7 +331,7 @@ def stop_pool(pool):
 
 def learn_policy(task, states, iterations=2, k=10, lam=1.0, executor=None, workers=2, results_path=None,
                  resume=True, seed=0, progress=sys.stdout, ridge=1e-2, bandwidth=None, stop=None,
-                 explained_only=False):
+                 explained_only=False, expected_seconds=None):
     """Algorithm 3 over training states (in parallel), then eq. 4.12 (linear in the pose features, or with
     kernel features of the given bandwidth: fit_policy). Returns (policy, results, fit info).
 
@@ -337,6 +340,10 @@ def learn_policy(task, states, iterations=2, k=10, lam=1.0, executor=None, worke
     stop: an object with is_set() (threading.Event); once set, LearningStopped is raised (within 0.2 s) and
     the finished states stay in results_path, so that a run with resume=True continues from them.
     explained_only: regress only the subgoals the state explains (state_explained), the others constant.
+    expected_seconds: (len(states),) expected learning time of each state (e.g. a previous run's record
+    'seconds'): the states are submitted longest first, so that no long state starts last and runs alone
+    while the other workers idle (the executors start their work in submission order). State j is learned
+    with seed + j in any order, so a resumed or reordered run learns each state as an uninterrupted one.
     """
     task = load_task(task)
     states = np.asarray(states, float)
@@ -345,14 +352,19 @@ def learn_policy(task, states, iterations=2, k=10, lam=1.0, executor=None, worke
         done = storage.read_checked(
             results_path, lambda doc: {tuple(np.round(r['state'], 6)): r for r in doc['states']},
             None if progress is None else lambda message: print(message, file=progress, flush=True)) or {}
-    todo = [s for s in states if tuple(np.round(s, 6)) not in done]
+    todo = [j for j, s in enumerate(states) if tuple(np.round(s, 6)) not in done]
+    if expected_seconds is not None:
+        expected = np.asarray(expected_seconds, float)
+        if expected.shape != (len(states),):
+            raise ValueError(f'expected_seconds must have one value per state ({len(states)}), got {expected.shape}')
+        todo.sort(key=lambda j: -expected[j])
     own = executor is None
     if own:
         executor = episode_pool(workers)
     t0 = time.time()
     try:
-        pending = {executor.submit(learn_state, task.name, s.tolist(),
-                                   iterations, k, lam, seed + i): s for i, s in enumerate(todo)}
+        pending = {executor.submit(learn_state, task.name, states[j].tolist(),
+                                   iterations, k, lam, seed + j): states[j] for j in todo}
         finished = 0
         while pending:
             if stop is not None and stop.is_set():

@@ -86,10 +86,13 @@ class BaxterSimulation:
         self.effort_limits = {limb: self.limits[limb].effort for limb in LIMBS}
         self._idx = {limb: [self._joint_index[n] for n in ARM_JOINTS[limb]] for limb in LIMBS}
         self._gravity = GravityCompensation(c, self.robot, self._idx['left'] + self._idx['right'], self._movable)
+        self._arm_rows = {limb: [self._movable.index(j) for j in self._idx[limb]] for limb in LIMBS}
+        self._q_movable = None  # positions of the movable joints read after the last step (None: not since reset)
         self._arms = {limb: ArmController(c, self.robot, self._idx[limb], self.limits[limb], self.time_step,
                                           self.command_timeout, self.speed_ratio, position_gain, velocity_gain)
                       for limb in LIMBS}
         self._finger_idx = {limb: [self._joint_index[n] for n in GRIPPER_JOINTS[limb]] for limb in LIMBS}
+        self._finger_rows = {limb: [self._movable.index(j) for j in self._finger_idx[limb]] for limb in LIMBS}
         self._gripper_frame = {limb: self._link_index[f'{limb}_gripper'] for limb in LIMBS}
         prefix = {'left': 'l_gripper_', 'right': 'r_gripper_'}
         self._grippers = {limb: Gripper(c, self.robot, self._finger_idx[limb], tuple(
@@ -153,6 +156,7 @@ class BaxterSimulation:
         self._traj = {limb: None for limb in LIMBS}
         self._status = {limb: None for limb in LIMBS}
         self._gravity.reset()
+        self._q_movable = None
         for limb in LIMBS:
             self._grippers[limb].reset()
             self._arms[limb].hold()
@@ -272,9 +276,8 @@ class BaxterSimulation:
         st.state = 'active' if t_rel >= 0 else 'pending'
         st.time, st.desired = t_rel, q_des
 
-    def _check_trajectory(self, limb):
+    def _check_trajectory(self, limb, q):
         traj, st = self._traj[limb], self._status[limb]
-        q = self._arms[limb].measured()[0]
         st.actual, st.error = q, st.desired - q
         verdict = traj.verdict(self.sim_time - traj.start_time, q, st.error)
         if verdict is not None:
@@ -327,10 +330,13 @@ class BaxterSimulation:
 
     # ------------------------------------------------------------------ stepping / contacts
     def step(self, n=1):
-        """Advance the physics by n time steps: commands, trajectories, gripper, contacts, grip detection."""
+        """Advance the physics by n time steps: commands, trajectories, gripper, contacts, grip detection.
+        The movable joints' positions are read once after each step (the trajectory checks and the next step's
+        gravity compensation use them; only reset() moves the joints between steps)."""
         n = int(n)
         if n < 0:
             raise ValueError(f'step count must be >= 0, got {n}')
+        c, robot, movable = self.client, self.robot, self._movable
         for _ in range(n):
             for limb in LIMBS:
                 if self._traj[limb] is not None:
@@ -339,15 +345,16 @@ class BaxterSimulation:
                     self._arms[limb].step(self.sim_time)
                 self._grippers[limb].apply()
             if self.gravity:
-                self._gravity.apply()
-            pb.stepSimulation(physicsClientId=self.client)
+                self._gravity.apply(self._q_movable)
+            pb.stepSimulation(physicsClientId=c)
             self._step_count += 1
             self.sim_time = self._step_count * self.time_step
+            q = self._q_movable = [st[0] for st in pb.getJointStates(robot, movable, physicsClientId=c)]
             self._contacts.record(self.scene, self.sim_time)
             for limb in LIMBS:
                 if self._traj[limb] is not None:
-                    self._check_trajectory(limb)
-                self._grippers[limb].update(self._contacts.now, self.scene)
+                    self._check_trajectory(limb, np.array([q[k] for k in self._arm_rows[limb]]))
+                self._grippers[limb].update(self._contacts.now, self.scene, [q[k] for k in self._finger_rows[limb]])
 
     def run(self, seconds):
         """Step for the given sim time (s, rounded to whole steps)."""

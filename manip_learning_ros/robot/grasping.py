@@ -97,12 +97,13 @@ class Gripper:
                                      targetPositions=[self.setpoint, -self.setpoint],
                                      forces=[self.max_force] * 2, physicsClientId=self.client)
 
-    def update(self, contacts_now, scene):
-        """Grip detection after a physics step; attaches a graspable object of `scene` the fingers close on."""
+    def update(self, contacts_now, scene, fingers=None):
+        """Grip detection after a physics step; attaches a graspable object of `scene` the fingers close on.
+        fingers: the finger joints' positions (m) after the step, if the caller has read them."""
         if self.constraint is None and self.command >= 100.0:  # fully open and holding nothing
             self.gripping, self.object = False, None
             return
-        ql, qr = self._fingers()
+        ql, qr = self._fingers() if fingers is None else fingers
         contact, _ = self.finger_contact(contacts_now, scene)
         closing_blocked = self.command / 100.0 * GRIPPER_STROKE < (ql - qr) / 2 - 0.001
         self.gripping = bool(closing_blocked and contact is not None) or (self.constraint is not None)

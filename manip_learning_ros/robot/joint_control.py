@@ -16,6 +16,8 @@
   joint axes; the motors then only track (idle residual 0 N m, and in torque mode with zero torque the arm
   stays put).
 """
+import operator
+
 import numpy as np
 import pybullet as pb
 
@@ -171,17 +173,19 @@ class GravityCompensation:
         """Forget the cached torques (the joints were reset)."""
         self._cache = None
 
-    def apply(self):
-        """Apply g(q) for the next physics step (external link torques, N m)."""
+    def apply(self, q=None):
+        """Apply g(q) for the next physics step (external link torques, N m). q: the positions (list) of the
+        `movable` joints now, if the caller has read them since the last change (default: read here)."""
         c = self.client
-        states = pb.getJointStates(self.robot, self.movable, physicsClientId=c)
-        q = [st[0] for st in states]
+        if q is None:
+            q = [st[0] for st in pb.getJointStates(self.robot, self.movable, physicsClientId=c)]
         cached = self._cache
-        if cached is None or max(abs(a - b) for a, b in zip(q, cached[0])) >= GRAVITY_REUSE_TOLERANCE:
+        if cached is None or max(map(abs, map(operator.sub, q, cached[0]))) >= GRAVITY_REUSE_TOLERANCE:
             zeros = [0.0] * len(q)
             tau = np.asarray(pb.calculateInverseDynamics(self.robot, q, zeros, zeros, physicsClientId=c))[self._arm_dof]
             net = tau[:, None] * self._axis_own
             net[self._parent_rows] -= tau[self._child_rows, None] * self._axis_in_parent
             cached = self._cache = (q, net.tolist())
+        robot, frame = self.robot, pb.LINK_FRAME
         for j, torque in zip(self.arm_joints, cached[1]):
-            pb.applyExternalTorque(self.robot, j, torque, pb.LINK_FRAME, physicsClientId=c)
+            pb.applyExternalTorque(robot, j, torque, frame, physicsClientId=c)

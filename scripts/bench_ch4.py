@@ -82,15 +82,53 @@ def _warm(_):
     return os.getpid()
 
 
+def list_schedule(seconds, workers):
+    """Makespan (s) of running jobs of the given durations in this order on `workers` workers, each job
+    starting on the first free worker (what the pool and the Dask scheduler do with equal workers)."""
+    free = [0.0] * int(workers)
+    for d in seconds:
+        k = int(np.argmin(free))
+        free[k] += d
+    return max(free)
+
+
+def _outcomes(recs):
+    """Every episode's (success, sequential costs, reason) of learn_policy records, states and iterations in order."""
+    return [(ok, J, why) for r in recs for h in r['history']
+            for ok, J, why in zip(h['success'], h['sequential_costs'], h['reasons'])]
+
+
+def _differing(a, b):
+    return sum(x != y for x, y in zip(a, b)) + abs(len(a) - len(b))
+
+
+def _speedup_run(task, states, args, executor, expected=None):
+    """One timed learn_policy run: wall s, the records, per-worker busy seconds (setup + episodes)."""
+    t0 = time.time()
+    _, recs, _ = learn_policy(task, states, args.iterations, 10, 1.0, executor=executor, progress=None,
+                              seed=args.seed, expected_seconds=expected)
+    wall = time.time() - t0
+    busy = {}
+    for r in recs:
+        busy[r['worker']] = busy.get(r['worker'], 0.0) + r['seconds'] + r['setup_seconds']
+    return wall, recs, sorted(busy.values(), reverse=True)
+
+
 def worker_speedup(task, args):
-    """The 1 -> 2 worker speed-up of Algorithm 3 (learn_policy): the same --speedup-states random grid states,
-    the same seeds, once with 1 and once with 2 workers of the local process pool and of a
-    dask.distributed LocalCluster (worker processes, a real scheduler), each warmed up before it is timed;
-    wall seconds, speed-up = wall(1) / wall(2), and whether the runs' episode outcomes agreed."""
+    """The 1 -> 2 worker speed-up of Algorithm 3 (learn_policy): the same --speedup-states random grid states
+    and seeds, learned with 1 worker and then with 2 workers longest first (by the 1-worker run's seconds of
+    each state), on the local process pool and on a dask.distributed LocalCluster (worker processes, a real
+    scheduler), each warmed up before it is timed. Besides speed-up = wall(1) / wall(2), where the rest of
+    the ideal 2x goes: `contention` = the states' summed seconds with 2 workers over those with 1 (> 1: the
+    two workers share the cores, with each other and the machine's other load), `imbalance` = the busiest
+    worker's seconds over the mean of both, `overhead_s` = wall minus the busiest worker's seconds
+    (submission, transfer of the records, worker start), the list-schedule makespans of the 2-worker seconds
+    in the submitted order (grid sample) and longest first; and whether the episode outcomes (success,
+    sequential costs, reason) agreed between the runs and engines."""
     from manip_learning_ros.sequential.subgoal_learning import episode_pool, stop_pool
     grid = training_states(task, 1)
     states = grid[np.random.default_rng(args.seed).choice(len(grid), args.speedup_states, replace=False)]
-    engines = {'pool': lambda w: (episode_pool(w), stop_pool)}
+    engines = {'pool': lambda w: (episode_pool(w), stop_pool)} if 'pool' in args.speedup_engines else {}
     try:
         from dask.distributed import Client, LocalCluster
 
@@ -98,25 +136,39 @@ def worker_speedup(task, args):
             cluster = LocalCluster(n_workers=w, threads_per_worker=1, processes=True, dashboard_address=None)
             client = Client(cluster)
             return client, lambda c: (c.close(), cluster.close())
-        engines['dask'] = dask
+        if 'dask' in args.speedup_engines:
+            engines['dask'] = dask
     except ImportError:
         pass
-    out = {'states': len(states), 'iterations': args.iterations, 'load_average_before': os.getloadavg()}
+    out = {'states': len(states), 'iterations': args.iterations, 'episodes_per_state': 10 * args.iterations,
+           'load_average_before': os.getloadavg()}
+    episodes = {}
     for name, make in engines.items():
-        walls, outcomes = {}, {}
+        runs, expected = {}, None
         for w in (1, 2):
             ex, stop = make(w)
             try:
                 [f.result() for f in [ex.submit(_warm, k) for k in range(4 * w)]]
-                t0 = time.time()
-                _, recs, _ = learn_policy(task, states, args.iterations, 10, 1.0, executor=ex, progress=None)
-                walls[w] = time.time() - t0
+                runs[w] = _speedup_run(task, states, args, ex, expected)
             finally:
                 stop(ex)
-            outcomes[w] = [h['success'] for r in recs for h in r['history']]
-            print(f'{name}, {w} worker(s): {walls[w]:.1f} s', flush=True)
-        out[name] = {'wall_s_1': walls[1], 'wall_s_2': walls[2], 'speedup': walls[1] / walls[2],
-                     'same_outcomes': outcomes[1] == outcomes[2]}
+            expected = [r['seconds'] + r['setup_seconds'] for r in runs[w][1]]
+            print(f'{name}, {w} worker(s): {runs[w][0]:.1f} s', flush=True)
+        (wall1, recs1, busy1), (wall2, recs2, busy2) = runs[1], runs[2]
+        seconds1, seconds2 = [np.array([r['seconds'] + r['setup_seconds'] for r in recs]) for recs in (recs1, recs2)]
+        episodes[name] = _outcomes(recs1)
+        out[name] = {'wall_s_1': wall1, 'wall_s_2': wall2, 'speedup': wall1 / wall2,
+                     'state_s_sum_1': float(seconds1.sum()), 'state_s_sum_2': float(seconds2.sum()),
+                     'state_s_max_1': float(seconds1.max()), 'state_s_min_1': float(seconds1.min()),
+                     'contention': float(seconds2.sum() / seconds1.sum()),
+                     'busy_s_per_worker_2': busy2, 'imbalance': float(busy2[0] / (seconds2.sum() / 2)),
+                     'overhead_s_1': wall1 - busy1[0], 'overhead_s_2': wall2 - busy2[0],
+                     'makespan_submitted_order_s': float(list_schedule(seconds2, 2)),
+                     'makespan_longest_first_s': float(list_schedule(sorted(seconds2, reverse=True), 2)),
+                     'episodes': len(episodes[name]),
+                     'differing_episodes_1_2_workers': _differing(episodes[name], _outcomes(recs2))}
+    if len(episodes) == 2:
+        out['differing_episodes_pool_dask'] = _differing(episodes['pool'], episodes['dask'])
     out['load_average_after'] = os.getloadavg()
     return out
 
@@ -192,7 +244,9 @@ def main():
     ap.add_argument('--iterations', type=int, default=2)
     ap.add_argument('--grid-sample', type=int, default=8, help='random grid states learned for the run time')
     ap.add_argument('--replans', type=int, default=30, help='random re-planning scenarios')
-    ap.add_argument('--speedup-states', type=int, default=4, help='grid states learned for the 1 -> 2 worker speed-up')
+    ap.add_argument('--speedup-states', type=int, default=12, help='grid states learned for the 1 -> 2 worker speed-up')
+    ap.add_argument('--speedup-engines', nargs='+', choices=('pool', 'dask'), default=['pool', 'dask'],
+                    help='engines of the speed-up part (Dask only if installed)')
     ap.add_argument('--seed', type=int, default=1)
     ap.add_argument('--out', default='report/ch4/bench.json')
     ap.add_argument('--parts', nargs='+', choices=PARTS, default=list(PARTS),

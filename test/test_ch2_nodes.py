@@ -122,12 +122,13 @@ def test_real_recording_with_occluded_finger_gives_one_skill_per_repetition(grap
 
 # the sim's fingers follow their set-point at FINGER_SPEED: a full stroke (open -> closed) takes
 # GRIPPER_STROKE / FINGER_SPEED = 0.21 s, the opening crosses 50 % half-way; the learner switches the gripper
-# from the trajectory action's feedback (every 10 ms of wall time) over two DDS hops, a latency in wall time:
-# at the fixture's real_time_factor 3 it was 0.16-0.31 s of sim time on a busy machine (load 10), 0.64 s with
-# a second test process beside it. So this test runs the sim in real time, as the robot (0.15-0.23 s measured
-# there, with and without that second process), and allows closing / opening one full stroke plus 0.25 s of
-# command latency
-GRIPPER_TOLERANCE = GRIPPER_STROKE / FINGER_SPEED + 0.25
+# from the trajectory action's feedback (every 10 ms of wall time) over two DDS hops, a latency in wall time
+# that depends on the machine: at the fixture's real_time_factor 3 it was 0.16-0.31 s of sim time on a busy
+# machine (load 10), 0.64 s with a second test process beside it. So this test runs the sim in real time, as
+# the robot: 0.13-0.23 s in 34 of 36 switches (18 executions), 0.52 s (closing) and 0.34 s (opening) in one
+# with a second test process (the nodes run at nice 10 on 2 cores at a load of 10). Allowed: one full stroke
+# plus 0.5 s of latency
+GRIPPER_TOLERANCE = GRIPPER_STROKE / FINGER_SPEED + 0.5
 PATH_TOLERANCE = 0.015   # m, executed gripper vs generated path at every generated sample (measured 6.6 mm)
 
 

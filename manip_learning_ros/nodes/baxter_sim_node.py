@@ -111,7 +111,11 @@ class BaxterSimNode(Node):
 
     # ---------------------------------------------------------------- physics thread
     def set_real_time_factor(self, value):
-        self.rtf, self.rtf_changed = value, True
+        # under the lock, so the physics loop paces with the factor and the anchor taken together: set while
+        # it was between its check and its sleep, the new factor met the old anchor, and a lower one slept
+        # (1 - new / old) x the sim time since the anchor (test_ch2_nodes, 3 -> 1: a goal got no feedback)
+        with self.lock:
+            self.rtf, self.rtf_changed = value, True
 
     def physics_loop(self):
         wall0, sim0, count = time.monotonic(), self.sim.sim_time, 0
@@ -121,6 +125,7 @@ class BaxterSimNode(Node):
                 t = self.sim.sim_time
                 if self.rtf_changed:  # pace the new factor from here
                     wall0, sim0, self.rtf_changed = time.monotonic(), t, False
+                rtf = self.rtf
                 try:
                     self.publish_state(context=count % self.publishes_per_context == 0)
                 except Exception as exc:  # noqa: BLE001 - a publishing bug must not stop the physics
@@ -128,8 +133,8 @@ class BaxterSimNode(Node):
                         break  # shutting down: the publishers are gone
                     self.get_logger().error(f'publishing the sim state failed: {exc!r}', throttle_duration_sec=5.0)
             count += 1
-            if self.rtf > 0:
-                delay = wall0 + (t - sim0) / self.rtf - time.monotonic()
+            if rtf > 0:
+                delay = wall0 + (t - sim0) / rtf - time.monotonic()
                 if delay > 0:
                     time.sleep(delay)
                 elif delay < -1.0:  # fell behind (machine busy): do not try to catch up in a burst

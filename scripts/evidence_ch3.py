@@ -93,6 +93,7 @@ MIN_TRANSFER = 0.38   # m between start and target
 END_CLEARANCE = 0.05  # m of the arm at start / target outside the object's spheres
 MEDIAN_RATIO, MAX_RATIO = 1.3, 1.6   # path length over the imitation's an operator accepts (issue 18)
 BACK_ON_PATH = 0.03   # m: largest deviation from the imitation where no obstacle requires one
+SEED = 41             # random situations of the first scenario (the second: SEED + 1)
 FREE_REACH = 0.05     # m: the imitation's arm this far outside the object needs no detour (quality)
 
 
@@ -467,6 +468,7 @@ def main():
     ap.add_argument('--situations', type=int, default=10)
     ap.add_argument('--only', choices=[s[0] for s in SCENARIOS])
     ap.add_argument('--no-compile', action='store_true')
+    ap.add_argument('--seed', type=int, default=SEED, help='the scenarios draw their situations from seed, seed + 1')
     args = ap.parse_args()
     os.makedirs(args.out, exist_ok=True)
     t0 = time.time()
@@ -493,7 +495,7 @@ def main():
         if args.only and name != args.only:
             continue
         res = scenario(name, mode, kinds, box_size, promp, arm, adapter, args.out, args.iterations, args.corrections,
-                       args.situations, seed + 11, peer)
+                       args.situations, args.seed + seed, peer)
         results[name] = res
         print(f'\n{name} (preference {mode}): learning situation: imitation clearance '
               f'{res["imitation_clearance_m"]:+.3f} m, initial adaptation {res["initial_side"]} '

@@ -78,9 +78,10 @@ Implementation choices:
   SPEED_FRACTION = 0.5 of the URDF velocity limits over the nominal DURATION = 6 s / T (variable bounds, no
   rebuild; joint_step_limit), so the movement runs in its nominal duration (arm_motion.execution_timing
   stretches a faster step, with the same 0.5) and the gripper cannot jump: without it a path that the
-  obstacle held back behind the imitation's time caught up by 16-18 cm in ONE step once free (evidence_ch3's
-  bottle, 2 of 5 situations, the kinks of the figures); with it the largest step was 6.5 cm.  Nodes fixed
-  to y_D(T) are not bounded (Eq. 3.11 holds exactly).
+  obstacle held back behind the imitation's time caught up by 16-18 cm in ONE step once free (2 of 5
+  situations of evidence_ch3's bottle scenario adapted with the weights learned at e6ea72a, the kinks of its
+  figures); with it the largest step of those 5 was 6.5 cm (also with the grown spheres).  Nodes fixed to
+  y_D(T) are not bounded (Eq. 3.11 holds exactly).
 * Never stuck without a reason: a step whose solve does not converge or whose next state breaks a
   constraint is solved again (ATTEMPTS): the RTI, ipopt from the previous solution, from rest at y(t)
   (the first node is then feasible), from the guide, then with a 2x and 4x longer look-ahead (the

@@ -27,7 +27,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import evidence_ch3  # noqa: E402  (its situation generator, for the side-by-side path quality)
 from manip_learning_ros import storage  # noqa: E402
 from manip_learning_ros.robot.kinematics import BaxterArm  # noqa: E402
-from manip_learning_ros.adaptation.mpc_adapter import STRIDE, MPCAdapter, joint_step_limit  # noqa: E402
+from manip_learning_ros.adaptation.mpc_adapter import STRIDE, MPCAdapter  # noqa: E402
 from manip_learning_ros.paths import share_path  # noqa: E402
 from manip_learning_ros.adaptation.promp import ProMP  # noqa: E402
 from manip_learning_ros.adaptation.reward_features import (CASADI_OPS, WeightLayout, casadi_step_reward,  # noqa: E402
@@ -39,8 +39,7 @@ BUDGET_S = 0.01   # one MPC step per Baxter control cycle (100 Hz)
 
 
 def opti_rebuild_adapt(arm, y_D, sigma_D, obstacles, w, horizon=11, stride=STRIDE, margin=1e-3, n_steps=None):
-    """Same MPC (Eq. 3.12: nodes t + 1 and then every `stride` steps, body spheres kept out of the obstacles,
-    the joint speed limit),
+    """Same MPC (Eq. 3.12: nodes t + 1 and then every `stride` steps, body spheres kept out of the obstacles),
     but a new casadi Opti problem is built and solved at every step (first n_steps steps only when given)."""
     T, d = y_D.shape[0] - 1, y_D.shape[1]
     lay = WeightLayout(d)
@@ -74,10 +73,8 @@ def opti_rebuild_adapt(arm, y_D, sigma_D, obstacles, w, horizon=11, stride=STRID
                     opti.subject_to(ca.dot(diff, diff) >= (obs[k, 3] + rho + margin) ** 2)
             if tt >= T:
                 opti.subject_to(Y[:, j] == ca.DM(y_D[T]))
-            else:   # the joint limits and the joint speed limit (mpc_adapter.joint_step_limit)
-                reach = (tt - t) * joint_step_limit(arm, T)
-                opti.subject_to(opti.bounded(np.maximum(arm.lower, y[-1] - reach), Y[:, j],
-                                             np.minimum(arm.upper, y[-1] + reach)))
+            else:
+                opti.subject_to(opti.bounded(arm.lower, Y[:, j], arm.upper))
             opti.set_initial(Y[:, j], y_D[tt])
         opti.minimize(-f)
         opti.solver('ipopt', {'print_time': False}, {'print_level': 0, 'sb': 'yes', 'tol': 1e-6})

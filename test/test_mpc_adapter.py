@@ -218,18 +218,6 @@ def test_perceived_obstacles_are_grown_by_their_uncertainty(arm, adapter, imitat
         adapter.make_context(y_D, sigma_D, obstacle, perception_std=-0.01)
 
 
-def test_steps_stay_within_the_speed_limit(arm, adapter, imitation):
-    y_D, sigma_D, P_D = imitation
-    res = adapter.adapt(y_D, sigma_D, np.array([[*P_D[T // 2], 0.06]]))
-    assert res.success, res.reason
-    assert np.all(np.abs(np.diff(res.y[:-1], axis=0)) <= adapter.max_step(T) + 1e-9)   # the last: y_D(T)
-    assert execution_duration(res.y, arm.velocity_limits, mpc_adapter.DURATION, mpc_adapter.SPEED_FRACTION) == \
-        pytest.approx(mpc_adapter.DURATION)
-    slow = MPCAdapter(arm, speed_fraction=0.05)   # a step of 0.05 x the limits cannot follow this imitation
-    assert np.max(np.abs(np.diff(y_D, axis=0)) / slow.max_step(T)) > 1.5
-    assert np.max(np.abs(np.diff(slow.adapt(y_D, sigma_D, None).y[:-1], axis=0)) / slow.max_step(T)) <= 1 + 1e-9
-
-
 def test_obstacle_on_the_target_is_reported_infeasible(adapter, imitation):
     y_D, sigma_D, P_D = imitation
     res = adapter.adapt(y_D, sigma_D, np.array([[*P_D[-1], 0.05]]))

@@ -74,14 +74,6 @@ Implementation choices:
   the constraints, the reward's obstacle features, the passage candidates and the per-step check all use
   the grown spheres (the obstacle model in effect, ctx.obstacles), and a learner given the adapted path
   should get the same spheres (evidence_ch3.model).
-* Joint speed: every node j of the window is bounded to |y(t_j) - y(t)| <= (t_j - t) max_step, max_step =
-  SPEED_FRACTION = 0.5 of the URDF velocity limits over the nominal DURATION = 6 s / T (variable bounds, no
-  rebuild; joint_step_limit), so the movement runs in its nominal duration (arm_motion.execution_timing
-  stretches a faster step, with the same 0.5) and the gripper cannot jump: without it a path that the
-  obstacle held back behind the imitation's time caught up by 16-18 cm in ONE step once free (2 of 5
-  situations of evidence_ch3's bottle scenario adapted with the weights learned at e6ea72a, the kinks of its
-  figures); with it the largest step of those 5 was 6.5 cm (also with the grown spheres).  Nodes fixed to
-  y_D(T) are not bounded (Eq. 3.11 holds exactly).
 * Never stuck without a reason: a step whose solve does not converge or whose next state breaks a
   constraint is solved again (ATTEMPTS): the RTI, ipopt from the previous solution, from rest at y(t)
   (the first node is then feasible), from the guide, then with a 2x and 4x longer look-ahead (the
@@ -135,8 +127,6 @@ RTI_TRUST = 0.05           # rad: trust region of an SQP step, per predicted joi
 RTI_MAX_ITERATIONS = 3     # SQP steps while y(t+1) still moves by the trust region; then ipopt
 RTI_MIN_CURVATURE = 1e-4   # smallest eigenvalue of a node's Hessian block in the QP
 FAR_CENTRE = np.array([10.0, 10.0, 10.0])
-DURATION = 6.0         # s: nominal duration of an adapted movement (arm_motion.execution_timing's)
-SPEED_FRACTION = 0.5   # of the URDF joint velocity limits one step may use at DURATION (execution_timing's safety)
 KEEP_PASSAGE = 0.02   # m: an obstacle update within this keeps the passage chosen (AdaptationContext.with_obstacles)
 UNCERTAINTY_K = 2.5   # a perceived obstacle sphere is grown by this many standard deviations of the perception error
 
@@ -150,12 +140,6 @@ def inflate_obstacles(obstacles, perception_std=0.0, k=UNCERTAINTY_K):
     obstacles = np.array(obstacles, dtype=float).reshape(-1, 4)
     obstacles[:, 3] += k * perception_std
     return obstacles
-
-
-def joint_step_limit(arm, T, duration=DURATION, speed_fraction=SPEED_FRACTION):
-    """Largest joint change (rad, (d,)) in one of T steps: speed_fraction of the URDF velocity limits over
-    the movement's nominal duration (module docstring, 'Joint speed')."""
-    return speed_fraction * arm.velocity_limits * duration / T
 
 
 class AdaptationContext:
@@ -297,8 +281,7 @@ class MPCAdapter:
     with ipopt as its fallback; real_time_iteration=False solves every step with ipopt (bench_ch3 compares)."""
 
     def __init__(self, arm, horizon=11, n_obstacles=3, layout=None, margin=1e-3, tol=1e-6, max_iter=200,
-                 compiled=False, cache_dir=None, stride=STRIDE, real_time_iteration=True, duration=DURATION,
-                 speed_fraction=SPEED_FRACTION):
+                 compiled=False, cache_dir=None, stride=STRIDE, real_time_iteration=True):
         self.arm = arm
         self.d = arm.dof
         self.Tp = int(horizon)
@@ -310,9 +293,6 @@ class MPCAdapter:
         if self.layout.n_obstacles != self.n_max or self.layout.d != self.d:
             raise ValueError('weight layout does not match the arm dof / obstacle slots')
         self.margin = float(margin)
-        if not (duration > 0 and 0 < speed_fraction <= 1):
-            raise ValueError('duration must be > 0 and speed_fraction in (0, 1]')
-        self.duration, self.speed_fraction = float(duration), float(speed_fraction)
         self.n_g = self.n_max   # obstacle constraints per predicted state
         self.lower, self.upper = arm.lower.copy(), arm.upper.copy()
         self.compile_status = 'not requested'
@@ -439,11 +419,6 @@ class MPCAdapter:
         """Forget the warm start (next step starts cold)."""
         self._warm = None
 
-    def max_step(self, T):
-        """Largest joint change (rad, (d,)) in one of T steps (joint_step_limit with this adapter's duration and
-        speed_fraction)."""
-        return joint_step_limit(self.arm, T, self.duration, self.speed_fraction)
-
     def _times(self, t, T, stride):
         """Time steps of the horizon's nodes at step t: t + 1, then every `stride` steps, clipped at T."""
         return np.minimum(t + 1 + stride * np.arange(self.Tp), T)
@@ -483,8 +458,7 @@ class MPCAdapter:
         for stride, seed in attempts:
             times = self._times(t, ctx.T, stride * self.stride)
             p = self._params(t, y_t, ctx, weights, times)
-            reach = (times - t)[:, None] * self.max_step(ctx.T)[None, :]   # joint speed limit (module docstring)
-            lbx, ubx = np.maximum(self.lower, y_t - reach), np.minimum(self.upper, y_t + reach)
+            lbx, ubx = np.tile(self.lower, (Tp, 1)), np.tile(self.upper, (Tp, 1))
             fixed = times >= ctx.T
             lbx[fixed] = ubx[fixed] = ctx.y_D[-1]
             lam_x0, lam_g0 = np.zeros((Tp, d)), np.zeros((Tp, self.n_g))

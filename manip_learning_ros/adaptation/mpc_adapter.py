@@ -73,7 +73,7 @@ Implementation choices:
   2.5 times it (inflate_obstacles; along one direction the error exceeds 2.5 sigma with probability 0.6 %):
   the constraints, the reward's obstacle features, the passage candidates and the per-step check all use
   the grown spheres (the obstacle model in effect, ctx.obstacles), and a learner given the adapted path
-  should get the same spheres (evidence_ch3.model).  Measured (evidence_ch3 at 56ce7ec, 20 new situations,
+  should get the same spheres (evidence_ch3.model).  Measured (evidence_ch3 at b8057eb, 20 new situations,
   initial and learned weights): the worst arm clearance to the true spheres +0.5 cm; the price is the
   detour, 2.5 cm more on every side (the knife's climbs: length ratio median 1.50, 1.29 before).
 * Never stuck without a reason: a step whose solve does not converge or whose next state breaks a

@@ -125,7 +125,7 @@ def test_real_recording_with_occluded_finger_gives_one_skill_per_repetition(grap
 # from the trajectory action's feedback (every 10 ms of wall time) over two DDS hops, a latency in wall time
 # that depends on the machine: at the fixture's real_time_factor 3 it was 0.16-0.31 s of sim time on a busy
 # machine (load 10), 0.64 s with a second test process beside it. So this test runs the sim in real time, as
-# the robot: 0.13-0.23 s in 34 of 36 switches (18 executions), 0.52 s (closing) and 0.34 s (opening) in one
+# the robot: 0.13-0.27 s in 42 of 44 switches (22 executions), 0.52 s (closing) and 0.34 s (opening) in one
 # with a second test process (the nodes run at nice 10 on 2 cores at a load of 10). Allowed: one full stroke
 # plus 0.5 s of latency
 GRIPPER_TOLERANCE = GRIPPER_STROKE / FINGER_SPEED + 0.5

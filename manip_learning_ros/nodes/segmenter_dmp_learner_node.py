@@ -33,7 +33,7 @@ from manip_learning_ros.robot.kinematics import BaxterArm
 from manip_learning_ros.ros.node_tools import DEMONSTRATIONS_QOS, LATCHED, SKILLS_QOS, Status, declare, \
     demonstration_ids, in_thread, serve, spin, subscribe
 from manip_learning_ros.paths import data_home
-from manip_learning_ros.ros.trajectory_client import TrajectoryClient, feedback_clock
+from manip_learning_ros.ros.trajectory_client import SERVER_TIMEOUT, TrajectoryClient, feedback_clock
 from manip_learning_ros.storage import read_checked
 
 
@@ -199,7 +199,7 @@ class SegmenterDmpLearnerNode(Node):
         """Run the trajectory on the arm's action; switch the gripper when the learned opening changes.
         Reports success only for a goal the robot reports succeeded with code 0; the goal is cancelled at its
         deadline (duration + goal time tolerance + trajectory_client.DEADLINE_MARGIN of robot time)."""
-        if not self.trajectories.wait_for_server(5.0):
+        if not self.trajectories.wait_for_server(SERVER_TIMEOUT):
             return False, 'no trajectory action server (is baxter_sim or the robot running?)', 0.0
         self.gripper_pub.publish(GripperCommand(position=float(gripper_plan[0][1])))
         state = {'start': None, 'sent': gripper_plan[0][1]}

@@ -28,6 +28,9 @@ HEARTBEAT_PERIOD = 0.2  # s of wall time between heartbeats of a running goal
 HEARTBEAT_TIMEOUT = 5.0
 DEADLINE_MARGIN = 5.0  # s of robot time after duration + goal time tolerance before the client gives up
 SILENCE_LIMIT = 10.0  # s of wall time without feedback after which the robot counts as gone
+# s of wall time a client waits for the action server to be discovered: 5 s once ran out on the loaded 2-core
+# machine (load 12) with baxter_sim running (test_ch2_nodes' chop execution, 1 of about 10 runs)
+SERVER_TIMEOUT = 30.0
 RCLError = rclpy_implementation.RCLError
 
 

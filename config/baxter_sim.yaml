@@ -12,3 +12,4 @@
     perception_position_std: 0.0   # noise of the perceived object poses (m)
     perception_yaw_std: 0.0        # (rad)
     obstacle_margin: 0.005         # m added to the obstacle spheres d_k (the MPC keeps the fingers' body spheres out)
+    obstacle_cover_spheres: 4      # each obstacle object as this many spheres fitted to its shape, all with its name

@@ -72,13 +72,18 @@ def test_joint_states_clock_and_task_context(sim):
     assert sim.clock and cv.time_to_sec(sim.clock[-1].clock) > 0
     wait_until(lambda: sim.contexts, 10.0, 'no task context')
     ctx = sim.contexts[-1]
-    assert 'bowl' in ctx.object_names and any(o.name == 'bowl' and o.radius > 0.03 for o in ctx.obstacles)
+    assert 'bowl' in ctx.object_names
+    # the bowl as its sphere cover (obstacle_cover_spheres 4), every sphere named after it
+    bowl = sorted((o.radius, o.center.x, o.center.y, o.center.z) for o in ctx.obstacles if o.name == 'bowl')
+    assert len(bowl) == 4 and all(r > 0.03 for r, *_ in bowl)
     assert ctx.table_surface.z == pytest.approx(-0.1)
     wait_until(lambda: sim.scene_markers, 10.0, 'no scene markers')
-    markers = {m.ns: m for m in sim.scene_markers[-1].markers if m.action == Marker.ADD}
-    bowl = next(o for o in ctx.obstacles if o.name == 'bowl')
-    assert markers['table'].type == Marker.CUBE and markers['table'].pose.position.z < -0.1
-    assert markers['obstacle/bowl'].scale.x == pytest.approx(2 * bowl.radius, abs=1e-6)
+    markers = [m for m in sim.scene_markers[-1].markers if m.action == Marker.ADD]
+    table = next(m for m in markers if m.ns == 'table')
+    assert table.type == Marker.CUBE and table.pose.position.z < -0.1
+    shown = sorted((0.5 * m.scale.x, m.pose.position.x, m.pose.position.y, m.pose.position.z)
+                   for m in markers if m.ns == 'obstacle/bowl')
+    assert np.allclose(shown, bowl, atol=1e-6)   # the markers are the spheres perceived (the pose is fixed)
 
 
 def test_trajectory_is_tracked_with_feedback(sim):

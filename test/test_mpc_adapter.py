@@ -269,3 +269,24 @@ def test_the_signed_side_weight_chooses_left_or_right(arm, adapter, imitation):
         assert path_quality.passage_side(P, obstacle[0]) == 'around'
         across = (P[:, :2] - obstacle[0, :2]) @ left
         assert sign * across[np.argmin(np.linalg.norm(P[:, :2] - obstacle[0, :2], axis=1))] > 0.05
+
+
+def test_more_sphere_slots_than_weight_slots_give_the_same_adaptation(arm, adapter, imitation):
+    """n_spheres (mpc_adapter_node: 3 objects x 4 spheres): one object of 3 spheres in an NLP of 3 sphere
+    slots under a layout of 1 object slot adapts exactly as the default adapter (3 slots of each) with the
+    spheres grouped into slot 0 and the same learned weights; more spheres than weight slots are refused
+    without groups."""
+    y_D, sigma_D, P_D = imitation
+    spheres = np.array([[*(P_D[T // 2] + [dx, 0.0, 0.0]), 0.04] for dx in (-0.03, 0.0, 0.03)])
+    one = MPCAdapter(arm, n_obstacles=1, n_spheres=3)
+    w1, w3 = one.layout.initial(), adapter.layout.initial()
+    for name, value in (('beside', 40.0), ('side', -30.0)):
+        w1[one.layout.obstacle(0, name)] = w3[adapter.layout.obstacle(0, name)] = value
+    a = one.adapt(y_D, sigma_D, one.make_context(y_D, sigma_D, spheres, np.zeros(3, int)), w1)
+    b = adapter.adapt(y_D, sigma_D, adapter.make_context(y_D, sigma_D, spheres, np.zeros(3, int)), w3)
+    assert a.success and b.success, (a.reason, b.reason)
+    assert a.passage == b.passage and np.allclose(a.y, b.y, atol=1e-9)
+    with pytest.raises(ValueError, match='at most 1 obstacles'):
+        one.adapt(y_D, sigma_D, spheres, w1)
+    with pytest.raises(ValueError, match='fewer sphere slots'):
+        MPCAdapter(arm, n_obstacles=3, n_spheres=2)

@@ -73,7 +73,7 @@ class CoactiveLearner:
         sigma_D = self._check_traj('Sigma_D', sigma_D, y.shape)
         if np.any(sigma_D < 0):
             raise ValueError('Sigma_D must be non-negative')
-        obs = check_obstacles(obstacles, self.layout.n_obstacles)
+        obs = check_obstacles(obstacles, self.layout.n_obstacles if groups is None else np.inf)   # grouped: any number
         groups = check_groups(groups, len(obs), self.layout.n_obstacles)
         grouped = () if np.array_equal(groups, np.arange(len(obs))) else (groups,)   # one object per sphere: as before
         adapted_id = storage.content_id(y, y_D, sigma_D, obs, source, *grouped)

@@ -27,9 +27,11 @@ Implementation choices:
   and the soft minimum below) at twice the time per step.  The stride is a parameter of the NLP, so a step that cannot be solved is retried with a
   longer look-ahead without a rebuild (below).
 * The NLP (casadi SX) is built ONCE; per step only parameters change: current state, y_D /
-  exp(-Sigma_D) / E(y_D) at the horizon's nodes, the steps each node stands for, N_max = 3 obstacle
+  exp(-Sigma_D) / E(y_D) at the horizon's nodes, the steps each node stands for, N_max obstacle sphere
   slots [x, y, z, radius, left of the imitation's motion there (reward_features.obstacle_lefts)] (unused
-  slots sit 10 m away with zero reward weights) and the weight vector.
+  slots sit 10 m away with zero reward weights) and the weights, one obstacle slot per sphere slot: each
+  sphere carries the weights of its object's slot of the layout (groups).  N_max defaults to the layout's
+  obstacle slots (3); n_spheres gives more (mpc_adapter_node: 3 objects of 4 spheres each, 12 slots).
 * Real-time iteration (Diehl's RTI): a step starts from the previous step's solution and multipliers
   moved on by one step (interpolated at the new nodes' times) and takes one full SQP step: the QP with
   the linearised constraints, the objective's gradient and the Lagrangian's exact Hessian, made
@@ -150,7 +152,8 @@ class AdaptationContext:
     grown by UNCERTAINTY_K times it (inflate_obstacles); guide: the path the window's new nodes start on
     (module docstring), y_D until adapt() chose a passage."""
 
-    def __init__(self, arm, y_D, sigma_D, obstacles, n_max, p_D=None, groups=None, perception_std=0.0):
+    def __init__(self, arm, y_D, sigma_D, obstacles, n_max, p_D=None, groups=None, perception_std=0.0,
+                 n_slots=None):
         y_D = np.asarray(y_D, dtype=float)
         sigma_D = np.asarray(sigma_D, dtype=float)
         if y_D.ndim != 2 or y_D.shape[1] != arm.dof or y_D.shape[0] < 2:
@@ -167,7 +170,8 @@ class AdaptationContext:
         self.p_D = arm.fk_positions(y_D) if p_D is None else np.asarray(p_D, dtype=float)
         self.perception_std = float(perception_std)
         self.obstacles = inflate_obstacles(check_obstacles(obstacles, n_max), self.perception_std)
-        self.groups = check_groups(groups, len(self.obstacles), n_max)   # weight slot of each sphere
+        self.n_slots = n_max if n_slots is None else n_slots   # the weight layout's obstacle slots
+        self.groups = check_groups(groups, len(self.obstacles), self.n_slots)   # weight slot of each sphere
         self.lefts = obstacle_lefts(self.p_D, self.obstacles)   # the side features' directions
         self._arm, self._n_max = arm, n_max
         self.guide, self.passage, self.guided = y_D, None, np.zeros(len(y_D), dtype=bool)
@@ -179,7 +183,7 @@ class AdaptationContext:
         if groups is None and np.asarray(obstacles).reshape(-1, 4).shape == self.obstacles.shape:
             groups = self.groups   # the same objects, moved
         ctx = AdaptationContext(self._arm, self.y_D, self.sigma_D, obstacles, self._n_max, self.p_D, groups,
-                                self.perception_std)
+                                self.perception_std, self.n_slots)
         if ctx.obstacles.shape == self.obstacles.shape and \
                 np.all(np.abs(ctx.obstacles - self.obstacles) <= KEEP_PASSAGE):
             ctx.guide, ctx.passage, ctx.guided = self.guide, self.passage, self.guided
@@ -280,20 +284,23 @@ class _InPlace:
 
 class MPCAdapter:
     """MPC movement adaptation with a prebuilt parametric NLP (Sec. 3.4.2.2), each step a real-time iteration
-    with ipopt as its fallback; real_time_iteration=False solves every step with ipopt (bench_ch3 compares)."""
+    with ipopt as its fallback; real_time_iteration=False solves every step with ipopt (bench_ch3 compares).
+    n_obstacles: obstacle slots of the weight layout (objects); n_spheres: sphere slots of the NLP (default
+    n_obstacles; module docstring)."""
 
     def __init__(self, arm, horizon=11, n_obstacles=3, layout=None, margin=1e-3, tol=1e-6, max_iter=200,
-                 compiled=False, cache_dir=None, stride=STRIDE, real_time_iteration=True):
+                 compiled=False, cache_dir=None, stride=STRIDE, real_time_iteration=True, n_spheres=None):
         self.arm = arm
         self.d = arm.dof
         self.Tp = int(horizon)
         self.stride = int(stride)
         if self.Tp < 2 or self.stride < 1:
             raise ValueError('the horizon needs at least 2 nodes and a stride of at least 1 step')
-        self.n_max = int(n_obstacles)
-        self.layout = layout or WeightLayout(self.d, self.n_max)
-        if self.layout.n_obstacles != self.n_max or self.layout.d != self.d:
-            raise ValueError('weight layout does not match the arm dof / obstacle slots')
+        self.n_max = int(n_obstacles if n_spheres is None else n_spheres)   # sphere slots of the NLP
+        self.layout = layout or WeightLayout(self.d, int(n_obstacles))
+        if self.layout.n_obstacles != int(n_obstacles) or self.layout.d != self.d or self.n_max < int(n_obstacles):
+            raise ValueError('weight layout does not match the arm dof / obstacle slots (or fewer sphere slots)')
+        self._sphere_layout = WeightLayout(self.d, self.n_max)   # the NLP's weights: one obstacle slot per sphere
         self.margin = float(margin)
         self.n_g = self.n_max   # obstacle constraints per predicted state
         self.lower, self.upper = arm.lower.copy(), arm.upper.copy()
@@ -312,7 +319,7 @@ class MPCAdapter:
         pD = ca.SX.sym('pD', 3, Tp)
         dt = ca.SX.sym('dt', Tp)
         obs = ca.SX.sym('obs', K, 6)   # [x, y, z, radius, left of the imitation's motion (2)]
-        w = ca.SX.sym('w', self.layout.size)
+        w = ca.SX.sym('w', self._sphere_layout.size)
         body = self.arm.casadi_body_function()   # its last sphere is the gripper point E(y): one FK per node
         f_nodes, f_moves, g = 0, 0, []
         for j in range(Tp):
@@ -322,8 +329,8 @@ class MPCAdapter:
             # node j stands for dt[j] steps: its reward counts dt[j] times, its control cost is that of moving
             # in dt[j] equal steps (||dy||^2 / dt[j]); the reward call without y_prev has zero control term
             f_nodes += dt[j] * casadi_step_reward(Y[:, j], Y[:, j], yD[:, j], ev[:, j], p, pD[:, j], obs, w,
-                                                  self.layout)
-            f_moves += w[self.layout.C] * control_step(CASADI_OPS, Y[:, j], prev, d) / ca.fmax(dt[j], 1.0)
+                                                  self._sphere_layout)
+            f_moves += w[self._sphere_layout.C] * control_step(CASADI_OPS, Y[:, j], prev, d) / ca.fmax(dt[j], 1.0)
             for k in range(K):   # soft minimum over the body spheres of their clearance to obstacle k
                 clear = [ca.sqrt(ca.sumsqr(points[:, i] - obs[k, :3].T) + 1e-12) - (obs[k, 3] + rho + self.margin)
                          for i, rho in enumerate(self.arm.body_radii)]
@@ -415,7 +422,7 @@ class MPCAdapter:
         """AdaptationContext for this adapter's arm and obstacle slots (groups: the weight slot of each sphere,
         reward_features.check_groups; perception_std: m per axis of the perceived centres, inflate_obstacles)."""
         return AdaptationContext(self.arm, y_D, sigma_D, obstacles, self.n_max, groups=groups,
-                                 perception_std=perception_std)
+                                 perception_std=perception_std, n_slots=self.layout.n_obstacles)
 
     def reset(self):
         """Forget the warm start (next step starts cold)."""
@@ -427,12 +434,13 @@ class MPCAdapter:
 
     def _params(self, t, y_t, ctx, w, times):
         obs = np.tile(np.r_[FAR_CENTRE, 1.0, 1.0, 0.0], (self.n_max, 1))
-        w = self.layout.check(w)
-        w_eff = w.copy()
+        w, lay, sph = self.layout.check(w), self.layout, self._sphere_layout
+        w_eff = np.zeros(sph.size)
+        w_eff[:lay.P + 1], w_eff[[sph.B, sph.S]] = w[:lay.P + 1], w[[lay.B, lay.S]]   # w_D, w_C, w_P; w_B, w_S
         K = ctx.obstacles.shape[0]
         obs[:K, :4], obs[:K, 4:] = ctx.obstacles, ctx.lefts
-        for k in range(self.n_max):   # sphere k carries the weights of its object's slot (zero: no sphere)
-            w_eff[self.layout.O[k]] = w[self.layout.O[ctx.groups[k]]] if k < K else 0.0
+        for k in range(K):   # sphere k carries the weights of its object's slot (zero: no sphere)
+            w_eff[sph.O[k]] = w[lay.O[ctx.groups[k]]]
         return np.concatenate([y_t, ctx.y_D[times].ravel(), ctx.exp_neg_var[times].ravel(), ctx.p_D[times].ravel(),
                                np.diff(np.r_[t, times]), obs.T.ravel(), w_eff])
 
@@ -550,9 +558,10 @@ class MPCAdapter:
 
         context: obstacles (K, 4) as perceived or an AdaptationContext (which has its own perception_std);
         weights: layout vector (default: initial weights of Sec. 3.5.2); y0: start state (default y_D(0));
-        update(t, y_t) may return a dict with new 'obstacles' and/or 'weights' that take effect from step t
-        on; perception_std: m per axis of the perceived centres, the obstacles are grown by UNCERTAINTY_K
-        times it (inflate_obstacles).
+        update(t, y_t) may return a dict with new 'obstacles' (with their 'groups', default: those of the
+        same number of spheres before) and/or 'weights' that take effect from step t on; perception_std: m
+        per axis of the perceived centres, the obstacles are grown by UNCERTAINTY_K times it
+        (inflate_obstacles).
         """
         ctx = context if isinstance(context, AdaptationContext) else \
             self.make_context(y_D, sigma_D, context, perception_std=perception_std)
@@ -584,7 +593,7 @@ class MPCAdapter:
             if update is not None:
                 change = update(t, y[t]) or {}
                 if 'obstacles' in change:
-                    ctx = ctx.with_obstacles(change['obstacles'])
+                    ctx = ctx.with_obstacles(change['obstacles'], change.get('groups'))
                 if 'weights' in change:
                     learned = self.layout.check(change['weights'])
                 if change:

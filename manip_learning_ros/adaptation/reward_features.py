@@ -204,8 +204,10 @@ class WeightLayout:
 
 def check_groups(groups, n_spheres, n_slots=N_OBSTACLES_MAX):
     """Weight slot of each of n_spheres obstacle spheres (int array): `groups` (one object index per sphere,
-    all below n_slots) or, when None, sphere k in slot k."""
+    all below n_slots) or, when None, sphere k in slot k (at most n_slots spheres)."""
     if groups is None:
+        if n_spheres > n_slots:
+            raise ValueError(f'at most {n_slots} obstacles are supported without groups, got {n_spheres}')
         return np.arange(n_spheres)
     groups = np.asarray(groups).reshape(-1)
     if groups.shape != (n_spheres,) or not np.all(groups == np.round(groups)):
@@ -337,7 +339,7 @@ def trajectory_features(y, y_D, sigma_D, obstacles, arm, layout=None, p=None, p_
     y = _check_traj('trajectory', y, y.shape)
     y_D = _check_traj('y_D', y_D, y.shape)
     sigma_D = _check_traj('Sigma_D', sigma_D, y.shape)
-    obs = check_obstacles(obstacles, layout.n_obstacles)
+    obs = check_obstacles(obstacles, layout.n_obstacles if groups is None else np.inf)   # grouped: any number
     p = arm.fk_positions(y) if p is None else _check_traj('E(y)', p, (y.shape[0], 3))
     p_D = arm.fk_positions(y_D) if p_D is None else _check_traj('E(y_D)', p_D, (y.shape[0], 3))
     ops = NUMPY_OPS

@@ -1,7 +1,8 @@
 """baxter_sim: the PyBullet Baxter behind the Baxter SDK's topic names (baxter_interface semantics).
 
 Publishes /robot/joint_states (100 Hz of sim time), /clock, gripper states, contact events and the
-perceived task context; takes JointCommand and gripper commands per limb and a joint-trajectory action
+perceived task context (each obstacle object as its sphere cover: `obstacle_cover_spheres` ObstacleSphere
+entries with the object's name, ObstacleSphere.msg); takes JointCommand and gripper commands per limb and a joint-trajectory action
 per limb; resets or switches scenes and moves objects by service. The physics runs in its own thread at
 `real_time_factor` times real time (0: as fast as the machine allows).
 
@@ -67,6 +68,9 @@ class BaxterSimNode(Node):
                                        'spheres d_k (m); the MPC keeps the body spheres of the arm, fingers included, out of '
                                        'them', 0.0, 0.5,
                                        on_change=setter(self, 'obstacle_margin'))
+        self.cover_spheres = declare(self, 'obstacle_cover_spheres', 4, 'spheres per obstacle object on '
+                                     '/perception/task_context (its sphere cover, all with the object\'s name; '
+                                     '1: one sphere around it)', 1, 8, on_change=setter(self, 'cover_spheres'))
         self.status = Status(self)
         if gui and not x_display_available():
             self.status.report('warn', f"gui: no X display can be opened (DISPLAY={os.environ.get('DISPLAY', '')!r}): "
@@ -169,11 +173,11 @@ class BaxterSimNode(Node):
             self.contact_pub.publish(events)
         if context:
             ctx = self.sim.task_context(self.position_std, self.yaw_std)
-            spheres = self.sim.obstacle_spheres(self.obstacle_margin)
-            self.context_pub.publish(self.task_context_msg(stamp, ctx, spheres))
-            self.scene_marker_pub.publish(cv.scene_markers(ctx['table'], spheres))
+            covers = self.sim.obstacle_covers(self.cover_spheres, self.obstacle_margin)
+            self.context_pub.publish(self.task_context_msg(stamp, ctx, covers))
+            self.scene_marker_pub.publish(cv.scene_markers(ctx['table'], covers))
 
-    def task_context_msg(self, stamp, ctx, spheres):
+    def task_context_msg(self, stamp, ctx, covers):
         msg = TaskContext()
         msg.header.stamp = stamp
         msg.header.frame_id = 'base'
@@ -182,8 +186,8 @@ class BaxterSimNode(Node):
             msg.table_border_left = cv.array_to_point([0.0, table['y_left'], 0.0])
             msg.table_border_right = cv.array_to_point([0.0, table['y_right'], 0.0])
             msg.table_surface = cv.array_to_point([0.0, 0.0, table['surface_z']])
-        for name, (center, radius) in spheres.items():
-            msg.obstacles.append(ObstacleSphere(name=name, center=cv.array_to_point(center), radius=radius))
+        for name, cover in covers.items():   # every sphere of an object's cover carries its name
+            msg.obstacles += [ObstacleSphere(name=name, center=cv.array_to_point(c), radius=r) for c, r in cover]
         for name, obj in ctx['objects'].items():
             msg.object_names.append(name)
             msg.object_poses.append(cv.arrays_to_pose(obj['position'], obj['orientation']))

@@ -6,7 +6,9 @@ reads the newest good version of each (unreadable or stray files are set aside w
 the weights. A retried feedback (same trajectory for the same adapted one) returns the recorded update.
 The robot's last adapted trajectory comes from /adapted_trajectory; ~/submit compares the operator's
 feedback y_bar with it, updates w with alpha = 1/sqrt(i), projects onto C and publishes the new weights on
-/reward_weights, which the MPC adapter uses from its next step. Malformed feedback changes nothing.
+/reward_weights, which the MPC adapter uses from its next step. The adapted trajectory's obstacle spheres
+of one name are one object with one weight slot, as the MPC adapter used them (conversions.grouped_obstacles).
+Malformed feedback changes nothing.
 """
 import os
 import threading
@@ -68,11 +70,11 @@ class CoactiveFeedbackNode(Node):
     def on_adapted(self, msg):
         _, _, y_D, sigma_D = cv.trajectory_with_variance_to_arrays(msg.imitation, self.arm.joint_names)
         _, _, y, _ = cv.joint_trajectory_to_arrays(msg.adapted, self.arm.joint_names)
-        obstacles = cv.obstacle_array(msg.context)
+        spheres, groups, _ = cv.grouped_obstacles(msg.context, self.layout.n_obstacles)
         with self.lock:
             self.learner(msg.context.object_type).set_adapted(
-                y, y_D, np.zeros_like(y_D) if sigma_D is None else sigma_D, obstacles,
-                source=[msg.header.stamp.sec, msg.header.stamp.nanosec])
+                y, y_D, np.zeros_like(y_D) if sigma_D is None else sigma_D, spheres,
+                source=[msg.header.stamp.sec, msg.header.stamp.nanosec], groups=groups)
 
     def on_submit(self, request, response):
         object_type = request.context.object_type

@@ -7,7 +7,10 @@
     feedback_tool show                                 # the weights now, per object type
 
 Each feedback goes to /coactive_feedback/submit together with the adapted trajectory's context; the tool
-prints the learning error e(i) and the weights before and after.
+prints the learning error e(i) and the weights before and after.  The context's obstacle spheres of one
+name are one object (conversions.grouped_obstacles, as the MPC adapter and coactive_feedback use them): a
+nudge passes the object nearest to the path, clearing every sphere, and its weights are that object's slot
+w_O<k>_... (the tool names the object of each slot).
 """
 import argparse
 import sys
@@ -20,7 +23,8 @@ from sensor_msgs.msg import JointState
 from manip_learning_msgs.msg import AdaptedTrajectory, RewardWeights
 from manip_learning_msgs.srv import SubmitFeedback
 from manip_learning_ros.ros import conversions as cv
-from manip_learning_ros.adaptation.feedback_trajectories import bump_trajectory, moving_part, nudge, resample
+from manip_learning_ros.adaptation.feedback_trajectories import (bump_trajectory, moving_part, nearest_approach, nudge,
+                                                                 resample)
 from manip_learning_ros.robot.kinematics import BaxterArm
 from manip_learning_ros.ros.node_tools import LATCHED, WEIGHTS_QOS
 from manip_learning_ros.adaptation.reward_features import WeightLayout
@@ -62,9 +66,11 @@ def record(node, arm, seconds):
 
 def feedback_trajectory(args, node, arm, adapted):
     _, _, y, _ = cv.joint_trajectory_to_arrays(adapted.adapted, arm.joint_names)
-    obstacles = cv.obstacle_array(adapted.context)
     if args.command == 'nudge':
-        return nudge(arm, y, obstacles, args.preference, margin=args.margin)
+        spheres, groups, names = cv.grouped_obstacles(adapted.context)
+        slot = groups[nearest_approach(arm.fk_positions(y), spheres)[1]]
+        print(f'nudge {args.preference} {names[slot]!r} ({int(np.sum(groups == slot))} spheres, weight slot O{slot})')
+        return nudge(arm, y, spheres, args.preference, margin=args.margin)
     if args.command == 'offset':
         t_star = int(round(args.at * (len(y) - 1)))
         return bump_trajectory(arm, y, t_star, [args.dx, args.dy, args.dz], args.width * (len(y) - 1))
@@ -152,6 +158,9 @@ def main(argv=None):
             print(f'feedback rejected: {reply.message if reply else "no answer"}', file=sys.stderr)
             return 1
         print(f'iteration {reply.iteration}: learning error e(i) = {reply.learning_error:.5f}')
+        names = cv.grouped_obstacles(adapted.context)[2]
+        if names:
+            print('obstacle slots: ' + ', '.join(f'O{k} = {name!r}' for k, name in enumerate(names)))
         print_weights(layout, cv.msg_to_weights(layout, reply.weights_after),
                       cv.msg_to_weights(layout, reply.weights_before))
         return 0

@@ -1,7 +1,10 @@
 """mpc_adapter: adapts the ProMP imitation trajectory around obstacles by MPC with a learned reward.
 
 Thesis section 3.4.2 (manip_learning_ros.adaptation.mpc_adapter): prediction horizon T_p, joint limits, obstacle
-spheres through the symbolic FK, terminal constraint y(T) = y_D(T). The latest obstacles
+spheres through the symbolic FK, terminal constraint y(T) = y_D(T). The spheres of one name are one object
+(baxter_sim reports each object as its sphere cover): one obstacle of the reward with one weight slot
+(conversions.grouped_obstacles), at most `max_obstacles` objects of at most `max_spheres` spheres in all (the
+NLP's sphere slots). The latest obstacles
 (/perception/task_context) and reward weights (/reward_weights, one set per manipulated-object type) are
 read from topics and take effect at the next MPC step, also while an adaptation is running. With compiled
 true the node serves at once with casadi's virtual machine while a thread compiles the NLP to C (progress on
@@ -32,7 +35,9 @@ class MpcAdapterNode(Node):
     def __init__(self):
         super().__init__('mpc_adapter')
         horizon = declare(self, 'horizon', 11, 'MPC prediction horizon T_p (steps)', 2, 100)
-        n_obstacles = declare(self, 'max_obstacles', 3, 'obstacle slots of the NLP', 1, 10)
+        n_obstacles = declare(self, 'max_obstacles', 3, 'obstacle objects: weight slots of the reward', 1, 10)
+        n_spheres = declare(self, 'max_spheres', 12, 'obstacle spheres of all objects together: sphere slots of '
+                            'the NLP (at least max_obstacles)', 1, 30)
         compiled = declare(self, 'compiled', True, 'compile the NLP to C with gcc (cached) for speed')
         cache = declare(self, 'cache_dir', '', 'where compiled NLPs are cached (empty: '
                         '$MANIP_LEARNING_HOME/casadi_cache)') or data_home('casadi_cache')
@@ -41,10 +46,12 @@ class MpcAdapterNode(Node):
         # serves at once with casadi's virtual machine; the compiled NLP (with the real-time iteration's QP
         # data: 459 s at load 16 the first time, then cached) replaces it when it is ready, progress on
         # /diagnostics meanwhile
-        self.adapter = MPCAdapter(self.arm, horizon=horizon, n_obstacles=n_obstacles, compiled=False)
+        self.adapter = MPCAdapter(self.arm, horizon=horizon, n_obstacles=n_obstacles, compiled=False,
+                                  n_spheres=n_spheres)
         self.compiler = self.compile_failure = None
         if compiled:
-            self.compiler = threading.Thread(target=self.compile, args=(horizon, n_obstacles, cache), daemon=True)
+            self.compiler = threading.Thread(target=self.compile, args=(horizon, n_obstacles, n_spheres, cache),
+                                             daemon=True)
             self.compile_started = time.monotonic()
             self.compiler.start()
             self.compile_timer = self.create_timer(10.0, self.report_compile)
@@ -63,12 +70,12 @@ class MpcAdapterNode(Node):
         self.status.report('ok', 'ready', compiled='compiling in the background' if compiled else 'not requested',
                            horizon=horizon)
 
-    def compile(self, horizon, n_obstacles, cache):
+    def compile(self, horizon, n_obstacles, n_spheres, cache):
         """Build the adapter with the compiled NLP (compiler thread); an adaptation under way finishes on the
         adapter it started with."""
         try:
             self.adapter = MPCAdapter(self.arm, horizon=horizon, n_obstacles=n_obstacles, compiled=True,
-                                      cache_dir=cache)
+                                      cache_dir=cache, n_spheres=n_spheres)
         except Exception as exc:  # noqa: BLE001 - reported; the virtual machine keeps serving
             self.compile_failure = repr(exc)
 
@@ -90,7 +97,7 @@ class MpcAdapterNode(Node):
         self.imitation = msg
 
     def on_context(self, msg):
-        obstacles = cv.obstacle_array(msg)
+        obstacles = self.grouped(msg)
         with self.lock:
             self.perceived, self.version = obstacles, self.version + 1
 
@@ -104,12 +111,21 @@ class MpcAdapterNode(Node):
         self.status.report('ok', f'reward weights for {msg.object_type or "default"} updated',
                            iteration=msg.iteration)
 
-    def current(self, object_type, request_obstacles):
-        """(obstacles, weights) now: the request's obstacles if it gave any, else the perceived ones."""
+    def grouped(self, context):
+        """(spheres (K, 4), groups (K,), object names) of a context's obstacles (conversions.grouped_obstacles);
+        ValueError beyond the adapter's weight or sphere slots."""
+        spheres, groups, names = cv.grouped_obstacles(context, self.layout.n_obstacles)
+        if len(spheres) > self.adapter.n_max:
+            raise ValueError(f'{len(spheres)} obstacle spheres, the adapter has {self.adapter.n_max} slots')
+        return spheres, groups, names
+
+    def current(self, object_type, requested):
+        """((spheres, groups, names), weights, version) now: the request's obstacles if it gave any, else the
+        perceived ones."""
         with self.lock:
-            obstacles = request_obstacles if len(request_obstacles) else self.perceived
+            obstacles = requested if len(requested[0]) else self.perceived
             w = self.weights.get(object_type, self.weights.get('', self.layout.initial()))
-            return (np.zeros((0, 4)) if obstacles is None else obstacles), w, self.version
+            return (obstacles or (np.zeros((0, 4)), np.zeros(0, dtype=int), [])), w, self.version
 
     def on_adapt(self, request, response):
         imitation = request.imitation if request.imitation.trajectory.points else self.imitation
@@ -119,22 +135,22 @@ class MpcAdapterNode(Node):
         if sigma_D is None:
             sigma_D = np.zeros_like(y_D)
         context = request.context
-        requested = cv.obstacle_array(context)
-        obstacles, weights, version = self.current(context.object_type, requested)
-        if len(obstacles) > self.adapter.n_max:
-            raise ValueError(f'{len(obstacles)} obstacles, the adapter has {self.adapter.n_max} slots')
+        requested = self.grouped(context)
+        (spheres, groups, _), weights, version = self.current(context.object_type, requested)
         seen = {'version': version}
 
         def update(_t, _y):
             if shutdown_requested():  # SIGINT: stop at this step, not after the trajectory's last
                 raise KeyboardInterrupt('shutdown during an adaptation')
-            obs, w, v = self.current(context.object_type, requested)
+            (obs, obs_groups, _), w, v = self.current(context.object_type, requested)
             if v == seen['version']:
                 return None
             seen['version'] = v
-            return {'obstacles': obs, 'weights': w}
+            return {'obstacles': obs, 'groups': obs_groups, 'weights': w}
 
-        result = self.adapter.adapt(y_D, sigma_D, obstacles, weights, update=update)  # the one in use now
+        adapter = self.adapter  # the one in use now
+        result = adapter.adapt(y_D, sigma_D, adapter.make_context(y_D, sigma_D, spheres, groups), weights,
+                               update=update)
         response.min_clearance = result.min_clearance.tolist()
         response.mean_step_time = float(np.mean(result.solve_times)) if len(result.solve_times) else 0.0
         response.max_step_time = float(np.max(result.solve_times)) if len(result.solve_times) else 0.0
@@ -153,8 +169,7 @@ class MpcAdapterNode(Node):
                                 weights=response.weights, min_clearance=response.min_clearance,
                                 mean_step_time=response.mean_step_time, max_step_time=response.max_step_time,
                                 constraints_satisfied=True)
-        out.context.obstacles = cv.dict_to_task_context({'obstacles': [
-            {'name': f'obstacle_{k}', 'center': o[:3], 'radius': o[3]} for k, o in enumerate(obstacles)]}).obstacles
+        out.context.obstacles = cv.obstacle_spheres_to_msgs(*obstacles)
         out.header.stamp = self.get_clock().now().to_msg()
         self.pub.publish(out)
         self.marker_pub.publish(cv.path_markers('adapted', self.arm.fk_positions(result.y), (1.0, 0.5, 0.1)))

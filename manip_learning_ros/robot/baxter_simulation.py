@@ -394,6 +394,18 @@ class BaxterSimulation:
         """Obstacles as spheres {name: (centre (3,) m, radius + margin m)} (see scenes.Scene.obstacle_spheres)."""
         return self.scene.obstacle_spheres(margin)
 
+    def obstacle_covers(self, n, margin=0.0):
+        """Obstacles as their sphere covers {name: [(centre (3,) m, radius + margin m), ...]}: n spheres
+        fitted to each object's collision shapes (scenes.Scene.obstacle_sphere_sets, what evidence_ch3
+        measures with), or with n = 1, or in a scene with a body that has no cover (joints, mesh geometry),
+        each object's one sphere (scenes.Scene.obstacle_spheres)."""
+        if n > 1:
+            try:
+                return self.scene.obstacle_sphere_sets(n, margin)
+            except ValueError:
+                pass
+        return {name: [sphere] for name, sphere in self.scene.obstacle_spheres(margin).items()}
+
     def door_angle(self, name='microwave'):
         """Angle (rad) of the microwave's door_hinge (0 = closed)."""
         return self.scene.joint_position(name, 'door_hinge')

@@ -181,9 +181,36 @@ def task_context_to_dict(msg):
 
 
 def obstacle_array(msg):
-    """Obstacles of a TaskContext as (K, 4) rows [x, y, z, radius] (thesis {O_k, d_k})."""
+    """Obstacle spheres of a TaskContext as (K, 4) rows [x, y, z, radius] (thesis {O_k, d_k})."""
     obstacles = task_context_to_dict(msg)['obstacles'] if msg.obstacles else []
     return np.array([np.r_[ob['center'], ob['radius']] for ob in obstacles]).reshape(-1, 4)
+
+
+def grouped_obstacles(msg, max_objects=None):
+    """(spheres (K, 4), groups (K,), object names) of a TaskContext's obstacle spheres: the spheres of one
+    name are one object (baxter_sim reports each object as its sphere cover, ObstacleSphere.msg) and groups
+    gives each sphere its object's index, in the order the objects first appear (the weight slot of
+    reward_features' layout); an unnamed sphere is an object of its own.  ValueError with more than
+    max_objects objects."""
+    spheres = obstacle_array(msg)
+    names, groups = [], []
+    for ob in msg.obstacles:
+        if not ob.name or ob.name not in names:
+            names.append(ob.name)
+            groups.append(len(names) - 1)
+        else:
+            groups.append(names.index(ob.name))
+    if max_objects is not None and len(names) > max_objects:
+        raise ValueError(f'{len(names)} obstacle objects ({", ".join(repr(n) for n in names)}), at most '
+                         f'{max_objects} (the weight slots)')
+    return spheres, np.array(groups, dtype=int), names
+
+
+def obstacle_spheres_to_msgs(spheres, groups, names):
+    """ObstacleSphere messages of spheres (K, 4), each named after its object (groups, names as from
+    grouped_obstacles)."""
+    return [ObstacleSphere(name=names[k], center=array_to_point(s[:3]), radius=float(s[3]))
+            for s, k in zip(np.asarray(spheres, dtype=float).reshape(-1, 4), groups)]
 
 
 def dict_to_task_context(ctx):
@@ -334,7 +361,8 @@ def path_markers(namespace, positions, rgb, frame_id='base', width=0.01, varianc
 def scene_markers(table, obstacles, frame_id='base'):
     """visualization_msgs/MarkerArray of the perceived scene: the table top as a box (table: dict with
     x_min, x_max, y_left, y_right, surface_z, thickness, or None) and the obstacle spheres {O_k, d_k}
-    (obstacles: {name: (centre (3,), radius)}) as translucent spheres."""
+    (obstacles: {name: [(centre (3,), radius), ...]}, each object's sphere cover) as translucent spheres,
+    namespace obstacle/<name>."""
     from visualization_msgs.msg import Marker, MarkerArray
     markers = MarkerArray(markers=[Marker(action=Marker.DELETEALL)])
     if table:
@@ -345,7 +373,8 @@ def scene_markers(table, obstacles, frame_id='base'):
         top.scale.x, top.scale.y = table['x_max'] - table['x_min'], table['y_left'] - table['y_right']
         top.scale.z = table['thickness']
         markers.markers.append(top)
-    for k, (name, (centre, radius)) in enumerate(sorted(obstacles.items())):
+    spheres = [(name, centre, radius) for name, cover in sorted(obstacles.items()) for centre, radius in cover]
+    for k, (name, centre, radius) in enumerate(spheres):
         sphere = _marker(f'obstacle/{name}', k, 'SPHERE', (1.0, 0.2, 0.2, 0.35), frame_id)
         sphere.pose.position = array_to_point(centre)
         sphere.scale.x = sphere.scale.y = sphere.scale.z = 2.0 * float(radius)

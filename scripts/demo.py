@@ -150,10 +150,12 @@ class Demo:
 
     @staticmethod
     def perceived_bowl(context):
-        bowl = [o for o in context.obstacles if o.name == 'bowl']
-        if not bowl:
+        """The sphere [x, y, z, r] around the bowl's perceived spheres (baxter_sim reports its sphere cover)."""
+        bowl = np.array([np.r_[cv.point_to_array(o.center), o.radius] for o in context.obstacles if o.name == 'bowl'])
+        if not len(bowl):
             raise StageFailed('the bowl is not perceived')
-        return np.r_[cv.point_to_array(bowl[0].center), bowl[0].radius]
+        centre = np.mean(bowl[:, :3], axis=0)
+        return np.r_[centre, np.max(np.linalg.norm(bowl[:, :3] - centre, axis=1) + bowl[:, 3])]
 
     # ------------------------------------------------------------------ stages 1-3 (chapter 2)
     def replay(self):
@@ -206,8 +208,10 @@ class Demo:
         """A new start/target for the transfer skill with the bowl in the way of its imitation."""
         bowl_now = self.perceived_bowl(self.context())
         try:
+            # the sphere around the cover keeps the arm clear of it at both ends; at 0.2-0.35 of its radius
+            # below the path the cover's spheres (flatter than it) are in the imitation's way
             start, goal, _, _, centre = obstacle_situation(np.random.default_rng(seed), self.promp, self.arm,
-                                                           bowl_now[3], min_end_clearance=0.02)
+                                                           bowl_now[3], depth=(0.2, 0.35), min_end_clearance=0.02)
         except ValueError as exc:
             raise StageFailed(str(exc)) from exc
         reply = self.call(ImitateMovement, '/promp_imitator/imitate', ImitateMovement.Request(

@@ -3,7 +3,8 @@ import pybullet as pb
 import pytest
 
 from manip_learning_ros.sequential.episodes import EpisodeRunner
-from manip_learning_ros.sequential.microwave import MicrowaveGeometry, PullArc, plan_grasp, plan_pull, pull_target
+from manip_learning_ros.sequential.microwave import (BAR_TURN, MicrowaveGeometry, PullArc, plan_grasp, plan_pull,
+                                                    pull_target, reach_grasp)
 from manip_learning_ros.sequential.task_model import PoseEstimator, features, load_task, random_states, training_states
 
 GOOD_STATE = np.array([0.7, 0.1, -0.1, -0.5])
@@ -98,6 +99,29 @@ def test_pull_arcs_share_their_waypoints_and_a_failure_bounds_them(runner):
         assert arc.path(0.42)[0] is not None and arc.path(0.48)[0] is None
     finally:
         runner.checker.colliding_pairs = real
+
+
+def test_the_door_follows_a_long_pull_to_its_planned_angle(runner):
+    """At [0.871, 0.214, -0.017, 0.319], with the gripper turning by half the door angle throughout, a pull to
+    1.10 rad stalled at 0.95 rad (a finger tip on the bar's stand-off, the arm at its effort limits); the bar
+    turns in the fingers by at most BAR_TURN, then the gripper turns with the door, and the door follows a
+    pull to 1.3 rad."""
+    state = np.array([0.871, 0.214, -0.017, 0.319])
+    runner.set_state(state)
+    runner.sim.reset()
+    runner.memory = {}
+    geo = MicrowaveGeometry(state[:3], state[3])
+    arc = PullArc(runner, geo, -0.1, 1.0, np.zeros(7))
+    for angle in (0.4, 0.6, 1.0, 1.3):
+        R = arc.waypoint(angle)[1]
+        turn = np.arccos(np.clip(R[:, 2] @ geo.grasp_rotation(angle)[:, 2], -1, 1))  # gripper vs door normal
+        assert turn == pytest.approx(min(0.5 * angle, BAR_TURN), abs=1e-9)
+    assert reach_grasp(runner, -0.1).success
+    pull, why = plan_pull(runner, geo, -0.1, runner.memory['flip'], 1.3, runner.sim.joint_positions('left'))
+    assert pull is not None, why
+    out = runner.execute(pull['path'], ('handle',), 'pull', goal_tolerance=0.25)
+    assert out.success, out.reason
+    assert runner.sim.door_angle('microwave') >= 1.2  # the execution's goal tolerance: within 0.1 rad
 
 
 def test_the_pull_angle_is_the_opened_doors_angle_in_the_robots_frame():

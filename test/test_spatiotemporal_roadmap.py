@@ -73,6 +73,38 @@ def test_replanning_after_the_microwave_moves():
     runner.close()
 
 
+def test_the_closed_loop_backs_off_and_replans_after_a_missed_grasp_and_a_short_pull(monkeypatch):
+    """Failures the task observes after the plan was committed: the gripper closed on nothing (its approach
+    spoiled to stop short of the bar), then a door that stayed short of the planned angle (the pull spoiled to
+    stop a third of the way, the grasp holding). Each time the arm backs off to the pre-grasp, that motion is excluded
+    and the loop re-plans from where it stands; the third plan opens the door."""
+    motion, recover = MicrowavePlanScene.motion, MicrowavePlanScene.recover
+    recovered = []
+
+    def spoiled(self, i, g, q_start):
+        steps, q_end, why = motion(self, i, g, q_start)
+        if steps is not None and i == len(recovered) < 2:  # the grasps, then (after one recovery) the pulls
+            steps = [(s[0], s[1][:max(2, len(s[1]) // 3)] if i else s[1][:2], *s[2:]) if k == 0 else s
+                     for k, s in enumerate(steps)]
+        return steps, q_end, why
+
+    def recording(self, i, g, outcome):
+        back = recover(self, i, g, outcome)
+        recovered.append((i, outcome.reason, back is not None))
+        return back
+    monkeypatch.setattr(MicrowavePlanScene, 'motion', spoiled)
+    monkeypatch.setattr(MicrowavePlanScene, 'recover', recording)
+    runner = EpisodeRunner('microwave')
+    info = run_closed_loop(runner, SubgoalPolicy.fixed('microwave'), np.array([0.7, 0.1, -0.1, -0.5]))
+    door = runner.sim.door_angle('microwave')
+    runner.close()
+    assert [r[0] for r in recovered] == [0, 1] and all(r[2] for r in recovered), recovered
+    assert 'grasp failed (gripper 0 %' in recovered[0][1] and 'door at' in recovered[1][1]
+    assert [r['primitive'] for r in info['recoveries']] == ['reach_grasp', 'pull_open']
+    assert info['success'], info['reason']
+    assert door >= 1.45
+
+
 def test_with_no_plan_the_loop_looks_again_only_if_the_estimate_changed():
     """Out of the arm's reach no sequence is feasible: on the truth the loop gives up after one plan, under
     perception error it stands still, looks again and plans on the new estimate `retries` more times."""

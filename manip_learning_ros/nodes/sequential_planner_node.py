@@ -95,7 +95,10 @@ class SequentialPlannerNode(Node):
         response.message = (f"{'succeeded' if response.success else 'failed'} with {self.policy_source}: "
                             f"{info['reason'] or info['outcome']}; perceived state {np.round(state, 3).tolist()}, "
                             f"subgoals {np.round(response.subgoals, 3).tolist()}; "
-                            f"{info['replans']} re-plan(s), planning {response.planning_time:.2f} s, "
+                            f"{info['replans']} re-plan(s), "
+                            + ''.join(f"backed off after {r['primitive']} ({r['reason']}) and re-planned, "
+                                      for r in info['recoveries'])
+                            + f"planning {response.planning_time:.2f} s, "
                             f"total {time.monotonic() - started:.1f} s")
         self.status.report('ok' if response.success else 'warn', response.message)
         return response

@@ -6,7 +6,8 @@ All poses derive from the perceived microwave pose (task context):
   is 24 cm long, its stand-offs at +-0.113 m) with the gripper horizontal and normal to the door; the
   gripper closes and must hold the handle (point constraint of the simulator).
 - pull_open(g2): Cartesian arc of the grasp point about the hinge up to the door angle theta = g2 + yaw
-  (MicrowaveGeometry.door_angle), orientation turning with the door, waypoints every PULL_STEP (shared by the
+  (MicrowaveGeometry.door_angle), orientation turning with the door (the bar turning in the fingers by up to
+  BAR_TURN), waypoints every PULL_STEP (shared by the
   arcs to different g2); release and retract 8 cm along the door normal. The pull angle g2 is measured in
   the robot's frame: the opened door's plane ends at yaw -g2 in the base frame (see "Subgoal frames").
 - insert_push(g3): PRM* to a point above the wedge between the partially opened door and the frame, lower
@@ -39,7 +40,9 @@ On the spatiotemporal roadmap (4.3.4, MicrowavePlanScene): p1 is a transit of th
 pre-grasp of g1 and the approach; p2 has no transit, its pull arc starts at the grasp of g1 (the arcs of one
 grasp share one PullArc); p3 is a transit of the `insert` planner with the door at the angle of g2 to above
 the wedge of (g2, g3), then the descent and the push. In the closed loop p3 is planned again from the perceived door when
-the pull left the door more than DOOR_TOLERANCE from the planned door angle.
+the pull left the door more than DOOR_TOLERANCE from the planned door angle; a grasp that closed on nothing and
+a pull that left the door more than PULL_SHORTFALL short are backed out of to the pre-grasp and re-planned
+without that motion (MicrowavePlanScene.recover).
 """
 import numpy as np
 
@@ -51,6 +54,13 @@ from manip_learning_ros.sequential.task_model import (PlanScene, PrimitiveOutcom
 PULL_STEP = 0.1  # rad: door-angle spacing of the pull arc's waypoints
 DOOR_TOLERANCE = 0.05   # rad: a door this far from the planned door angle gets p3 re-planned
 DOOR_RANGE = (0.1, 1.6)  # rad: door angles a pull may aim at (the door's limit is 1.9)
+# rad: the handle bar may turn in the closed fingers by up to this while pulling (the gripper turns with half
+# the door angle up to twice this, then with the door): a finger tip meets a bar stand-off beyond it; with
+# half the door angle throughout, pulls of the held-out runs stalled where the bar had turned 0.40-0.53 rad,
+# the arm's joints at their effort limits and a finger tip pressing 246 N on the stand-off (door 0.95 rad
+# after pulling to 1.10)
+BAR_TURN = 0.3
+PULL_SHORTFALL = 0.15  # rad: a pull whose door stays this far short of its target failed
 
 
 class MicrowaveGeometry:
@@ -139,7 +149,8 @@ class PullArc:
 
     def waypoint(self, angle):
         """Gripper position (3,) in m and rotation (3, 3) on the pull arc at door angle `angle` (rad)."""
-        R = self.geo.grasp_rotation(0.5 * angle) * [self.flip, self.flip, 1.0]  # the bar may turn in the fingers
+        turn = max(0.5 * angle, angle - BAR_TURN)  # the bar turns in the fingers by up to BAR_TURN
+        R = self.geo.grasp_rotation(turn) * [self.flip, self.flip, 1.0]
         return self.geo.handle(angle, self.g1) + 0.012 * R[:, 2], R
 
     def _segment(self, q0, a0, a1):
@@ -235,12 +246,12 @@ def close_on_handle(runner):
 
 
 def check_pulled(runner, g2):
-    """After the pull to g2 (rad): the grasp held and the door opened to g2 - 0.15 rad or more, then release."""
+    """After the pull to g2 (rad): the grasp held and the door opened to g2 - PULL_SHORTFALL or more, then release."""
     st = runner.sim.gripper_state(LIMB)
     if not st['attached']:
         return PrimitiveOutcome(False, 0.0, 'grasp lost while pulling')
     angle = runner.sim.door_angle(runner.task.object)
-    if angle < g2 - 0.15:
+    if angle < g2 - PULL_SHORTFALL:
         return PrimitiveOutcome(False, 0.0, f'door at {angle:.2f} rad after pulling to {g2:.2f}')
     runner.sim.command_gripper(LIMB, 100.0)
     return runner.wait(0.25, ('handle', 'door'), 'release')
@@ -422,6 +433,40 @@ class MicrowavePlanScene(PlanScene):
         planned = self.inserts.get((g[self.P], g[self.I]))
         seed = None if planned is None else planned['q_above']
         return lambda runner: insert_push(runner, g[self.I], seed)
+
+    def recover(self, i, g, outcome):
+        """A grasp whose gripper closed on nothing (gripper_state 'missed'): open it and back the approach out
+        to the pre-grasp. A pull that left the door more than PULL_SHORTFALL short of the planned angle
+        while the grasp still holds: pull the door back closed along the executed part of the arc, open the
+        gripper and back out the same way. Other failures (a collision, a lost grasp, the insertion) stand."""
+        r, g1 = self.runner, g.get(self.G)
+        grasp = self.grasps.get(g1)
+        if grasp is None or i not in (self.G, self.P):
+            return None
+        st = r.sim.gripper_state(LIMB)
+        if i == self.G:
+            return (lambda runner: back_out(runner, [], grasp['approach'])) if st['missed'] else None
+        theta, _ = pull_target(self.geo, g[self.P])
+        pull, _ = plan_pull(r, self.geo, g1, grasp['flip'], theta, None, self.arc(g1))
+        short = r.sim.door_angle(self.task.object) < theta - PULL_SHORTFALL
+        if not (st['attached'] and short) or pull is None:
+            return None
+        return lambda runner: back_out(runner, pull['path'], grasp['approach'])
+
+
+def back_out(runner, pull, approach):
+    """Back off from the handle: along the joint path `pull` (the door held; may be empty) from its waypoint
+    nearest to the measured configuration back to its start, open the gripper, then along the approach path
+    back to the pre-grasp; PrimitiveOutcome."""
+    def reverse(path, links):
+        path = np.asarray(path)
+        k = int(np.argmin(np.linalg.norm(path - runner.sim.joint_positions(LIMB), axis=1)))
+        return runner.execute(path[k::-1], links, 'back off', goal_tolerance=0.1)
+    out = reverse(pull, ('handle', 'door')) if len(pull) else PrimitiveOutcome(True, 0.0)
+    if out.success:
+        runner.sim.command_gripper(LIMB, 100.0)
+        out = runner.wait(0.25, ('handle', 'door'), 'release')
+    return reverse(approach, ('handle',)) if out.success else out
 
 
 class MicrowaveTask(TaskImplementation):

@@ -119,6 +119,7 @@ class SpatiotemporalRoadmap:
         self.w_c = self.task.costs['w_c'] if w_c is None else float(w_c)
         self.samples = self.scene = None
         self.edges, self.entries, self.exits, self.anchors = {}, {}, {}, {}
+        self.excluded = set()  # motions that failed when executed: (primitive, ((j, subgoal), ...) of its depends)
         self.stats = {'plans': 0, 'evaluations': 0}
 
     # ---------------------------------------------------------------- construction / update
@@ -217,7 +218,21 @@ class SpatiotemporalRoadmap:
 
     def _motion_edge(self, src, dst):
         i = dst[1]
-        return self._add(src, dst, i, transition=self.nlp[dst[2][self.plans[i].depends.index(i)], i])
+        edge = self._add(src, dst, i, transition=self.nlp[dst[2][self.plans[i].depends.index(i)], i])
+        if self._motion_key(dst) in self.excluded:
+            edge.evaluated, edge.feasible = True, False
+        return edge
+
+    def _motion_key(self, node):
+        return node[1], tuple(sorted(self.values(node).items()))
+
+    def exclude(self, node):
+        """The motion into X node `node` failed when it was executed: no later plan uses that primitive with
+        those subgoal values (kept through perception updates and resampling, which rebuild the edges)."""
+        self.excluded.add(self._motion_key(node))
+        for e in self.edges.values():
+            if e.dst == node:
+                e.evaluated, e.feasible = True, False
 
     def _connect(self, node, q, incoming):
         """Lazy straight-line edges between a configuration and its k nearest roadmap vertices."""
@@ -383,7 +398,8 @@ def _reach_path(path_edges):
 
 
 def run_closed_loop(runner, policy, state, perturb=None, update_period=0.5, n_samples=10, seed=0,
-                    max_cycles=40, tolerance=(0.01, 0.02), resample=3, entry_tolerance=ENTRY_TOLERANCE, retries=3):
+                    max_cycles=40, tolerance=(0.01, 0.02), resample=3, entry_tolerance=ENTRY_TOLERANCE, retries=3,
+                    recoveries=2):
     """Algorithm 4 in the simulator: perceive, update the roadmap, re-plan, execute until the next update.
 
     The transit into the first primitive's entry (the microwave's pre-grasp) runs under perception updates
@@ -395,6 +411,11 @@ def run_closed_loop(runner, policy, state, perturb=None, update_period=0.5, n_sa
     executed. Then the rest of the plan is committed (the object is held), except that before each later
     primitive the task may plan it afresh from what it perceives (PlanScene.replan, e.g. the microwave's p3
     when the door stopped away from the planned pull angle).
+    When a committed primitive fails with an outcome the task observes and can undo (PlanScene.recover: the
+    microwave's gripper closed on nothing, or a door that stayed short of the planned angle), the arm backs
+    off to where the plan can start again, the failed motion is excluded for those subgoals
+    (SpatiotemporalRoadmap.exclude) and the loop perceives and re-plans from the configuration it stands
+    in, at most `recoveries` times; every recovery is reported (primitive, failure, subgoals).
     When no sequence is feasible for the estimate even so, the arm stands still for `update_period` and
     the loop plans again on the next estimate (the filter has one more measurement), up to `retries` times,
     and gives up at once if the estimate did not change (the truth, or a noise-free estimator).
@@ -405,11 +426,11 @@ def run_closed_loop(runner, policy, state, perturb=None, update_period=0.5, n_sa
     costs keep using sigma_g, so the likeliest feasible subgoals still win). After the object moved, the
     samples kept from before were drawn at the old pose: the first new set is then drawn at the moved pose's
     own spread. Returns a dict: success, reason, outcome (the task's success check), subgoals, re-plans (all,
-    and those at the entry: entry_replans), the subgoal sets drawn after the first (resamples) and the subgoal
-    samples drawn in all (subgoal_samples), every look (sim time, at the entry or not, change of the
-    estimate since the plan, re-planned), the estimates planned on ('poses'; their grasp link positions
-    'grasp_links'), planning times, the p1 roadmap's configurations ('roadmap') and the joint path of the
-    last plan ('path').
+    and those at the entry: entry_replans), recoveries, the subgoal sets drawn after the first (resamples)
+    and the subgoal samples drawn in all (subgoal_samples), every look (sim time, at the entry or not, change
+    of the estimate since the plan, re-planned), the estimates planned on ('poses'; their grasp link
+    positions 'grasp_links'), planning times, the p1 roadmap's configurations ('roadmap') and the joint path
+    of the last plan ('path').
     """
     runner.set_state(state)
     sim = runner.sim
@@ -418,11 +439,49 @@ def run_closed_loop(runner, policy, state, perturb=None, update_period=0.5, n_sa
     runner.estimator.redraw()
     st = SpatiotemporalRoadmap(runner, policy, n_samples, seed)
     info = {'replans': 0, 'entry_replans': 0, 'resamples': 0, 'subgoal_samples': 0, 'plan_times': [],
-            'update_times': [], 'success': False, 'reason': '', 'poses': [], 'grasp_links': [], 'looks': []}
-    last_pose = plan_edges = None
+            'update_times': [], 'success': False, 'reason': '', 'poses': [], 'grasp_links': [], 'looks': [],
+            'recoveries': []}
+    while True:
+        plan_edges, rest_edge = _reach_entry(runner, st, info, perturb, update_period, n_samples, max_cycles,
+                                             tolerance, resample, entry_tolerance, retries)
+        if plan_edges is None:
+            return info
+        info['roadmap'] = st.V
+        info['path'] = st.joint_path(plan_edges)
+        chosen = st.chosen(plan_edges)
+        failed, out = _commit(runner, st.scene, plan_edges[rest_edge:], chosen, info)
+        if failed is None:
+            break
+        back = st.scene.recover(failed.primitive, chosen, out) \
+            if len(info['recoveries']) < int(recoveries) and failed.dst[0] == 'X' else None
+        if back is None:
+            info['reason'] = out.reason
+            return info
+        info['recoveries'].append({'primitive': runner.task.primitives[failed.primitive].name, 'reason': out.reason,
+                                   'subgoals': info['subgoals']})
+        undone = back(runner)
+        if not undone.success:
+            info['reason'] = f'{out.reason}; backing off: {undone.reason}'
+            return info
+        st.exclude(failed.dst)  # and plan again from here, on what is perceived now
+    ok, info['outcome'] = runner.task.impl.success(runner)
+    info['success'] = bool(ok)
+    info['reason'] = '' if ok else info['outcome']
+    info['stats'] = dict(st.stats)
+    return info
+
+
+def _reach_entry(runner, st, info, perturb, update_period, n_samples, max_cycles, tolerance, resample,
+                 entry_tolerance, retries):
+    """The perception cycles of run_closed_loop, from a first look (the roadmap updated and planned on it) up
+    to the first primitive's entry, where the estimate holds: (plan edges, index of the first edge after the
+    entry), or (None, None) with info['reason'] set."""
+    sim = runner.sim
+    last_pose = None
     touching = ()
     at_entry = False  # the transit into the first primitive's entry has ended
     failed = 0  # plans in a row that found no sequence
+    first = not info['poses']  # the loop's first plan, not one after a recovery
     for _ in range(int(max_cycles)):
         if perturb is not None:
             perturb(sim)
@@ -434,35 +493,35 @@ def run_closed_loop(runner, policy, state, perturb=None, update_period=0.5, n_sa
                                                        float(abs(pose[3] - last_pose[3])))
         if failed and change == (0.0, 0.0):
             info['reason'] = 'no plan'  # nothing new to plan on
-            return info
+            return None, None
         moved = failed > 0 or change[0] > tol[0] or change[1] > tol[1]
         info['looks'].append({'sim_time': sim.sim_time, 'at_entry': at_entry, 'change': list(change),
                               'replanned': bool(moved)})
         if not moved and at_entry:
-            break  # the estimate at the entry agrees with the plan: execute the primitives
+            return plan_edges, rest_edge  # the estimate at the entry agrees with the plan: execute the primitives
         if moved:
             t0 = time.time()
-            st.update(ctx, grow_seconds=0.3 if last_pose is None else 0.05)
+            st.update(ctx, grow_seconds=0.3 if first else 0.05)
             info['update_times'].append(time.time() - t0)
             t0 = time.time()
-            cost, plan_edges, drawn = st.plan_or_resample(sim.joint_positions(LIMB), last_pose is not None, resample)
+            cost, plan_edges, drawn = st.plan_or_resample(sim.joint_positions(LIMB), not first, resample)
             info['plan_times'].append(time.time() - t0)
             info['resamples'] += drawn
             info['subgoal_samples'] = int(n_samples) * (1 + info['resamples'])
-            info['replans'] += last_pose is not None
+            info['replans'] += not first
             info['entry_replans'] += at_entry
             info['poses'].append(pose.tolist())
             info['grasp_links'].append(np.asarray(e.get('grasp_link', e)['position'], float).tolist())
-            last_pose = pose
+            last_pose, first = pose, False
             if not plan_edges:
                 failed += 1
                 if failed > int(retries):
                     info['reason'] = 'no plan'
-                    return info
+                    return None, None
                 t0 = sim.sim_time
                 sim.run(update_period)  # the arm holds (or runs the last plan's transit on); look again
                 if _collided(runner, t0, touching, info):
-                    return info
+                    return None, None
                 continue
             failed = 0
             info['subgoals'] = st.chosen_subgoals(plan_edges).tolist()  # also reported when execution fails
@@ -471,7 +530,7 @@ def run_closed_loop(runner, policy, state, perturb=None, update_period=0.5, n_sa
             out = PrimitiveOutcome(True, 0.0) if at_entry else _start(runner, reach)
             if not out.success:
                 info['reason'] = out.reason
-                return info
+                return None, None
             if at_entry:
                 continue
         t_end = sim.sim_time + update_period
@@ -479,48 +538,45 @@ def run_closed_loop(runner, policy, state, perturb=None, update_period=0.5, n_sa
         while sim.trajectory_status(LIMB).state in ('active', 'pending') and sim.sim_time < t_end:
             sim.step()
         if _collided(runner, t0, touching, info):
-            return info
+            return None, None
         status = sim.trajectory_status(LIMB)
         if status.done:
             if status.state != 'succeeded':
                 info['reason'] = f'reach trajectory {status.state}: {status.error_string}'
-                return info
+                return None, None
             settle(runner)  # look from where the arm stopped
             at_entry = True
-    else:
-        info['reason'] = 'too many cycles'
-        return info
-    info['roadmap'] = st.V
-    info['path'] = st.joint_path(plan_edges)
-    chosen, asked, replanned = st.chosen(plan_edges), set(), set()
-    for k, e in enumerate(plan_edges[rest_edge:]):
+    info['reason'] = 'too many cycles'
+    return None, None
+
+
+def _commit(runner, scene, edges, chosen, info):
+    """Execute the committed rest of a plan (`edges`, after the first primitive's entry; `chosen` its
+    subgoals), each later primitive planned afresh where the task asks for it (PlanScene.replan, counted in
+    info['replans']): (None, None), or (the edge whose step failed, its PrimitiveOutcome); a primitive the
+    task re-planned fails with the first of its planned edges."""
+    asked, replanned = set(), set()
+    for k, e in enumerate(edges):
         i = e.primitive
         if i not in asked and k > 0:
             asked.add(i)
-            fresh = st.scene.replan(i, chosen)
+            fresh = scene.replan(i, chosen)
             if fresh is not None:
                 info['replans'] += 1
                 replanned.add(i)
                 out = fresh(runner)
                 if not out.success:
-                    info['reason'] = out.reason
-                    return info
+                    return e, out
         if i in replanned:
             continue
         for step in e.steps:
             if step[0] == 'call':
                 out = step[1](runner)
             else:
-                out = runner.execute(step[1], step[2], f'{runner.task.primitives[i].name}',
-                                     goal_tolerance=step[3])
+                out = runner.execute(step[1], step[2], f'{runner.task.primitives[i].name}', goal_tolerance=step[3])
             if not out.success:
-                info['reason'] = out.reason
-                return info
-    ok, info['outcome'] = runner.task.impl.success(runner)
-    info['success'] = bool(ok)
-    info['reason'] = '' if ok else info['outcome']
-    info['stats'] = dict(st.stats)
-    return info
+                return e, out
+    return None, None
 
 
 def _collided(runner, since, touching, info):

@@ -83,6 +83,13 @@ class PlanScene:
         PrimitiveOutcome that plans and executes primitive i afresh from what is perceived then."""
         return None
 
+    def recover(self, i, g, outcome):
+        """Closed loop, after primitive i's planned motion failed with `outcome`: None if the failure stands,
+        or fn(runner) -> PrimitiveOutcome that backs off (from what it observes) to a configuration from which
+        the task starts again as it did before the plan (e.g. the object released where it was), so that the
+        planner may plan again from there without that motion."""
+        return None
+
 
 class TaskImplementation:
     """The interface a task module implements (see the module docstring); one instance per TaskModel."""

@@ -46,11 +46,13 @@ evidence: setup
 	$(ENV) status=0; for s in scripts/evidence_*.py; do echo "== $$s"; python $$s || status=1; done; exit $$status
 
 # Algorithm 3 on the thesis' full 625-state grid (resumable: finished states are kept); replaces the shipped
-# policy. STRIDE=2 learns on the 81-state grid instead, WORKERS sets the local pool size.
+# policy. STRIDE=2 learns on the 81-state grid instead, WORKERS sets the local pool size, ITERATIONS the
+# updates per state. The shipped policy: STRIDE=2 ITERATIONS=3 (README, chapter 4).
 STRIDE ?= 1
 WORKERS ?= 2
+ITERATIONS ?= 2
 learn-subgoals: setup
-	$(ENV) python scripts/learn_subgoals.py --grid-stride $(STRIDE) --workers $(WORKERS) --resume \
+	$(ENV) python scripts/learn_subgoals.py --grid-stride $(STRIDE) --iterations $(ITERATIONS) --workers $(WORKERS) --resume \
 		--out data/subgoal_policies/microwave.json
 
 clean:

@@ -24,7 +24,8 @@ Result = ExecuteJointTrajectory.Result
 
 @pytest.fixture(scope='module')
 def sim():
-    node = NodeProcess('baxter_sim', 'sim_under_test', {'scene': 'table_bowl', 'real_time_factor': 3.0})
+    node = NodeProcess('baxter_sim', 'sim_under_test', {'scene': 'table_bowl', 'real_time_factor': 3.0,
+                                                        'obstacle_cover_spheres': 4})
     client = Client('sim_test_client')
     client.states = client.collect(JointState, '/robot/joint_states')
     client.contacts = client.collect(ContactEvents, '/robot/contacts')

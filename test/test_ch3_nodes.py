@@ -34,9 +34,10 @@ pytestmark = pytest.mark.integration
 def graph(tmp_path_factory):
     home = tmp_path_factory.mktemp('ch3')
     params = {'coactive': {'weights_dir': str(home / 'coactive')}}
-    nodes = {'sim': NodeProcess('baxter_sim', 'ch3_sim', {'scene': 'table_bowl', 'real_time_factor': 3.0}),
+    nodes = {'sim': NodeProcess('baxter_sim', 'ch3_sim', {'scene': 'table_bowl', 'real_time_factor': 3.0,
+                                                            'obstacle_cover_spheres': 4}),
              'promp': NodeProcess('promp_imitator', 'ch3_promp', {'model_file': str(home / 'transfer.json')}),
-             'mpc': NodeProcess('mpc_adapter', 'ch3_mpc', {'compiled': False}),
+             'mpc': NodeProcess('mpc_adapter', 'ch3_mpc', {'compiled': False, 'max_spheres': 12}),
              'coactive': NodeProcess('coactive_feedback', 'coactive_feedback', params['coactive'])}
     client = Client('ch3_test_client')
     client.nodes, client.params = nodes, params

@@ -50,11 +50,11 @@ def spin_default_file(target):
 def test_every_shipped_parameter_is_declared_with_the_same_default():
     """A node always starts with its config/<node>.yaml, so a default changed in the code alone would be
     overridden by the file without a word (it happened: rest_factor). Each node, created without a
-    parameter file, declares every parameter of its file with the file's value."""
+    parameter file, declares every parameter of its file with the file's value (but mpc_adapter's `compiled`,
+    set false here: the compilation it starts would outlive the test)."""
     import rclpy
-    started = not rclpy.ok()
-    if started:
-        rclpy.init(args=[])
+    overridden = {'compiled'}
+    rclpy.init(args=['--ros-args', '-p', 'compiled:=false'])   # the default context (the harness has its own)
     try:
         nodes = setup_py_nodes()
         for spec in load_graph():
@@ -65,7 +65,7 @@ def test_every_shipped_parameter_is_declared_with_the_same_default():
             try:
                 undeclared = sorted(k for k in shipped if not node.has_parameter(k))
                 differ = {k: (node.get_parameter(k).value, v) for k, v in shipped.items()
-                          if node.has_parameter(k) and node.get_parameter(k).value != v}
+                          if node.has_parameter(k) and k not in overridden and node.get_parameter(k).value != v}
             finally:
                 if hasattr(node, 'close'):
                     node.close()
@@ -73,8 +73,7 @@ def test_every_shipped_parameter_is_declared_with_the_same_default():
             assert not undeclared, f'{path} sets parameters {name} does not declare: {undeclared}'
             assert not differ, f'{path} overrides {name}\'s defaults (code, file): {differ}'
     finally:
-        if started:
-            rclpy.shutdown()
+        rclpy.shutdown()
 
 def test_every_executable_points_at_a_main_function():
     import importlib

@@ -36,7 +36,7 @@ class MpcAdapterNode(Node):
         super().__init__('mpc_adapter')
         horizon = declare(self, 'horizon', 11, 'MPC prediction horizon T_p (steps)', 2, 100)
         n_obstacles = declare(self, 'max_obstacles', 3, 'obstacle objects: weight slots of the reward', 1, 10)
-        n_spheres = declare(self, 'max_spheres', 12, 'obstacle spheres of all objects together: sphere slots of '
+        n_spheres = declare(self, 'max_spheres', 3, 'obstacle spheres of all objects together: sphere slots of '
                             'the NLP (at least max_obstacles)', 1, 30)
         compiled = declare(self, 'compiled', True, 'compile the NLP to C with gcc (cached) for speed')
         cache = declare(self, 'cache_dir', '', 'where compiled NLPs are cached (empty: '

@@ -250,3 +250,44 @@ def test_bottle_cover_adapted_corrected_around_and_executed(graph):
         assert not touched, sorted({f'{e.robot_link}-{e.object_name}' for e in touched})
     finally:
         graph.call(ResetScene, '/ch3_sim/reset_scene', ResetScene.Request(scene='table_bowl'))
+
+
+def test_perception_error_grows_the_obstacle_the_adapter_keeps_out_of(graph):
+    """mpc_adapter's perception_std (issue 18: perception noise of about 1 cm): the arm is kept out of the
+    perceived sphere grown by UNCERTAINTY_K x it, and /adapted_trajectory carries the grown sphere (what the
+    coactive learner scores)."""
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+    from manip_learning_ros.adaptation.mpc_adapter import UNCERTAINTY_K
+
+    def set_std(value):
+        reply = graph.call(SetParameters, '/ch3_mpc/set_parameters', SetParameters.Request(
+            parameters=[Parameter('perception_std', value=value).to_parameter_msg()]))
+        assert reply.results[0].successful, reply.results[0].reason
+
+    start, goal = transfer_ends()
+    reply = graph.call(ImitateMovement, '/ch3_promp/imitate', ImitateMovement.Request(
+        skill_name='transfer', start_joints=start.tolist(), goal_joints=goal.tolist()), timeout=120.0)
+    assert reply.success, reply.message
+    _, _, mean, _ = cv.trajectory_with_variance_to_arrays(reply.imitation)
+    arm = BaxterArm()
+    path = arm.fk_positions(mean)
+    bowl = path[len(path) // 2] + [0.0, 0.0, -0.02]
+    grown = 0.08 + UNCERTAINTY_K * 0.01
+    set_std(0.01)
+    try:
+        del graph.adapted[:]
+        adapted = graph.call(AdaptMovement, '/ch3_mpc/adapt', AdaptMovement.Request(
+            imitation=reply.imitation, context=TaskContext(obstacles=[ObstacleSphere(
+                name='bowl', center=Point(x=bowl[0], y=bowl[1], z=bowl[2]), radius=0.08)])), timeout=240.0)
+        assert adapted.success and adapted.constraints_satisfied, adapted.message
+        wait_until(lambda: graph.adapted, 10.0, 'no /adapted_trajectory')
+        used = graph.adapted[-1].context.obstacles
+        assert len(used) == 1 and used[0].radius == pytest.approx(grown)
+        _, _, y, _ = cv.joint_trajectory_to_arrays(adapted.adapted)
+        clearance = min(np.min(arm.body_clearance(q, np.array([[*bowl, grown]]))) for q in y)
+        print(f'perception_std 1 cm: every body sphere {clearance * 100:.1f} cm clear of the {grown * 100:.1f} cm '
+              'grown sphere')
+        assert clearance >= -1e-3
+    finally:
+        set_std(0.0)

@@ -4,7 +4,9 @@ Thesis section 3.4.2 (manip_learning_ros.adaptation.mpc_adapter): prediction hor
 spheres through the symbolic FK, terminal constraint y(T) = y_D(T). The spheres of one name are one object
 (baxter_sim reports each object as its sphere cover): one obstacle of the reward with one weight slot
 (conversions.grouped_obstacles), at most `max_obstacles` objects of at most `max_spheres` spheres in all (the
-NLP's sphere slots). The latest obstacles
+NLP's sphere slots). Perceived obstacles are off by the perception's error: the adapter keeps the arm out of
+them grown by UNCERTAINTY_K x `perception_std` (mpc_adapter.inflate_obstacles; 0, the default, for the
+simulator's truth), and /adapted_trajectory carries the grown spheres. The latest obstacles
 (/perception/task_context) and reward weights (/reward_weights, one set per manipulated-object type) are
 read from topics and take effect at the next MPC step, also while an adaptation is running. With compiled
 true the node serves at once with casadi's virtual machine while a thread compiles the NLP to C (progress on
@@ -23,10 +25,10 @@ from manip_learning_msgs.msg import AdaptedTrajectory, RewardWeights, TaskContex
 from manip_learning_msgs.srv import AdaptMovement
 from manip_learning_ros.ros import conversions as cv
 from manip_learning_ros.robot.kinematics import BaxterArm
-from manip_learning_ros.adaptation.mpc_adapter import MPCAdapter
+from manip_learning_ros.adaptation.mpc_adapter import UNCERTAINTY_K, MPCAdapter, inflate_obstacles
 from manip_learning_ros.ros.validation import MAX_OBJECT_TYPES
-from manip_learning_ros.ros.node_tools import (LATCHED, WEIGHTS_QOS, Status, declare, serve, shutdown_requested, spin,
-                                              subscribe)
+from manip_learning_ros.ros.node_tools import (LATCHED, WEIGHTS_QOS, Status, declare, serve, setter,
+                                              shutdown_requested, spin, subscribe)
 from manip_learning_ros.paths import data_home
 
 
@@ -38,6 +40,10 @@ class MpcAdapterNode(Node):
         n_obstacles = declare(self, 'max_obstacles', 3, 'obstacle objects: weight slots of the reward', 1, 10)
         n_spheres = declare(self, 'max_spheres', 3, 'obstacle spheres of all objects together: sphere slots of '
                             'the NLP (at least max_obstacles)', 1, 30)
+        self.perception_std = declare(self, 'perception_std', 0.0, 'standard deviation (m per axis) of the '
+                                      f'perceived obstacle centres: the arm is kept out of the spheres grown by '
+                                      f'{UNCERTAINTY_K} x it (0: the simulator\'s truth)', 0.0, 0.1,
+                                      on_change=setter(self, 'perception_std'))
         compiled = declare(self, 'compiled', True, 'compile the NLP to C with gcc (cached) for speed')
         cache = declare(self, 'cache_dir', '', 'where compiled NLPs are cached (empty: '
                         '$MANIP_LEARNING_HOME/casadi_cache)') or data_home('casadi_cache')
@@ -148,9 +154,9 @@ class MpcAdapterNode(Node):
             seen['version'] = v
             return {'obstacles': obs, 'groups': obs_groups, 'weights': w}
 
-        adapter = self.adapter  # the one in use now
-        result = adapter.adapt(y_D, sigma_D, adapter.make_context(y_D, sigma_D, spheres, groups), weights,
-                               update=update)
+        adapter, perception_std = self.adapter, self.perception_std  # the ones in use now
+        result = adapter.adapt(y_D, sigma_D, adapter.make_context(y_D, sigma_D, spheres, groups, perception_std),
+                               weights, update=update)
         response.min_clearance = result.min_clearance.tolist()
         response.mean_step_time = float(np.mean(result.solve_times)) if len(result.solve_times) else 0.0
         response.max_step_time = float(np.max(result.solve_times)) if len(result.solve_times) else 0.0
@@ -169,7 +175,8 @@ class MpcAdapterNode(Node):
                                 weights=response.weights, min_clearance=response.min_clearance,
                                 mean_step_time=response.mean_step_time, max_step_time=response.max_step_time,
                                 constraints_satisfied=True)
-        out.context.obstacles = cv.obstacle_spheres_to_msgs(*obstacles)
+        out.context.obstacles = cv.obstacle_spheres_to_msgs(inflate_obstacles(obstacles[0], perception_std),
+                                                            *obstacles[1:])   # the spheres the MPC kept out of
         out.header.stamp = self.get_clock().now().to_msg()
         self.pub.publish(out)
         self.marker_pub.publish(cv.path_markers('adapted', self.arm.fk_positions(result.y), (1.0, 0.5, 0.1)))

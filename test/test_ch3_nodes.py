@@ -61,6 +61,17 @@ def transfer_ends():
     return demo['positions'][0], demo['positions'][-1]
 
 
+def restart_coactive(graph, object_type):
+    """Stop coactive_feedback, start it again on the same weights folder, and return the weights it republishes
+    for object_type."""
+    graph.nodes['coactive'].stop()
+    del graph.weights[:]
+    graph.nodes['coactive'] = NodeProcess('coactive_feedback', 'coactive_feedback', graph.params['coactive'])
+    wait_until(lambda: any(w.object_type == object_type for w in graph.weights), 30.0,
+               f'restarted coactive_feedback did not republish the {object_type} weights')
+    return next(w for w in graph.weights if w.object_type == object_type)
+
+
 def test_imitation_adaptation_feedback_and_restart(graph):
     start, goal = transfer_ends()
     reply = graph.call(ImitateMovement, '/ch3_promp/imitate', ImitateMovement.Request(
@@ -96,12 +107,7 @@ def test_imitation_adaptation_feedback_and_restart(graph):
         context=context))
     assert not bad.success and 'missing joints' in bad.message
 
-    graph.nodes['coactive'].stop()
-    del graph.weights[:]
-    graph.nodes['coactive'] = NodeProcess('coactive_feedback', 'coactive_feedback', graph.params['coactive'])
-    wait_until(lambda: any(w.object_type == 'bottle' for w in graph.weights), 30.0,
-               'restarted coactive_feedback did not republish its weights')
-    restored = next(w for w in graph.weights if w.object_type == 'bottle')
+    restored = restart_coactive(graph, 'bottle')
     assert restored.iteration == 1 and np.allclose(restored.response, learned.response)
 
 
@@ -172,12 +178,7 @@ def restart_with_a_file_of_another_layout(graph, arm):
     learned = next(w for w in graph.weights if w.object_type == 'leaking_bottle' and w.iteration == 1)
     other = CoactiveLearner(None, arm, WeightLayout(arm.dof, 1))
     storage.atomic_write_json(os.path.join(graph.params['coactive']['weights_dir'], 'cup.json'), other.to_dict())
-    graph.nodes['coactive'].stop()
-    del graph.weights[:]
-    graph.nodes['coactive'] = NodeProcess('coactive_feedback', 'coactive_feedback', graph.params['coactive'])
-    wait_until(lambda: any(w.object_type == 'leaking_bottle' for w in graph.weights), 30.0,
-               'restarted coactive_feedback did not republish the leaking bottle weights')
-    restored = next(w for w in graph.weights if w.object_type == 'leaking_bottle')
+    restored = restart_coactive(graph, 'leaking_bottle')
     assert restored.iteration == 1 and list(restored.response) == list(learned.response)
     out = graph.nodes['coactive'].output()
     assert 'n_obstacles=1 does not match d=7, n_obstacles=3' in out and 'set aside' in out, out

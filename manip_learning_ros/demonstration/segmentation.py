@@ -258,7 +258,7 @@ def gap_events(finger_gap, lam=0.5, smoothing=DEFAULT_GAP_SMOOTHING, prominence=
     gap = np.asarray(finger_gap, dtype=float)
     width = noise_width(gap, smoothing)
     s_gap = motion_reference(gap, lam, width)
-    smooth, v_gap = moving_average(gap, width), moving_average(np.gradient(gap), width)
+    smooth, v_gap = moving_average(gap, width), gap_velocity(gap, smoothing)
     closing, opening = [], []
     for a, b in gap_episodes(smooth, v_gap, prominence * gap_range(smooth),
                              still * float(np.percentile(np.abs(v_gap), 95)), bridge=width):

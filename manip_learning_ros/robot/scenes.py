@@ -279,7 +279,7 @@ def enclosing_sphere(balls, iterations=2000):
 
 
 COVER_SPACING = 0.004   # m: sampling of the collision shapes that sphere_cover splits
-_COVERS = {}            # (model path, n) -> n spheres [(centre in the body frame, radius)] (obstacle_sphere_sets)
+_FITTED = {}            # (model path, n) -> [(centre in the body frame, radius)] or None: _fitted_spheres
 
 
 def sphere_cover(balls, n, spacing=COVER_SPACING):
@@ -366,7 +366,6 @@ class Scene:
         self.objects = {}
         self.static_ids = []
         self._rng = None
-        self._spheres = {}   # obstacle name -> (centre in its base frame, radius), see obstacle_spheres
         try:
             self._build()
         except (pb.error, ValueError) as exc:  # e.g. a URDF pybullet cannot load: remove what was built
@@ -499,10 +498,9 @@ class Scene:
         box.  For the bowl (16 x 16 x 6 cm) this is 8.5 cm instead of the bounding box's 11.8 cm."""
         spheres = {}
         for name, obj, pos, R in self._obstacle_poses():
-            if name not in self._spheres:
-                self._spheres[name] = self._fitted_sphere(obj, pos, R)
-            if self._spheres[name] is not None:
-                centre, radius = self._spheres[name]
+            fitted = self._fitted_spheres(obj, pos, R, None)
+            if fitted is not None:
+                (centre, radius), = fitted
                 spheres[name] = (pos + R @ centre, float(radius + margin))
                 continue
             lo, hi = (np.array(v) for v in pb.getAABB(obj.body_id, -1, physicsClientId=self._client))
@@ -520,13 +518,10 @@ class Scene:
         mesh geometry."""
         out = {}
         for name, obj, pos, R in self._obstacle_poses():
-            key = (obj.spec['model'], int(n))   # a body without joints: its cover depends on its model alone
-            if key not in _COVERS:
-                balls = self._local_balls(obj, pos, R, COVER_SPACING)
-                if balls is None:
-                    raise ValueError(f'object {name!r}: no sphere cover for joints or mesh geometry')
-                _COVERS[key] = sphere_cover(balls, n)
-            out[name] = [(pos + R @ c, float(r + margin)) for c, r in _COVERS[key]]
+            fitted = self._fitted_spheres(obj, pos, R, int(n))
+            if fitted is None:
+                raise ValueError(f'object {name!r}: no sphere cover for joints or mesh geometry')
+            out[name] = [(pos + R @ c, float(r + margin)) for c, r in fitted]
         return out
 
     def _obstacle_poses(self):
@@ -554,11 +549,16 @@ class Scene:
             local.append(np.c_[(world - pos) @ R, b[:, 3]])
         return np.concatenate(local)
 
-    def _fitted_sphere(self, obj, pos, R):
-        """(centre in the body's base frame, radius) of the sphere enclosing its collision primitives, or None
-        (joints, or geometry other than boxes, cylinders and spheres)."""
-        balls = self._local_balls(obj, pos, R)
-        return None if balls is None else enclosing_sphere(balls)
+    def _fitted_spheres(self, obj, pos, R, n):
+        """[(centre in the body's base frame, radius)] fitted to its collision primitives once per model (a
+        body without joints: its fit depends on its model alone): n = None the one enclosing sphere
+        (enclosing_sphere), else n spheres (sphere_cover); None for joints, or geometry other than boxes,
+        cylinders and spheres."""
+        key = (obj.spec['model'], n)
+        if key not in _FITTED:
+            balls = self._local_balls(obj, pos, R, None if n is None else COVER_SPACING)
+            _FITTED[key] = None if balls is None else [enclosing_sphere(balls)] if n is None else sphere_cover(balls, n)
+        return _FITTED[key]
 
     def joint_position(self, name, joint):
         """Angle / position of a joint of an articulated object (e.g. ('microwave', 'door_hinge'))."""

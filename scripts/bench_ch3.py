@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""Benchmark of chapter 3 movement adaptation: a 200-step 7-DOF imitation with 1..3 obstacles.
+"""Benchmark of chapter 3 movement adaptation: a 200-step 7-DOF imitation with 1..3 obstacles, and the 3
+obstacles as 4-sphere covers of table objects (12 sphere slots of the NLP, mpc_adapter_node's model).
 
 Compares the prebuilt parametric MPC (MPCAdapter: real-time iteration with the ipopt fallback, SX virtual
 machine and compiled C; the compiled NLP solved by ipopt at every step as before; obstacle constraints on
@@ -8,13 +9,15 @@ that rebuilds the NLP at every step, and times ProMP conditioning.  The per-step
 clock, and this thread's CPU time) are reported as ratios to the 10 ms budget of Baxter's 100 Hz control
 cycle, with the load average of the machine next to them.  The rebuild baseline is slow (~0.1-0.2 s per
 step), so it runs on the first --opti-steps steps (default 20) and the ratios compare mean time per step
-over those same steps.  Then the paths of the real-time iteration and of ipopt side by side on
---situations random situations per evidence_ch3 scenario (its situation generator, initial weights and
-the preferred side's weight at 30): side taken, length ratio, loops, excess deviation, arm clearance.
+over those same steps.  The compiled adapters' build times (C generation and gcc, in an empty cache) are
+printed with them.  Then the paths of the real-time iteration and of ipopt side by side on --situations
+random situations per evidence_ch3 scenario (its situation generator, initial weights and the preferred
+side's weight at 30): side taken, length ratio, loops, excess deviation, arm clearance.
 Results are printed and written to report/ch3/bench_ch3.json.
 """
 import argparse
 import os
+import resource
 import sys
 import tempfile
 import time
@@ -27,6 +30,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import evidence_ch3  # noqa: E402  (its situation generator, for the side-by-side path quality)
 from manip_learning_ros import storage  # noqa: E402
 from manip_learning_ros.robot.kinematics import BaxterArm  # noqa: E402
+from manip_learning_ros.robot.scenes import COVER_SPACING, collision_balls, models_dir, sphere_cover  # noqa: E402
 from manip_learning_ros.adaptation.mpc_adapter import STRIDE, MPCAdapter  # noqa: E402
 from manip_learning_ros.paths import share_path  # noqa: E402
 from manip_learning_ros.adaptation.promp import ProMP  # noqa: E402
@@ -36,21 +40,43 @@ from manip_learning_ros.adaptation.transfer_demonstrations import load_demos  # 
 from manip_learning_ros.adaptation import path_quality  # noqa: E402
 
 BUDGET_S = 0.01   # one MPC step per Baxter control cycle (100 Hz)
+COVER_MODELS = ('bowl', 'bottle', 'cube')   # the objects whose 4-sphere covers stand in the 3 obstacles' places
+COVER_SPHERES = 4   # baxter_sim's obstacle_cover_spheres
 
 
-def opti_rebuild_adapt(arm, y_D, sigma_D, obstacles, w, horizon=11, stride=STRIDE, margin=1e-3, n_steps=None):
+def covers(centres, radii, n=COVER_SPHERES):
+    """(spheres (3 n, 4), groups): obstacle k as the n-sphere cover (scenes.sphere_cover) of COVER_MODELS[k],
+    scaled and moved so that the sphere around the cover is the obstacle sphere (centres[k], radii[k])."""
+    spheres, groups = [], []
+    for k, (centre, radius) in enumerate(zip(centres, radii)):
+        balls = np.concatenate(list(collision_balls(os.path.join(models_dir(), COVER_MODELS[k] + '.urdf'),
+                                                    COVER_SPACING).values()))
+        cover = np.array([[*c, r] for c, r in sphere_cover(balls, n)])
+        around = np.max(np.linalg.norm(cover[:, :3] - cover[:, :3].mean(axis=0), axis=1) + cover[:, 3])
+        scale = radius / around
+        spheres += [[*(centre + scale * (c[:3] - cover[:, :3].mean(axis=0))), scale * c[3]] for c in cover]
+        groups += [k] * n
+    return np.array(spheres), np.array(groups)
+
+
+def opti_rebuild_adapt(arm, y_D, sigma_D, obstacles, w, horizon=11, stride=STRIDE, margin=1e-3, n_steps=None,
+                       groups=None):
     """Same MPC (Eq. 3.12: nodes t + 1 and then every `stride` steps, body spheres kept out of the obstacles),
-    but a new casadi Opti problem is built and solved at every step (first n_steps steps only when given)."""
+    but a new casadi Opti problem is built and solved at every step (first n_steps steps only when given).
+    groups: the object (weight slot of w) of each obstacle sphere (default: sphere k is object k)."""
     T, d = y_D.shape[0] - 1, y_D.shape[1]
     lay = WeightLayout(d)
-    n_max = lay.n_obstacles
+    groups = np.arange(len(obstacles)) if groups is None else np.asarray(groups)
+    n_max = max(lay.n_obstacles, len(obstacles))
+    spheres = WeightLayout(d, n_max)   # one weight slot per sphere, its object's weights (zero: no sphere)
     P_D = arm.fk_positions(y_D)
     ev = np.exp(-sigma_D)
     obs = np.tile([10.0, 10.0, 10.0, 1.0, 1.0, 0.0], (n_max, 1))
     obs[:len(obstacles), :4], obs[:len(obstacles), 4:] = obstacles, obstacle_lefts(P_D, obstacles)
-    w_eff = w.copy()
-    for k in range(len(obstacles), n_max):
-        w_eff[lay.O[k]] = 0.0
+    w_eff = np.zeros(spheres.size)
+    w_eff[:lay.P + 1], w_eff[[spheres.B, spheres.S]] = w[:lay.P + 1], w[[lay.B, lay.S]]
+    for k, group in enumerate(groups):
+        w_eff[spheres.O[k]] = w[lay.O[group]]
     fk, body = arm.casadi_fk_function(), arm.casadi_body_function()
     y = [y_D[0]]
     times = []
@@ -64,8 +90,8 @@ def opti_rebuild_adapt(arm, y_D, sigma_D, obstacles, w, horizon=11, stride=STRID
         for j, tt in enumerate(nodes):
             prev = ca.DM(y[-1]) if j == 0 else Y[:, j - 1]
             f += steps[j] * casadi_step_reward(Y[:, j], Y[:, j], ca.DM(y_D[tt]), ca.DM(ev[tt]), fk(Y[:, j]),
-                                               ca.DM(P_D[tt]), ca.DM(obs), ca.DM(w_eff), lay)
-            f += w_eff[lay.C] * control_step(CASADI_OPS, Y[:, j], prev, d) / max(steps[j], 1)
+                                               ca.DM(P_D[tt]), ca.DM(obs), ca.DM(w_eff), spheres)
+            f += w_eff[spheres.C] * control_step(CASADI_OPS, Y[:, j], prev, d) / max(steps[j], 1)
             points = body(Y[:, j])
             for k in range(n_max):
                 for i, rho in enumerate(arm.body_radii):
@@ -152,6 +178,66 @@ def side_by_side(arm, promp, adapters, n):
     return rows, summary
 
 
+def build_adapters(arm, n_spheres, cache_dir):
+    """The SX virtual machine, compiled RTI and compiled ipopt-at-every-step adapters with n_spheres sphere slots,
+    and their build times (the compiled one's includes C generation and gcc when cache_dir has no library)."""
+    t0 = time.perf_counter()
+    vm = MPCAdapter(arm, n_spheres=n_spheres)
+    build_vm = time.perf_counter() - t0
+    t0, gcc0 = time.perf_counter(), resource.getrusage(resource.RUSAGE_CHILDREN)
+    compiled = MPCAdapter(arm, compiled=True, n_spheres=n_spheres, cache_dir=cache_dir)
+    build_c, gcc1 = time.perf_counter() - t0, resource.getrusage(resource.RUSAGE_CHILDREN)
+    ipopt = MPCAdapter(arm, compiled=True, real_time_iteration=False, n_spheres=n_spheres,
+                        cache_dir=cache_dir)   # the same library, cached
+    gcc_cpu = gcc1.ru_utime + gcc1.ru_stime - gcc0.ru_utime - gcc0.ru_stime
+    print(f'{n_spheres} sphere slots, build: SX VM {build_vm:.2f} s; compiled {build_c:.2f} s (gcc CPU {gcc_cpu:.1f} s; '
+          f'{compiled.compile_status}), {load()}')
+    return (('vm', vm), ('compiled', compiled), ('compiled_ipopt', ipopt)), {
+        'n_spheres': n_spheres, 'build_vm_s': build_vm, 'build_compiled_s': build_c, 'gcc_cpu_s': gcc_cpu,
+        'compile_status': compiled.compile_status, 'load': list(os.getloadavg())}
+
+
+def run_case(args, arm, y_D, sigma_D, w, adapters, label, obstacles, groups):
+    """Time every adapter on one obstacle set (groups: the object of each sphere) and the rebuild baseline on its
+    first steps; the row of bench_ch3.json."""
+    row = {'case': label, 'n_obstacles': len(obstacles) if groups is None else len(set(groups)),
+           'n_spheres': len(obstacles)}
+    for name, adapter in adapters:
+        res = adapter.adapt(y_D, sigma_D, adapter.make_context(y_D, sigma_D, obstacles, groups), w)
+        if not res.success:
+            raise RuntimeError(f'{label}, MPCAdapter[{name}]: {res.reason}')
+        row[name] = r = timing(res)
+        row[name + '_y'] = res.y
+        row[name + '_times'] = res.solve_times
+        print(f'{label}, MPCAdapter[{name}]: per step median {r["median_ms"]:.2f} / p99 {r["p99_ms"]:.2f} '
+              f'({r["p99_over_budget"]:.2f}x the 10 ms budget) / max {r["max_ms"]:.1f} ms wall clock, CPU median '
+              f'{r["cpu_median_ms"]:.2f} / p99 {r["cpu_p99_ms"]:.2f} ms ({r["cpu_p99_over_budget"]:.2f}x); '
+              f'{r["ipopt_steps"]} of {r["steps"]} steps by ipopt; clearance {np.round(res.min_clearance, 4)}; '
+              f'{load()}')
+    if not args.no_opti:
+        n_opt = args.opti_steps or None
+        y_o, times_o = opti_rebuild_adapt(arm, y_D, sigma_D, obstacles, w, n_steps=n_opt, groups=groups)
+        k = len(times_o)
+        row['opti_rebuild'] = {'steps': k, 'total_s': float(times_o.sum()), 'mean_ms': 1e3 * float(times_o.mean()),
+                               'max_diff_to_adapter_rad': float(np.max(np.abs(y_o - row['compiled_ipopt_y'][:k + 1])))}
+        ratios = {name: float(times_o.mean() / np.mean(row[name + '_times'][:k])) for name, _ in adapters}
+        row['speedup'] = ratios
+        print(f'{label}, Opti rebuilt every step (first {k} steps): per step {1e3 * times_o.mean():.2f} ms, '
+              'adapter on the same steps ' + ', '.join(
+                  f'{1e3 * np.mean(row[name + "_times"][:k]):.2f} ms ({name}, {ratios[name]:.1f}x faster)'
+                  for name, _ in adapters) +
+              f'; max |y_opti - y_ipopt| = {row["opti_rebuild"]["max_diff_to_adapter_rad"]:.2e} rad; {load()}')
+    for name, _ in adapters:
+        row.pop(name + '_times')
+    row['max_diff_vm_compiled_rad'] = float(np.max(np.abs(row['vm_y'] - row['compiled_y'])))
+    row['max_diff_rti_ipopt_rad'] = float(np.max(np.abs(row['compiled_y'] - row['compiled_ipopt_y'])))
+    print(f'{label}: max |y_rti - y_ipopt| = {row["max_diff_rti_ipopt_rad"]:.2e} rad, '
+          f'|y_vm - y_compiled| = {row["max_diff_vm_compiled_rad"]:.2e} rad')
+    for name, _ in adapters:
+        row.pop(name + '_y')
+    return row
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument('--no-opti', action='store_true', help='skip the rebuild-every-step baseline')
@@ -174,55 +260,19 @@ def main():
     P_D = arm.fk_positions(y_D)
     centres = [P_D[100], P_D[75] + [0.0, 0.0, 0.02], P_D[125] + [0.02, 0.0, 0.0]]
     radii = [0.06, 0.05, 0.05]
-    results = {'promp_condition_ms_median': 1e3 * float(np.median(cond)), 'cases': []}
-    t0 = time.perf_counter()
-    vm = MPCAdapter(arm)
-    build_vm = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    compiled = MPCAdapter(arm, compiled=True)
-    build_c = time.perf_counter() - t0
-    ipopt = MPCAdapter(arm, compiled=True, real_time_iteration=False)   # the same library, cached
-    print(f'build: SX VM {build_vm:.2f} s; compiled {build_c:.2f} s ({compiled.compile_status}), {load()}')
-    results['compile_status'] = compiled.compile_status
+    results = {'promp_condition_ms_median': 1e3 * float(np.median(cond)), 'builds': [], 'cases': []}
     w = WeightLayout().initial()
-    adapters = (('vm', vm), ('compiled', compiled), ('compiled_ipopt', ipopt))
+    cache = tempfile.mkdtemp(prefix='bench_ch3_cache_')   # empty: the builds include C generation and gcc
+    adapters, build = build_adapters(arm, 3, cache)
+    results['builds'].append(build)
     for n in (1, 2, 3):
-        obstacles = np.array([[*centres[k], radii[k]] for k in range(n)])
-        row = {'n_obstacles': n}
-        for name, adapter in adapters:
-            res = adapter.adapt(y_D, sigma_D, obstacles, w)
-            if not res.success:
-                raise RuntimeError(f'{n} obstacle(s), MPCAdapter[{name}]: {res.reason}')
-            row[name] = r = timing(res)
-            row[name + '_y'] = res.y
-            row[name + '_times'] = res.solve_times
-            print(f'{n} obstacle(s), MPCAdapter[{name}]: per step median {r["median_ms"]:.2f} / p99 {r["p99_ms"]:.2f} '
-                  f'({r["p99_over_budget"]:.2f}x the 10 ms budget) / max {r["max_ms"]:.1f} ms wall clock, CPU median '
-                  f'{r["cpu_median_ms"]:.2f} / p99 {r["cpu_p99_ms"]:.2f} ms ({r["cpu_p99_over_budget"]:.2f}x); '
-                  f'{r["ipopt_steps"]} of {r["steps"]} steps by ipopt; clearance {np.round(res.min_clearance, 4)}; '
-                  f'{load()}')
-        if not args.no_opti:
-            n_opt = args.opti_steps or None
-            y_o, times_o = opti_rebuild_adapt(arm, y_D, sigma_D, obstacles, w, n_steps=n_opt)
-            k = len(times_o)
-            row['opti_rebuild'] = {'steps': k, 'total_s': float(times_o.sum()), 'mean_ms': 1e3 * float(times_o.mean()),
-                                   'max_diff_to_adapter_rad': float(np.max(np.abs(y_o - row['compiled_ipopt_y'][:k + 1])))}
-            ratios = {name: float(times_o.mean() / np.mean(row[name + '_times'][:k])) for name, _ in adapters}
-            row['speedup'] = ratios
-            print(f'{n} obstacle(s), Opti rebuilt every step (first {k} steps): per step {1e3 * times_o.mean():.2f} ms, '
-                  'adapter on the same steps ' + ', '.join(
-                      f'{1e3 * np.mean(row[name + "_times"][:k]):.2f} ms ({name}, {ratios[name]:.1f}x faster)'
-                      for name, _ in adapters) +
-                  f'; max |y_opti - y_ipopt| = {row["opti_rebuild"]["max_diff_to_adapter_rad"]:.2e} rad; {load()}')
-        for name, _ in adapters:
-            row.pop(name + '_times')
-        row['max_diff_vm_compiled_rad'] = float(np.max(np.abs(row['vm_y'] - row['compiled_y'])))
-        row['max_diff_rti_ipopt_rad'] = float(np.max(np.abs(row['compiled_y'] - row['compiled_ipopt_y'])))
-        print(f'{n} obstacle(s): max |y_rti - y_ipopt| = {row["max_diff_rti_ipopt_rad"]:.2e} rad, '
-              f'|y_vm - y_compiled| = {row["max_diff_vm_compiled_rad"]:.2e} rad')
-        for name, _ in adapters:
-            row.pop(name + '_y')
-        results['cases'].append(row)
+        results['cases'].append(run_case(args, arm, y_D, sigma_D, w, adapters, f'{n} obstacle(s)',
+                                         np.array([[*centres[k], radii[k]] for k in range(n)]), None))
+    compiled, ipopt = adapters[1][1], adapters[2][1]   # for the paths side by side
+    cover_adapters, build = build_adapters(arm, 3 * COVER_SPHERES, cache)
+    results['builds'].append(build)
+    results['cases'].append(run_case(args, arm, y_D, sigma_D, w, cover_adapters,
+                                     f'3 obstacles as {COVER_SPHERES}-sphere covers', *covers(centres, radii)))
     if args.situations:
         print(f'paths side by side, real-time iteration (rti) and ipopt at every step (ipopt), {args.situations} '
               'situations per scenario:')

@@ -290,3 +290,15 @@ def test_more_sphere_slots_than_weight_slots_give_the_same_adaptation(arm, adapt
         one.adapt(y_D, sigma_D, spheres, w1)
     with pytest.raises(ValueError, match='fewer sphere slots'):
         MPCAdapter(arm, n_obstacles=3, n_spheres=2)
+
+
+def test_the_generated_code_does_not_grow_with_the_horizon(arm, tmp_path):
+    """The NLP is one function per horizon node mapped over the nodes (module docstring): its C code, what
+    compiled=True gives gcc, grows by little from 11 to 22 nodes (1.07x; expanded over the nodes in SX it
+    was 10.2 -> 20.9 MB, 2.05x)."""
+    sizes = []
+    for horizon in (11, 22):
+        source = tmp_path / f'nlp_{horizon}.c'
+        MPCAdapter(arm, horizon=horizon, n_obstacles=1)._generate_code(str(source))
+        sizes.append(source.stat().st_size)
+    assert sizes[1] < 1.2 * sizes[0], sizes

@@ -26,12 +26,23 @@ Implementation choices:
   gave the same paths (length ratios 1.38-1.48 vs 1.44-1.52 after one correction, measured before phi_P
   and the soft minimum below) at twice the time per step.  The stride is a parameter of the NLP, so a step that cannot be solved is retried with a
   longer look-ahead without a rebuild (below).
-* The NLP (casadi SX) is built ONCE; per step only parameters change: current state, y_D /
+* The NLP is built ONCE; per step only parameters change: current state, y_D /
   exp(-Sigma_D) / E(y_D) at the horizon's nodes, the steps each node stands for, N_max obstacle sphere
   slots [x, y, z, radius, left of the imitation's motion there (reward_features.obstacle_lefts)] (unused
   slots sit 10 m away with zero reward weights) and the weights, one obstacle slot per sphere slot: each
   sphere carries the weights of its object's slot of the layout (groups).  N_max defaults to the layout's
   obstacle slots (3); n_spheres gives more (mpc_adapter_node: 3 objects of 4 spheres each, 12 slots).
+* One function per node: a node's reward and its N_max soft-minimum constraints are one SX function of
+  that node's y (FK, reward, constraints), the control cost of moving there from the previous node another;
+  an MX graph calls each once for all T_p nodes (Function.map) and ipopt's derivatives are casadi's AD of
+  that graph with respect to y alone (the parameters are not differentiable inputs, is_diff_in).  The RTI's
+  data is a third node function (the node's gradient, constraints, their Jacobian and its Lagrangian's
+  Hessian block) mapped the same way.  So the generated C holds each node function and its derivatives
+  once: it grows with the sphere slots, not with the horizon.  Expanded over nodes x slots x body spheres in
+  one SX graph (as before) it was 19 MB for 3 sphere slots (gcc -O1 92 CPU s, 2.2 GB) and 65 MB for 12 (not
+  compiled after 73 min, 9 GB); as node functions 2.7 MB (15 CPU s, 0.7 GB) and 7.7 MB (27 CPU s, 0.9 GB),
+  with the same adapted trajectories (bench_ch3's 9 timed runs and 24 side-by-side paths within 1.7e-12 rad)
+  and faster compiled steps (3 obstacles: CPU median 0.52 vs 0.68 ms, p99 0.73 vs 2.43 ms; load 5-6).
 * Real-time iteration (Diehl's RTI): a step starts from the previous step's solution and multipliers
   moved on by one step (interpolated at the new nodes' times) and takes one full SQP step: the QP with
   the linearised constraints, the objective's gradient and the Lagrangian's exact Hessian, made
@@ -86,8 +97,7 @@ Implementation choices:
   goal posture that is itself in collision is reported before the first step (y(T) = y_D(T) could
   not hold).  A failed RTI leaves the previous solution as the warm start of the ipopt attempts.
 * compiled=True generates C code of the NLP functions (objective, constraints, gradients, exact
-  Hessian) and of the RTI's QP data, compiles it once with gcc -O1 (4.6 MB, 1.6x the ipopt functions
-  alone; the first compile took 459 s at load 16) and caches the library by content hash under $MANIP_LEARNING_CACHE or ~/.cache/manip_learning_ros; without a compiler it falls back to
+  Hessian) and of the RTI's QP data, compiles it once with gcc -O1 (sizes and times above) and caches the library by content hash under $MANIP_LEARNING_CACHE or ~/.cache/manip_learning_ros; without a compiler it falls back to
   casadi's SX virtual machine (compile_status tells which).  A cached library is loaded only from a
   folder of this user that group and others cannot write, and only if its SHA-256 is the one recorded
   beside it when it was built (else it is rebuilt; a foreign or shared folder means the VM).  casadi's
@@ -310,36 +320,55 @@ class MPCAdapter:
         self._warm = None
 
     # ------------------------------------------------------------------ NLP (built once)
+    def _node_functions(self):
+        """The SX functions of one horizon node (module docstring, 'One function per node'): its reward and
+        its K obstacle constraints at y; the RTI's data of that node (gradient of its negated reward, its
+        constraints, their Jacobian, the Hessian of its Lagrangian, all with respect to y); and the control
+        cost of moving there from the previous node."""
+        d, K, lay = self.d, self.n_max, self._sphere_layout
+        y, prev, y_D, ev = (ca.SX.sym(name, d) for name in ('y', 'prev', 'yD', 'ev'))
+        p_D, dt, w_C = ca.SX.sym('pD', 3), ca.SX.sym('dt'), ca.SX.sym('wC')
+        obs = ca.SX.sym('obs', K, 6)   # [x, y, z, radius, left of the imitation's motion (2)]
+        w = ca.SX.sym('w', lay.size)
+        points = self.arm.casadi_body_function()(y)   # its last sphere is the gripper point E(y)
+        # the node stands for dt steps: its reward counts dt times (the call without y_prev has zero control term)
+        reward = dt * casadi_step_reward(y, y, y_D, ev, points[:, -1], p_D, obs, w, lay)
+        g = []
+        for k in range(K):   # soft minimum over the body spheres of their clearance to obstacle k
+            clear = [ca.sqrt(ca.sumsqr(points[:, i] - obs[k, :3].T) + 1e-12) - (obs[k, 3] + rho + self.margin)
+                     for i, rho in enumerate(self.arm.body_radii)]
+            nearest = ca.mmin(ca.vertcat(*clear))
+            g.append(nearest - SOFT_MIN * ca.log(sum(ca.exp(-(c - nearest) / SOFT_MIN) for c in clear)))
+        g = ca.vertcat(*g)
+        inputs, names = [y, y_D, ev, p_D, dt, obs, w], ['y', 'yD', 'ev', 'pD', 'dt', 'obs', 'w']
+        # derivatives with respect to y only: the parameters are not differentiated (nor their seeds generated)
+        only_y = {'is_diff_in': [True] + [False] * (len(inputs) - 1)}
+        node = ca.Function('mpc_node', inputs, [reward, g], names, ['reward', 'g'], only_y)
+        lam = ca.SX.sym('lam', K)
+        rti_node = ca.Function('rti_node', inputs + [lam],
+                               [ca.gradient(-reward, y), g, ca.jacobian(g, y), ca.hessian(ca.dot(lam, g) - reward, y)[0]],
+                               names + ['lam'], ['grad', 'g', 'jac', 'hess'])
+        # moving to y in dt equal steps costs ||dy||^2 / dt (control_step is -||dy||^2)
+        move = ca.Function('mpc_move', [y, prev, dt, w_C], [w_C * control_step(CASADI_OPS, y, prev, d) / ca.fmax(dt, 1.0)],
+                           ['y', 'prev', 'dt', 'wC'], ['reward'], {'is_diff_in': [True, True, False, False]})
+        return node, rti_node, move
+
     def _build(self, tol, max_iter, compiled, cache_dir):
         d, Tp, K = self.d, self.Tp, self.n_max
-        Y = ca.SX.sym('Y', d, Tp)
-        y0 = ca.SX.sym('y0', d)
-        yD = ca.SX.sym('yD', d, Tp)
-        ev = ca.SX.sym('ev', d, Tp)
-        pD = ca.SX.sym('pD', 3, Tp)
-        dt = ca.SX.sym('dt', Tp)
-        obs = ca.SX.sym('obs', K, 6)   # [x, y, z, radius, left of the imitation's motion (2)]
-        w = ca.SX.sym('w', self._sphere_layout.size)
-        body = self.arm.casadi_body_function()   # its last sphere is the gripper point E(y): one FK per node
-        f_nodes, f_moves, g = 0, 0, []
-        for j in range(Tp):
-            points = body(Y[:, j])
-            p = points[:, -1]
-            prev = y0 if j == 0 else Y[:, j - 1]
-            # node j stands for dt[j] steps: its reward counts dt[j] times, its control cost is that of moving
-            # in dt[j] equal steps (||dy||^2 / dt[j]); the reward call without y_prev has zero control term
-            f_nodes += dt[j] * casadi_step_reward(Y[:, j], Y[:, j], yD[:, j], ev[:, j], p, pD[:, j], obs, w,
-                                                  self._sphere_layout)
-            f_moves += w[self._sphere_layout.C] * control_step(CASADI_OPS, Y[:, j], prev, d) / ca.fmax(dt[j], 1.0)
-            for k in range(K):   # soft minimum over the body spheres of their clearance to obstacle k
-                clear = [ca.sqrt(ca.sumsqr(points[:, i] - obs[k, :3].T) + 1e-12) - (obs[k, 3] + rho + self.margin)
-                         for i, rho in enumerate(self.arm.body_radii)]
-                nearest = ca.mmin(ca.vertcat(*clear))
-                g.append(nearest - SOFT_MIN * ca.log(sum(ca.exp(-(c - nearest) / SOFT_MIN) for c in clear)))
-        params = ca.vertcat(y0, ca.vec(yD), ca.vec(ev), ca.vec(pD), dt, ca.vec(obs), w)
-        x, G = ca.vec(Y), ca.vertcat(*g)
+        node, rti_node, move = self._node_functions()
+        x = ca.MX.sym('x', d * Tp)
+        Y = ca.reshape(x, d, Tp)
+        sizes = [d, d * Tp, d * Tp, 3 * Tp, Tp, 6 * K, self._sphere_layout.size]   # the parameters of _params
+        params = ca.MX.sym('p', sum(sizes))
+        y0, yD, ev, pD, dt, obs, w = ca.vertsplit(params, np.cumsum([0] + sizes).tolist())
+        yD, ev, pD, obs = ca.reshape(yD, d, Tp), ca.reshape(ev, d, Tp), ca.reshape(pD, 3, Tp), ca.reshape(obs, K, 6)
+        # each Function called once for all nodes (obs and w shared, the rewards summed): code of one node
+        f_nodes, G = node.map('mpc_nodes', 'serial', Tp, [5, 6], [0])(Y, yD, ev, pD, dt.T, obs, w)
+        f_moves = move.map('mpc_moves', 'serial', Tp, [3], [0])(Y, ca.horzcat(y0, Y[:, :-1]), dt.T,
+                                                                 w[self._sphere_layout.C])
+        G = ca.vec(G)   # constraint k of node j at j * K + k
         nlp = {'x': x, 'p': params, 'f': -(f_nodes + f_moves), 'g': G}
-        opts = {'print_time': False,
+        opts = {'print_time': False, 'calc_lam_p': False,   # no parameter sensitivities (is_diff_in above)
                 'ipopt': {'print_level': 0, 'sb': 'yes', 'tol': tol, 'acceptable_tol': 1e-4,
                           'max_iter': max_iter, 'warm_start_init_point': 'yes',
                           'warm_start_bound_push': 1e-6, 'warm_start_mult_bound_push': 1e-6,
@@ -349,14 +378,16 @@ class MPCAdapter:
         # real-time iteration (module docstring): the QP data at a linearisation point x with multipliers lam.
         # The Lagrangian's Hessian is that of the control cost (convex, couples neighbouring nodes) plus one
         # 7x7 block per node (reward and constraints of that node), which _rti makes positive definite
-        lam = ca.SX.sym('lam', G.numel())
-        node_hess = ca.hessian(-f_nodes + ca.dot(lam, G), x)[0]
-        blocks = ca.horzcat(*[node_hess[d * j:d * (j + 1), d * j:d * (j + 1)] for j in range(Tp)])
+        lam = ca.MX.sym('lam', G.numel())
+        grad, _, jac, blocks = rti_node.map('rti_nodes', 'serial', Tp, [5, 6], [])(Y, yD, ev, pD, dt.T, obs, w,
+                                                                                 ca.reshape(lam, K, Tp))
         rti_data = ca.Function('rti_data', [x, params, lam],   # dense outputs: _InPlace returns their nonzeros
-                               [ca.densify(e) for e in (ca.gradient(nlp['f'], x), G, ca.jacobian(G, x), blocks,
+                               [ca.densify(e) for e in (ca.vec(grad) - ca.gradient(f_moves, x), G,
+                                                        ca.diagcat(*ca.horzsplit(jac, d)), blocks,
                                                         ca.hessian(-f_moves, x)[0])])
+        self._rti_function = rti_data   # what _generate_code writes
         if compiled:
-            library = self._compiled_library(cache_dir, rti_data)
+            library = self._compiled_library(cache_dir)
             if library is not None:
                 self.solver = ca.nlpsol('mpc', 'ipopt', library, opts)
                 rti_data = ca.external('rti_data', library)
@@ -368,7 +399,21 @@ class MPCAdapter:
         return _InPlace(ca.conic('rti_qp', 'daqp', {'h': ca.Sparsity.dense(n, n), 'a': ca.Sparsity.dense(m, n)},
                                  {'error_on_fail': False}))
 
-    def _compiled_library(self, cache_dir, rti_data):
+    def _generate_code(self, source):
+        """Write the C code of what ipopt evaluates and of the RTI's QP data to the file source (before
+        _build loads the compiled library)."""
+        cwd = os.getcwd()
+        try:
+            os.chdir(os.path.dirname(os.path.abspath(source)))
+            gen = ca.CodeGenerator(os.path.basename(source))
+            for function in [self.solver.oracle(), self._rti_function] + [self.solver.get_function(name) for name
+                                                                          in self.solver.get_function()]:
+                gen.add(function)
+            gen.generate()
+        finally:
+            os.chdir(cwd)
+
+    def _compiled_library(self, cache_dir):
         """C code of the NLP functions compiled once (gcc -O1) and cached by content hash.
 
         The library is loaded (dlopen) only from a folder that is ours and not writable by group or others,
@@ -383,17 +428,8 @@ class MPCAdapter:
                 'virtual machine'
             return None
         with tempfile.TemporaryDirectory(dir=cache_dir) as tmp:
-            cwd = os.getcwd()
-            try:
-                os.chdir(tmp)
-                gen = ca.CodeGenerator('mpc_nlp.c')   # what ipopt evaluates, and the RTI's QP data
-                for function in [self.solver.oracle(), rti_data] + [self.solver.get_function(name) for name
-                                                                           in self.solver.get_function()]:
-                    gen.add(function)
-                gen.generate()
-            finally:
-                os.chdir(cwd)
             source = os.path.join(tmp, 'mpc_nlp.c')
+            self._generate_code(source)
             with open(source, 'rb') as fh:
                 digest = hashlib.sha256(fh.read()).hexdigest()[:16]
             library = os.path.join(cache_dir, f'mpc_nlp_{digest}.so')

@@ -2,7 +2,7 @@ import numpy as np
 import pybullet as pb
 import pytest
 
-from manip_learning_ros.sequential.episodes import EpisodeRunner
+from manip_learning_ros.sequential.episodes import HOME, EpisodeRunner
 from manip_learning_ros.sequential.microwave import (BAR_TURN, MicrowaveGeometry, PullArc, plan_grasp, plan_pull,
                                                     pull_target, reach_grasp)
 from manip_learning_ros.sequential.task_model import PoseEstimator, features, load_task, random_states, training_states
@@ -139,6 +139,22 @@ def test_the_pull_angle_is_the_opened_doors_angle_in_the_robots_frame():
         geo = MicrowaveGeometry([0.8, 0.2, 0.0], yaw)
         door_x = geo.door_rot(geo.door_angle(0.9))[:, 0]
         assert np.arctan2(door_x[1], door_x[0]) == pytest.approx(-0.9)
+
+
+def test_ik_tries_home_then_the_nearest_of_random_starts(runner):
+    """EpisodeRunner.ik: above the wedge from the configuration a pull to 0.86 rad left (gripper horizontal at
+    the door), and the pre-grasp of a handle turned by 0.48 rad from home, where the seed, the mid-range and 3
+    random starts (the IK before) found nothing; the solutions reach the pose."""
+    geo = MicrowaveGeometry([0.825, 0.193, 0.007], 0.109)
+    after_pull = np.array([0.193, 0.329, 0.523, 2.224, -1.304, 2.084, -2.12])
+    above = geo.wedge_point(0.43) + [0.0, 0.0, 0.16]
+    handle = MicrowaveGeometry([0.86, 0.222, 0.078], 0.48)
+    R = handle.grasp_rotation(0.0)
+    pre = handle.handle(0.0, -0.1) - 0.088 * R[:, 2]
+    for p, R, seed in ((above, geo.push_rotation(0.43, 0.0), after_pull), (pre, R, HOME)):
+        q = runner.ik(p, R, seed)
+        assert q is not None
+        assert np.linalg.norm(runner.arm.fk_position(q) - p) < 1e-3
 
 
 def test_episode_success_and_failure(runner):

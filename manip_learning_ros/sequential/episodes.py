@@ -34,6 +34,7 @@ LIMB = 'left'
 CONTACT_FORCE = 1.0  # N: contacts below this are grazes, not collisions
 START_TOLERANCE = 1e-3  # rad: a path starting farther from the measured configuration is joined to it
 DELTA = 0.05  # rad, eq. 4.3 step bound
+IK_RESTARTS, IK_SOLUTIONS = 30, 4  # EpisodeRunner.ik's random starts and the solutions it chooses from
 
 
 @dataclasses.dataclass
@@ -216,9 +217,27 @@ class EpisodeRunner:
         return PrimitiveOutcome(not bad, 0.0, f'{what}: collision {bad[0]}' if bad else '')
 
     def ik(self, p, R, q0):
-        """IK configuration (7,) in rad for gripper position p (3,) m and rotation R (3, 3) from seed q0, or None."""
-        res = self.arm.ik(p, R, q0=q0, restarts=3, max_iter=100, limit_margin=LIMIT_MARGIN)
-        return res.q if res.success else None
+        """IK configuration (7,) in rad for gripper position p (3,) m and rotation R (3, 3), or None: from the
+        seed q0, else from the home posture, else the solution nearest to q0 (max joint distance) of the first
+        IK_SOLUTIONS found from IK_RESTARTS random starts. Home comes before random starts: from the
+        configuration a primitive left (the gripper horizontal at the door after the pull) the damped least
+        squares stalled at joint limits for wedge poses the arm reaches from home ('no IK above the wedge' in 2-3
+        of 30 alone episodes per policy, none with home); with 3 random starts the pre-grasp of 35 of 80 handle
+        poses had no IK, 18 with 30; the first random solution lies on branches the following Cartesian
+        motions could not follow (alone successes fell from 19 to 14 of 30 poses), the nearest did not."""
+        for seed in (q0, HOME):
+            res = self.arm.ik(p, R, q0=seed, max_iter=100, limit_margin=LIMIT_MARGIN, fallback=False)
+            if res.success:
+                return res.q
+        rng, found = np.random.default_rng(0), []
+        for _ in range(IK_RESTARTS):
+            res = self.arm.ik(p, R, q0=self.arm.random_configuration(rng), max_iter=100, limit_margin=LIMIT_MARGIN,
+                              fallback=False)
+            if res.success:
+                found.append(res.q)
+                if len(found) == IK_SOLUTIONS:
+                    break
+        return min(found, key=lambda q: np.max(np.abs(q - q0))) if found else None
 
     def cartesian(self, positions, rotations, q0, allowed=(), joint=None):
         """IK path through waypoints (steps <= delta), collision checked with the given allowed pairs;

@@ -3,10 +3,10 @@
 policy's full 625-state run: its recorded wall and per-state worker seconds; Algorithm 3 re-run now on
 --grid-sample random states of the full grid, 2 workers, extrapolated to 625 and compared with the recorded
 seconds of the same states), the speed-up of learning from 1 to 2 workers (local pool and Dask LocalCluster),
-planning / re-planning time of the spatiotemporal planner.
+planning / re-planning time of the spatiotemporal planner, PRM*'s searches on the reach transits.
 
-.venv/bin/python scripts/bench_ch4.py [--episodes 20] [--workers 2] [--parts episodes speedup planner] [--replans 30]
-    [--seed 1]
+.venv/bin/python scripts/bench_ch4.py [--episodes 20] [--workers 2] [--parts episodes speedup planner transits]
+    [--replans 30] [--transit-states 40] [--seed 1]
 
 --parts runs only those parts (default all) and replaces only their entries of --out.
 """
@@ -26,7 +26,7 @@ from manip_learning_ros.storage import atomic_write_json, read_json  # noqa: E40
 from manip_learning_ros.sequential.subgoal_learning import SubgoalPolicy, learn_policy, sample_subgoals  # noqa: E402
 
 
-PARTS = ('episodes', 'speedup', 'planner')
+PARTS = ('episodes', 'speedup', 'planner', 'transits')
 
 
 def episodes(runner, args):
@@ -74,6 +74,46 @@ def episodes(runner, args):
                                     'sample_worker_s_recorded': then, 'sample_worker_s_now': worker_s,
                                     'ratio_now_to_recorded': worker_s / then}
     return out
+
+
+def transits(runner, args):
+    """PRM* searches on the reach transits (home -> the pre-grasp entry of subgoals drawn from N(mu0, Sigma_g))
+    at --transit-states random grid states, a fresh planner per query (no roadmap reuse, no warm start), the
+    queries whose straight segment is blocked: success, collision-free (the checker's margin), path length
+    and its ratio to the straight distance, CPU seconds per query."""
+    from manip_learning_ros.sequential.primitive_planning import PrimitivePlanner
+    task = runner.task
+    grid = training_states(task, 1)
+    rng = np.random.default_rng(args.seed)
+    depends = task.planning(0).depends
+    rows, load_before = [], os.getloadavg()
+    for s in grid[rng.choice(len(grid), args.transit_states, replace=False)]:
+        runner.set_state(s)
+        runner.sim.reset()
+        scene = task.impl.plan_scene(runner, runner.perceive())
+        for g in sample_subgoals(task.mu0, task.sigma, task.bounds, 4, rng):
+            values = {j: float(g[j]) for j in depends}
+            q_entry, _ = scene.entry(0, values)
+            if q_entry is None:
+                continue
+            scene.setup_transit(0, values)
+            planner = PrimitivePlanner(runner.checker, runner.arm.lower, runner.arm.upper, runner.delta,
+                                       seed=len(rows))
+            q_home = runner.sim.joint_positions('left')
+            cpu = time.process_time()
+            res = planner.plan(q_home, q_entry)
+            cpu = time.process_time() - cpu
+            if not planner.direct:
+                rows.append({'ok': bool(res.success), 'valid': bool(res.success and runner.checker.path_valid(res.path)),
+                             'cpu_s': cpu, 'length': res.length if res.success else None,
+                             'straight': float(np.linalg.norm(q_entry - q_home))})
+    ok = [r for r in rows if r['ok']]
+    return {'states': args.transit_states, 'searches': len(rows), 'success': len(ok),
+            'collision_free': sum(r['valid'] for r in rows),
+            'cpu_s_median': float(np.median([r['cpu_s'] for r in rows])), 'cpu_s_max': float(max(r['cpu_s'] for r in rows)),
+            'length_median': float(np.median([r['length'] for r in ok])),
+            'length_to_straight_median': float(np.median([r['length'] / r['straight'] for r in ok])),
+            'load_average_before_after': [load_before, os.getloadavg()]}
 
 
 def _warm(_):
@@ -247,11 +287,13 @@ def main():
     ap.add_argument('--speedup-states', type=int, default=12, help='grid states learned for the 1 -> 2 worker speed-up')
     ap.add_argument('--speedup-engines', nargs='+', choices=('pool', 'dask'), default=['pool', 'dask'],
                     help='engines of the speed-up part (Dask only if installed)')
+    ap.add_argument('--transit-states', type=int, default=40, help='grid states of the PRM* transit searches')
     ap.add_argument('--seed', type=int, default=1)
     ap.add_argument('--out', default='report/ch4/bench.json')
     ap.add_argument('--parts', nargs='+', choices=PARTS, default=list(PARTS),
                     help='episodes: episode rate and learning run time; speedup: 1 -> 2 workers; planner: '
-                    're-planning; only their entries of --out are replaced')
+                    're-planning; transits: PRM* searches of the reach transits; only their entries of --out are '
+                    'replaced')
     args = ap.parse_args()
     task = load_task('microwave')
     runner = EpisodeRunner(task)
@@ -262,6 +304,8 @@ def main():
         out['worker_speedup'] = worker_speedup(task, args)
     if 'planner' in args.parts:
         out['spatiotemporal'] = replanning(runner, args)
+    if 'transits' in args.parts:
+        out['prm_transits'] = transits(runner, args)
     atomic_write_json(args.out, out)
     for k, v in out.items():
         print(f"{k}: {v['summary'] if k == 'spatiotemporal' else v}")

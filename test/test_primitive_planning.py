@@ -182,3 +182,23 @@ def test_cartesian_path_is_warm_started_without_restarts():
     path, why = cartesian_path(arm, [p0 + [0.0, 0.0, 0.02], [2.5, 0.0, 0.0]], [R, R], HOME, 0.05)
     assert path is None and 'IK failed at waypoint 1' in why
     assert len(calls) == 2
+
+
+def test_prm_is_a_function_of_its_seed_within_its_sample_budget():
+    """Planners of one seed answer the same queries with the same paths (no clock seed, no wall-time bound);
+    another seed samples another roadmap; a query that cannot be answered within `stretch` stops after its
+    sample budget with a reason."""
+    e = np.eye(7)
+
+    def answers(seed):
+        checker = _BallChecker(e[0], e[0] + 0.4 * e[1])
+        planner = PrimitivePlanner(checker, np.full(7, -3.0), np.full(7, 3.0), delta=0.05, seed=seed)
+        out = [planner.plan(np.zeros(7), 2.0 * e[0]), planner.plan(0.5 * e[2], 2.0 * e[0] + 0.6 * e[1])]
+        assert all(r.success and checker.path_valid(r.path) for r in out) and planner.direct == 0
+        return [r.path for r in out], planner.roadmap()[0]
+    (paths, verts), (again, verts_again), (other, verts_other) = answers(4), answers(4), answers(5)
+    assert all(np.array_equal(a, b) for a, b in zip(paths, again)) and np.array_equal(verts, verts_again)
+    assert not np.array_equal(verts, verts_other)
+    planner = PrimitivePlanner(_BallChecker(e[0]), np.full(7, -3.0), np.full(7, 3.0), stretch=1.001, samples=120)
+    res = planner.plan(np.zeros(7), 2.0 * e[0])
+    assert not res.success and 'within 1.001 x' in res.reason and len(planner.roadmap()[0]) == 2 + 120

@@ -10,9 +10,9 @@ from manip_learning_ros import storage
 from manip_learning_ros.paths import share_path
 from manip_learning_ros.sequential.task_model import load_task
 from manip_learning_ros.storage import atomic_write_json, read_json
-from manip_learning_ros.sequential.subgoal_learning import (SubgoalPolicy, fit_policy, improve, learn_policy,
-                                                            probability_weights, sample_subgoals, state_explained,
-                                                            update_mean)
+from manip_learning_ros.sequential.subgoal_learning import (SubgoalPolicy, _runner, fit_policy, improve,
+                                                            learn_policy, learn_state, probability_weights,
+                                                            sample_subgoals, state_explained, update_mean)
 
 
 def test_probability_weights_eq_4_10():
@@ -258,3 +258,21 @@ def test_states_are_submitted_longest_first_with_their_own_seeds(tmp_path):
     assert [seed for _, seed in submitted] == [10 + j for j in order]
     with pytest.raises(ValueError, match='one value per state'):
         learn_policy('microwave', states, executor=Recorder(), progress=None, expected_seconds=[1.0])
+
+
+def test_a_states_episodes_are_a_function_of_its_seed():
+    """Algorithm 3 at one state and seed gives the same episodes (sequential costs, successes, reasons) and
+    mean in repeated runs, whatever the worker learned before (a worker of a 2-worker pool learns other states
+    before it than the one of a 1-worker run): the state's PRM* roadmaps start anew, seeded from its seed, and
+    are bounded by samples, not wall time. The state's episodes include PRM* searches (its reach transit)."""
+    state, seed = [0.9, 0.15, 0.05, 0.0], 3
+
+    def run():
+        rec = learn_state('microwave', state, iterations=1, k=4, seed=seed)
+        planners = _runner(load_task('microwave')).planners.values()
+        return rec['history'], rec['mu'], sum(p.queries - p.direct - p.reused for p in planners)
+    history, mu, searches = run()
+    learn_state('microwave', [0.9, 0.25, 0.0, 0.5], iterations=1, k=2, seed=0)
+    again, mu_again, _ = run()
+    assert searches > 0
+    assert again == history and mu_again == mu

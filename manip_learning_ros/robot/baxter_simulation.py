@@ -110,6 +110,7 @@ class BaxterSimulation:
         self._goal_counter = 0  # goal ids stay unique over resets
         self._traj = {limb: None for limb in LIMBS}
         self.scene = None
+        self._loaded_state = None  # pybullet snapshot of the physics just after the scene was loaded
         self.load_scene(scene, overrides=scene_overrides)
 
     # ------------------------------------------------------------------ lifecycle / scenes
@@ -128,16 +129,24 @@ class BaxterSimulation:
             self.scene.remove()
         self.scene = new
         self.scene.set_seed(self.seed)
+        if self._loaded_state is not None:
+            pb.removeState(self._loaded_state, physicsClientId=self.client)
+            self._loaded_state = None
         self.reset()
+        self._loaded_state = pb.saveState(physicsClientId=self.client)
 
     def reset(self, arm_positions=None):
         """Reset time, robot (arms at `arm_positions` {limb: (7,) rad} or the home posture, grippers open),
         scene objects, commands, trajectories, grasps and the contact log. An active goal ends aborted
-        (PREEMPTED, 'aborted by a scene reset')."""
+        (PREEMPTED, 'aborted by a scene reset'). The physics starts from its snapshot taken when the scene was
+        loaded (pybullet's contact caches included), so that what runs after a reset does not depend on what
+        ran before it: without it, the same episode after other ones differed in its costs by up to 4e-14."""
         for limb in LIMBS:
             if self._traj[limb] is not None:
                 self._end_goal(limb, 'aborted', PREEMPTED, 'aborted by a scene reset')
         self._release_all()
+        if self._loaded_state is not None:
+            pb.restoreState(self._loaded_state, physicsClientId=self.client)
         self.sim_time = 0.0
         self._step_count = 0
         self._contacts.reset()

@@ -16,6 +16,7 @@ collision and fails the primitive.
 """
 import dataclasses
 import itertools
+import zlib
 
 import numpy as np
 from scipy.interpolate import PchipInterpolator
@@ -60,7 +61,7 @@ class EpisodeRunner:
     from the home posture and returns an EpisodeResult.
     """
 
-    def __init__(self, task, delta=DELTA, plan_time=1.0, speed=0.6, transit_speed=0.9, robot=None,
+    def __init__(self, task, delta=DELTA, plan_time=None, speed=0.6, transit_speed=0.9, robot=None,
                  perception=None, seed=0):
         self.task = load_task(task)
         # perception: the error of the perceived object pose and joints: 'task' for the task model's
@@ -72,11 +73,14 @@ class EpisodeRunner:
         # robot: an in-process BaxterSimulation (default, for learning episodes) or any object with its
         # interface, e.g. ros_robot.RosRobot for the robot on the ROS graph
         self.sim = BaxterSimulation(self.task.scene) if robot is None else robot
-        self.delta, self.plan_time = float(delta), float(plan_time)
+        # plan_time: a wall-time bound of the PRM* queries (None: only their sample budget, so that an episode
+        # does not depend on the machine's load)
+        self.delta, self.plan_time = float(delta), plan_time
         self.speed, self.transit_speed = float(speed), float(transit_speed)
         self.state = None
         self.checker = None
         self.planners = {}
+        self.planner_seed = int(seed)
         self.log = []
 
     def close(self):
@@ -85,9 +89,13 @@ class EpisodeRunner:
             self.checker.close()
         self.sim.close()
 
-    def set_state(self, state):
-        """Load the scene with the object at `state`; the collision checker is built once and re-posed."""
+    def set_state(self, state, seed=None):
+        """Load the scene with the object at `state`; the collision checker is built once and re-posed.
+        seed: the state's PRM* roadmaps start anew, seeded from it (the same state and seed give the same
+        episodes in any process, whatever it ran before)."""
         state = check_state(state)
+        if seed is not None:
+            self.planner_seed, self.planners = int(seed), {}
         if self.state is not None and np.array_equal(state, self.state):
             return
         overrides = scene_overrides(self.task, state)
@@ -144,9 +152,11 @@ class EpisodeRunner:
         return search(0, {}, self.sim.joint_positions(LIMB))
 
     def planner(self, key):
-        """The PRM* planner of roadmap `key` (one per primitive motion), created on first use."""
+        """The PRM* planner of roadmap `key` (one per primitive motion), created on first use, seeded from the
+        state's seed and the key."""
         if key not in self.planners:
-            self.planners[key] = PrimitivePlanner(self.checker, self.arm.lower, self.arm.upper, self.delta)
+            self.planners[key] = PrimitivePlanner(self.checker, self.arm.lower, self.arm.upper, self.delta,
+                                                  seed=[self.planner_seed, zlib.crc32(key.encode())])
         return self.planners[key]
 
     def perceive(self):
@@ -265,8 +275,7 @@ class EpisodeRunner:
         q_start kept inside the joint limits."""
         self.checker.allow(allowed)
         q = np.clip(q_start, self.arm.lower + LIMIT_MARGIN, self.arm.upper - LIMIT_MARGIN)
-        limit = self.plan_time if time_limit is None else float(time_limit)
-        return self.planner(key).plan(q, q_goal, limit)
+        return self.planner(key).plan(q, q_goal, self.plan_time if time_limit is None else time_limit)
 
     # ------------------------------------------------------------- episode
     def run(self, subgoals):

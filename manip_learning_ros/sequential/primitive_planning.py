@@ -9,16 +9,15 @@ gamma_i in C (joint limits, eq. 4.4) and h(gamma_i) = 0 (collision free, eq. 4.5
   angles). A configuration is in collision when any left-arm/gripper link is closer than `margin` to a
   scene body; pairs can be allowed (the grasped handle). Arm-torso self-collision is not checked (the
   simulator does not simulate it either).
-- `PrimitivePlanner` wraps OMPL's PRM* (og.SimpleSetup, RealVectorStateSpace(7) bounded by the joint
-  limits). The validity-checking resolution is delta / max extent, so every checked motion segment obeys
-  eq. 4.3, and returned paths are interpolated to steps <= delta. The roadmap is kept between queries
-  (clearQuery only), so all episodes of one scene reuse and grow the same roadmap. The optimisation
-  objective is path length with a cost threshold of `stretch` x the straight-line distance, so a query
-  returns as soon as a good enough path is in the roadmap instead of spending the whole time budget; one
-  pass of OMPL's rope shortcut (PathSimplifier.ropeShortcutPath) then shortens it. On the p3 transits of the
-  microwave task that pass took 0.03 s for paths of 5.8 rad (median); OMPL's time-bounded simplify took
-  0.09 s (at least one full round, whatever its budget) for 6.8 rad. A free straight segment or a re-joined
-  earlier solution is returned without a search.
+- `PrimitivePlanner` is PRM* (Karaman and Frazzoli's k-nearest PRM*) with lazy collision checking, its own
+  (numpy, scipy.sparse.csgraph): seeded and bounded by a sample budget per query, not by wall time, so that an
+  episode of Algorithm 3 is a function of its seed (OMPL's PRM* seeds its samplers from the clock, grows for
+  a wall-time budget and checks for a solution in a second thread: the same query returned paths of 4.64,
+  4.22 and 4.06 rad). Every checked motion segment obeys eq. 4.3 (points <= delta apart) and returned paths
+  are interpolated to steps <= delta. The roadmap is kept between queries, so all episodes of one scene reuse
+  and grow the same roadmap; a query returns the shortest roadmap path within `stretch` x the straight-line
+  distance, shortened by shortcuts. A free straight segment or a re-joined earlier solution is returned without
+  a search.
 - `time_parametrize` gives executed paths a velocity ramp at both ends and slows down at corners: the
   simulated arm lagged up to 4 cm behind a path that started or turned at full speed, more than the
   planning margin.
@@ -27,18 +26,18 @@ gamma_i in C (joint limits, eq. 4.4) and h(gamma_i) = 0 (collision free, eq. 4.5
 """
 import dataclasses
 
+import time
+
 import numpy as np
 import pybullet as pb
-from ompl import base as ob, geometric as og
-from ompl import util as ou
+import scipy.sparse
+import scipy.sparse.csgraph
 
 from manip_learning_ros.robot.joint_interface import GRIPPER_JOINTS, GRIPPER_STROKE
 from manip_learning_ros.paths import arm_link_names, baxter_arm_collision_urdf_path
 from manip_learning_ros.robot.scenes import Scene, load_scene_spec
 
 LIMIT_MARGIN = 0.01  # rad: planned configurations stay this far inside the URDF joint limits
-
-ou.setLogLevel(ou.LOG_ERROR)
 
 
 @dataclasses.dataclass
@@ -200,46 +199,54 @@ class SceneCollisionChecker:
 
 
 class PrimitivePlanner:
-    """PRM* (OMPL) for one primitive with roadmap reuse between queries; validity = limits + checker.
+    """PRM* with lazy collision checking, seeded and bounded by a sample budget; validity = limits + checker.
 
     A query first tries the straight segment (the shortest path when it is free), then the interiors of the
     known solutions with the nearest ends re-joined to the new ends (warm start: the episodes of one scene
-    ask nearly the same queries), then PRM*; a PRM* solution is shortened by a rope shortcut pass, and
-    if it collides in the current scene (the roadmap was built in another one) the roadmap is dropped and
-    searched once more.
+    ask nearly the same queries), then the roadmap search: start and goal join the roadmap, the shortest
+    roadmap path (Dijkstra) no longer than `stretch` x the straight-line distance has its vertices and then its
+    edges checked (each edge coarse to fine, so a collision is found early); an invalid vertex or edge is
+    dropped for this query and the search repeats; when start and goal are not connected, BATCH uniform
+    samples join the roadmap, each connected to its k_PRM* = ceil(e (1 + 1/d) log n) nearest vertices, at most
+    `samples` per query. The found path is shortened (_shorten: from each waypoint the farthest free straight
+    segment, then SHORTCUTS seeded partial shortcuts). The roadmap (vertices and edges, not their validity) is kept between queries: the scene, the
+    allowed contacts and the relaxed ends change between them, so validity is only known for one query.
+
+    Seeded (numpy Generator from `seed`) and bounded by samples, not wall time: the same queries on planners
+    of the same seed give the same paths on any machine load. `time_limit` (plan, grow) adds a wall-time
+    bound for a real-time caller (Algorithm 4's re-planning); with it the result depends on the load.
     Free means `clearance` (2 cm) from the scene except near the query's ends: shortest paths graze
     obstacles, and the executed arm deviates from the plan by a few millimetres.
     """
     KNOWN = 32  # known solutions kept for warm starts
-    WARM = 3  # of which the nearest are tried before PRM* searches
+    WARM = 3  # of which the nearest are tried before the roadmap search
+    BATCH = 50  # samples added to the roadmap per round of the search
+    SAMPLES = 1000  # sample budget per query
+    ROADMAP = 300  # vertices the roadmap has (sampled, from the budget) before it is searched
+    SHORTCUTS = 30  # partial shortcuts tried on a found path
 
-    def __init__(self, checker, lower, upper, delta=0.05, stretch=3.0, planner='PRMstar',
-                 clearance=0.02, relax=0.3):
+    def __init__(self, checker, lower, upper, delta=0.05, stretch=3.0, clearance=0.02, relax=0.3, seed=0,
+                 samples=SAMPLES):
         lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
         if lower.shape != upper.shape or lower.ndim != 1 or np.any(lower >= upper):
             raise ValueError('lower/upper joint limits must be equal-length vectors with lower < upper')
+        if int(samples) < 0:
+            raise ValueError(f'samples must be >= 0, got {samples}')
         self.checker, self.lower, self.upper = checker, lower, upper
-        self.delta, self.stretch = float(delta), float(stretch)
+        # LIMIT_MARGIN inside: the executed spline through a knot must not touch a limit
+        self.sample_low, self.sample_high = lower + LIMIT_MARGIN, upper - LIMIT_MARGIN
+        self.delta, self.stretch, self.samples = float(delta), float(stretch), int(samples)
         self.dim = len(lower)
-        self.space = ob.RealVectorStateSpace(self.dim)
-        bounds = ob.RealVectorBounds(self.dim)
-        for i in range(self.dim):  # LIMIT_MARGIN inside: the executed spline through a knot must not touch a limit
-            bounds.setLow(i, float(lower[i] + LIMIT_MARGIN))
-            bounds.setHigh(i, float(upper[i] - LIMIT_MARGIN))
-        self.space.setBounds(bounds)
-        self.ss = og.SimpleSetup(self.space)
-        self.ss.setStateValidityChecker(self._valid)
-        self.si = self.ss.getSpaceInformation()
-        self.si.setStateValidityCheckingResolution(self.delta / self.space.getMaximumExtent())
-        self.planner = getattr(og, planner)(self.si)
-        self.ss.setPlanner(self.planner)
-        self.objective = ob.PathLengthOptimizationObjective(self.si)
-        self.ss.setOptimizationObjective(self.objective)
-        self.simplifier = og.PathSimplifier(self.si)
+        self.k_constant = np.e * (1.0 + 1.0 / self.dim)  # PRM*'s k_n = ceil(k_constant log n)
+        self.rng = np.random.default_rng(seed)
         self.clearance, self.relax = float(clearance), float(relax)
         self._ends = ()
         self.queries = self.direct = self.reused = 0
-        self._known = []  # (start, interior waypoints, goal) of the last solutions (PRM* or warm started)
+        self._known = []  # (start, interior waypoints, goal) of the last solutions (searched or warm started)
+        self._vertices = np.zeros((0, self.dim))
+        self._edges = np.zeros((0, 2), dtype=int)  # vertex index pairs (i < j)
+        self._edge_ids = {}  # (i, j) -> row of _edges
+        self._vertex_ok = self._edge_ok = None  # this query's validity: 0 unknown, 1 free, -1 in collision
 
     def _free(self, q):
         """Validity of a configuration: `clearance` from the scene, or only the checker's margin within
@@ -250,14 +257,10 @@ class PrimitivePlanner:
     def _path_free(self, path):
         return all(self._free(q) for q in path)
 
-    def _valid(self, state):
-        return self._free(np.array([state[i] for i in range(self.dim)]))
-
-    def _state(self, q):
-        s = self.space.allocState()
-        for i in range(self.dim):
-            s[i] = float(q[i])
-        return s
+    def _segment_free(self, a, b):
+        """Whether the interior points of interpolate_path([a, b]) are free, checked coarse to fine."""
+        n = max(1, int(np.ceil(np.linalg.norm(b - a) / self.delta)))
+        return all(self._free(a + (b - a) * (k / n)) for k in _coarse_to_fine(n))
 
     def _check(self, q, what):
         q = np.asarray(q, dtype=float)
@@ -268,8 +271,122 @@ class PrimitivePlanner:
         hits = self.checker.colliding_pairs(q)
         return q, (f'{what} in collision: {hits[:3]}' if hits else '')
 
-    def plan(self, q_start, q_goal, time_limit=1.0):
-        """Shortest collision-free path from q_start to q_goal (eqs. 4.1-4.5), PlanResult."""
+    def _add_vertices(self, points):
+        """Add vertices (m, d), each connected to its k_PRM* nearest among all vertices; their indices."""
+        points = np.atleast_2d(points)
+        first = len(self._vertices)
+        self._vertices = np.vstack([self._vertices, points])
+        n = len(self._vertices)
+        if n < 2:
+            return np.arange(first, n)
+        k = min(n - 1, int(np.ceil(self.k_constant * np.log(n))))
+        d = np.linalg.norm(points[:, None, :] - self._vertices[None, :, :], axis=2)
+        d[np.arange(len(points)), np.arange(first, n)] = np.inf
+        new = []
+        for row, i in enumerate(range(first, n)):
+            for j in np.argpartition(d[row], k - 1)[:k]:
+                pair = (min(i, int(j)), max(i, int(j)))
+                if pair not in self._edge_ids:
+                    self._edge_ids[pair] = len(self._edge_ids)
+                    new.append(pair)
+        if new:
+            self._edges = np.vstack([self._edges, np.array(new, dtype=int)])
+        if self._vertex_ok is not None:
+            self._vertex_ok = np.concatenate([self._vertex_ok, np.zeros(len(points), np.int8)])
+            self._edge_ok = np.concatenate([self._edge_ok, np.zeros(len(new), np.int8)])
+        return np.arange(first, n)
+
+    def _sample(self, n):
+        return self.rng.uniform(self.sample_low, self.sample_high, size=(int(n), self.dim))
+
+    def _shortest(self, s, g, limit):
+        """Vertex indices of the shortest path s -> g over the edges and vertices not known to be in
+        collision and no longer than limit, or None."""
+        i, j = self._edges[:, 0], self._edges[:, 1]
+        keep = (self._edge_ok >= 0) & (self._vertex_ok[i] >= 0) & (self._vertex_ok[j] >= 0)
+        i, j = i[keep], j[keep]
+        w = np.linalg.norm(self._vertices[i] - self._vertices[j], axis=1) + 1e-12  # 0 would be no edge
+        n = len(self._vertices)
+        graph = scipy.sparse.csr_matrix((w, (i, j)), shape=(n, n))
+        dist, pred = scipy.sparse.csgraph.dijkstra(graph, directed=False, indices=s, return_predecessors=True,
+                                                    limit=limit)
+        if not np.isfinite(dist[g]):
+            return None
+        path = [g]
+        while path[-1] != s:
+            path.append(int(pred[path[-1]]))
+        return path[::-1]
+
+    def _search(self, s, g, limit, deadline):
+        """Lazy PRM* search (see the class); waypoints (m, d) from s to g or None."""
+        added = min(self.samples, max(0, self.ROADMAP - len(self._vertices)))
+        if added:
+            self._add_vertices(self._sample(added))
+        while True:
+            path = self._shortest(s, g, limit)
+            if path is None:
+                if added >= self.samples or (deadline is not None and time.perf_counter() > deadline):
+                    return None
+                m = min(self.BATCH, self.samples - added)
+                self._add_vertices(self._sample(m))
+                added += m
+                continue
+            for v in path:
+                if self._vertex_ok[v] == 0:
+                    self._vertex_ok[v] = 1 if self._free(self._vertices[v]) else -1
+            if np.any(self._vertex_ok[path] < 0):
+                continue
+            for a, b in zip(path[:-1], path[1:]):
+                e = self._edge_ids[(min(a, b), max(a, b))]
+                if self._edge_ok[e] == 0:
+                    self._edge_ok[e] = 1 if self._segment_free(self._vertices[a], self._vertices[b]) else -1
+                if self._edge_ok[e] < 0:
+                    break
+            else:
+                return self._vertices[path]
+
+    def _shortcut(self, waypoints):
+        """From each waypoint, jump to the farthest later one with a free straight segment."""
+        out, i = [waypoints[0]], 0
+        while i < len(waypoints) - 1:
+            j = len(waypoints) - 1
+            while j > i + 1 and not self._segment_free(waypoints[i], waypoints[j]):
+                j -= 1
+            out.append(waypoints[j])
+            i = j
+        return np.array(out)
+
+    def _partial_shortcuts(self, waypoints):
+        """SHORTCUTS partial shortcuts (Geraerts and Overmars): two points drawn along the path (seeded) are
+        joined straight when that segment is free."""
+        w = waypoints
+        for _ in range(self.SHORTCUTS):
+            step = np.linalg.norm(np.diff(w, axis=0), axis=1)
+            at = np.concatenate([[0.0], np.cumsum(step)])
+            s1, s2 = np.sort(self.rng.uniform(0.0, at[-1], 2))
+            i, j = (min(int(np.searchsorted(at, x, 'right')) - 1, len(step) - 1) for x in (s1, s2))
+            if i == j or step[i] <= 0 or step[j] <= 0:
+                continue
+            a = w[i] + (w[i + 1] - w[i]) * ((s1 - at[i]) / step[i])
+            b = w[j] + (w[j + 1] - w[j]) * ((s2 - at[j]) / step[j])
+            if self._segment_free(a, b):
+                w = np.vstack([w[:i + 1], a, b, w[j + 1:]])
+        return w
+
+    def _shorten(self, waypoints):
+        """The path through the waypoints shortened: _shortcut, then _partial_shortcuts, interpolated to steps
+        <= delta; the partial shortcuts' interpolated points were not all checked, so they are, and the path
+        of _shortcut (every point checked) is kept if one of them is not free."""
+        waypoints = self._shortcut(waypoints)
+        short = self._partial_shortcuts(waypoints)
+        path = interpolate_path(short, self.delta)
+        if self._path_free(path[1:-1]):
+            return short, path
+        return waypoints, interpolate_path(waypoints, self.delta)
+
+    def plan(self, q_start, q_goal, time_limit=None):
+        """Shortest collision-free path from q_start to q_goal (eqs. 4.1-4.5), PlanResult; time_limit (s of
+        wall time) only for real-time callers (the result then depends on the machine's load)."""
         q_start, why_s = self._check(q_start, 'start')
         q_goal, why_g = self._check(q_goal, 'goal')
         if why_s or why_g:
@@ -289,23 +406,20 @@ class PrimitivePlanner:
                 self.reused += 1
                 self._known = (self._known + [(q_start, interior, q_goal)])[-self.KNOWN:]
                 return PlanResult(True, path, path_length(path))
-        self.objective.setCostThreshold(ob.Cost(self.stretch * float(np.linalg.norm(q_goal - q_start)) + 1e-6))
-        for attempt in range(2):
-            self.planner.clearQuery()
-            self.ss.setStartAndGoalStates(self._state(q_start), self._state(q_goal))
-            status = self.ss.solve(float(time_limit))
-            if not self.ss.haveExactSolutionPath():
-                return PlanResult(False, np.zeros((0, self.dim)), np.inf, f'PRM* found no path ({status})')
-            p = og.PathGeometric(self.ss.getSolutionPath())
-            self.simplifier.ropeShortcutPath(p)
-            waypoints = np.array([[p.getState(k)[i] for i in range(self.dim)] for k in range(p.getStateCount())])
-            path = interpolate_path(waypoints, self.delta)
-            if self.checker.path_valid(path):
-                break
-            # the roadmap was built in another scene (e.g. another door angle): drop it, search once more
-            self.planner.clear()
-        else:
-            return PlanResult(False, np.zeros((0, self.dim)), np.inf, 'PRM* path in collision after a rebuild')
+        deadline = None if time_limit is None else time.perf_counter() + float(time_limit)
+        self._vertex_ok = np.zeros(len(self._vertices), np.int8)
+        self._edge_ok = np.zeros(len(self._edges), np.int8)
+        try:
+            s, g = self._add_vertices(np.array([q_start, q_goal]))
+            self._vertex_ok[[s, g]] = 1
+            waypoints = self._search(s, g, self.stretch * float(np.linalg.norm(q_goal - q_start)) + 1e-6, deadline)
+        finally:
+            self._vertex_ok = self._edge_ok = None
+        if waypoints is None:
+            return PlanResult(False, np.zeros((0, self.dim)), np.inf,
+                              f'PRM* found no path within {self.stretch:g} x the straight distance '
+                              f'({len(self._vertices)} roadmap vertices)')
+        waypoints, path = self._shorten(waypoints)
         self._known = (self._known + [(q_start, waypoints[1:-1], q_goal)])[-self.KNOWN:]
         return PlanResult(True, path, path_length(path))
 
@@ -313,24 +427,36 @@ class PrimitivePlanner:
         """The solutions kept for warm starts: (start, interior waypoints, goal)."""
         return list(self._known)
 
-    def grow(self, seconds):
-        """Expand the roadmap (Algorithm 4: add waypoints in each re-planning cycle)."""
-        self.ss.setup()
-        self.planner.growRoadmap(float(seconds))
+    def grow(self, seconds, samples=None):
+        """Expand the roadmap (Algorithm 4: add waypoints in each re-planning cycle) by the samples free in the
+        current scene among `samples` (default BATCH) drawn, within at most `seconds` of wall time."""
+        deadline, drawn = time.perf_counter() + float(seconds), 0
+        budget = self.BATCH if samples is None else int(samples)
+        self._ends = ()
+        while drawn < budget and time.perf_counter() < deadline:
+            batch = self._sample(min(self.BATCH, budget - drawn))
+            drawn += len(batch)
+            free = [q for q in batch if self._free(q)]
+            if free:
+                self._add_vertices(np.array(free))
 
     def roadmap(self):
         """Current spatial roadmap: vertices (n, 7) and undirected edges [(i, j, length)]."""
-        data = ob.PlannerData(self.si)
-        self.planner.getPlannerData(data)
-        n = data.numVertices()
-        verts = np.array([[data.getVertex(k).getState()[i] for i in range(self.dim)] for k in range(n)]) \
-            if n else np.zeros((0, self.dim))
-        edges = []
-        for k in range(n):
-            for j in data.getEdges(k):
-                if j > k:
-                    edges.append((k, int(j), float(np.linalg.norm(verts[k] - verts[j]))))
-        return verts, edges
+        lengths = np.linalg.norm(self._vertices[self._edges[:, 0]] - self._vertices[self._edges[:, 1]], axis=1)
+        return self._vertices.copy(), [(int(i), int(j), float(w)) for (i, j), w in zip(self._edges, lengths)]
+
+
+def _coarse_to_fine(n):
+    """The interior indices 1..n-1 of an n-step segment, coarse to fine (midpoint first, then quarters, ...)."""
+    order, step = [], 1 << max(0, (n - 1).bit_length())
+    seen = set()
+    while step >= 1:
+        for k in range(step, n, step):
+            if k not in seen:
+                seen.add(k)
+                order.append(k)
+        step //= 2
+    return order
 
 
 def cartesian_path(arm, positions, rotations, q0, delta, max_jump=0.5):

@@ -126,7 +126,7 @@ def learn_state(task, state, iterations=2, k=10, lam=1.0, seed=0, mu0=None, eval
     t_setup = time.time()
     task = load_task(task)
     runner = _runner(task)
-    runner.set_state(np.asarray(state, float))
+    runner.set_state(np.asarray(state, float), seed=seed)
     phi = features(runner.perceive(), task)
 
     def episode(g):

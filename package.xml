@@ -32,7 +32,6 @@
   <exec_depend>python3-pybullet-pip</exec_depend>  <!-- pip: pybullet (simulator, collision checker) -->
   <exec_depend>pinocchio</exec_depend>             <!-- ros-jazzy-pinocchio; pip: pin (kinematics) -->
   <!-- casadi: no rosdep key; pip: casadi (the MPC's NLP; gcc compiles it at first start) -->
-  <!-- ompl: rosdep's ompl (ros-jazzy-ompl) has no Python bindings; pip: ompl (PRM*) -->
   <!-- example-robot-data: no rosdep key; pip: example-robot-data (the Baxter URDF and meshes) -->
   <!-- mcap, mcap-ros2-support: no rosdep key; pip (replaying and recording MCAP sessions) -->
 

@@ -332,10 +332,10 @@ def spin(node_class, args=None, threads=1, stop_timeout=1.0):
 
 def exit_now():
     """End the process of a node that has shut down cleanly: run the atexit handlers, flush, and skip the
-    interpreter's teardown of the native modules (pinocchio, casadi, pybullet, OMPL), which took 0.9-2.4 s
-    on this machine under load (0.4 s for a node without them): it would push the exit after SIGINT
-    past 2 s and frees nothing the end of the process does not. Processes the node started and left running
-    get SIGTERM."""
+    interpreter's teardown of the native modules (pinocchio, casadi, pybullet; OMPL too when it was
+    measured), which took 0.9-2.4 s on this machine under load (0.4 s for a node without them): it would
+    push the exit after SIGINT past 2 s and frees nothing the end of the process does not. Processes the
+    node started and left running get SIGTERM."""
     atexit._run_exitfuncs()
     sys.stdout.flush()
     sys.stderr.flush()

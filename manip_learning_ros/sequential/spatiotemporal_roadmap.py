@@ -3,7 +3,7 @@ any task model with a planning model (task_model.PlanScene and PrimitivePlanning
 
 Vertices are pairs of a configuration and a primitive (temporal index). For a task p_1..p_N whose primitive
 p_i depends on the subgoals of the primitives D_i (its own included) and may start with a free-space transit:
-- p1 spatial roadmap: the PRM* roadmap of p1's transit planner (OMPL planner data, grown in every cycle), plus
+- p1 spatial roadmap: the PRM* roadmap of p1's transit planner (its vertices, grown in every cycle), plus
   the current configuration S and p1's entry configurations for each choice of its sampled subgoals (10
   samples per subgoal), each connected to its 10 nearest roadmap vertices; edge cost w_c x joint-path length.
 - motion edges E_i(key) -> X_i(key) (or X_{i-1} -> X_i for a primitive that starts where the previous one

@@ -41,7 +41,10 @@
   the imitation, and the largest deviation where nothing requires one (points whose nearest imitation
   point is more than 5 cm from the object's spheres).  The side taken is judged from the whole passage
   (path_quality.passage_side): 'around' if no point is over a footprint of the object's spheres, 'above'
-  if every point over one is higher than that sphere's centre, 'through' otherwise.
+  if every point over one is higher than that sphere's centre, 'through' otherwise.  What the geometry
+  allows: the shortest path over the MPC's grown model of the object that keeps the imitation's top view
+  and the gripper, hand and fingers clear (path_quality.taut_length_ratio of feedback_trajectories.
+  gripper_lift), a lower bound of the length ratio of any path over it (the forearm is left out).
 e(i) is measured in joint space against the fixed feedback, which the MPC cannot reproduce exactly
 (other posture / timing), so it converges to a plateau above 0.
 Exit status 1 if any check fails (the failed checks are printed).
@@ -63,7 +66,7 @@ from manip_learning_ros import storage  # noqa: E402
 from manip_learning_ros.robot.baxter_simulation import BaxterSimulation  # noqa: E402
 from manip_learning_ros.adaptation.coactive_learning import CoactiveLearner, learning_error  # noqa: E402
 from manip_learning_ros.adaptation import path_quality  # noqa: E402
-from manip_learning_ros.adaptation.feedback_trajectories import displace, nudge  # noqa: E402
+from manip_learning_ros.adaptation.feedback_trajectories import displace, gripper_lift, nudge  # noqa: E402
 from manip_learning_ros.robot.kinematics import BaxterArm  # noqa: E402
 from manip_learning_ros.robot.arm_motion import execution_timing  # noqa: E402
 from manip_learning_ros.adaptation.mpc_adapter import MPCAdapter, UNCERTAINTY_K, inflate_obstacles  # noqa: E402
@@ -371,7 +374,9 @@ def scenario(name, mode, kinds, box_size, promp, arm, adapter, out, iterations, 
     for k, ((yn, sn, true_n, perc_n, placed_n), init, res) in enumerate(zip(tests, stages[0], stages[-1])):
         PnD = arm.fk_positions(yn)
         row = {'situation': k + 1, 'obstacle': true_n.tolist(), 'perceived': perc_n.tolist(), 'placed': placed_n,
-               'imitation_clearance_m': arm_clearance(arm, yn, true_n)}
+               'imitation_clearance_m': arm_clearance(arm, yn, true_n),
+               'above_bound': path_quality.taut_length_ratio(PnD, gripper_lift(arm, yn, PnD, PnD, model(perc_n),
+                                                                                 adapter.margin))}
         status, contacts, _, _ = world.execute(arm, yn, placed_n)
         row['imitation_sim'] = {'state': status.state, 'contact': bool(contacts)}
         row['initial'] = {key: v for key, v in init.items() if key != 'y'}
@@ -513,7 +518,7 @@ def main():
         print('  weights initial -> final: ' + ', '.join(f'{names[j]} {w[0, j]:.1f}->{w[-1, j]:.1f}'
                                                          for j in changed))
         print('  sit | imit clear | initial side | learned side (passage chosen) | length ratio | loops | max dev | '
-              'excess dev | beyond arm | arm clear | contact | executed side | RMS track | MPC p99')
+              'excess dev | beyond arm | arm clear | contact | executed side | RMS track | MPC p99 | above bound')
         for r in res['new_situations']:
             L = r['learned']
             Q = L.get('quality') or {}
@@ -523,7 +528,7 @@ def main():
                   f'{Q.get("free_deviation_m", np.nan):9.3f}m | '
                   f'{L["min_clearance_m"]:+8.4f}m | {str(L.get("contact", "-")):7s} | '
                   f'{L.get("executed_side", "-"):13s} | {1e3 * L.get("rms_tracking_m", np.nan):6.2f}mm | '
-                  f'{L.get("mpc_ms_p99", np.nan):5.1f}ms' + ('' if L.get('sim_state', 'succeeded') == 'succeeded'
+                  f'{L.get("mpc_ms_p99", np.nan):5.1f}ms | {r["above_bound"]:.2f}' + ('' if L.get('sim_state', 'succeeded') == 'succeeded'
                                                          else f' sim {L.get("sim_state")}: {L.get("sim_error")}')
                   + ('' if L['success'] else f' FAILED: {L["reason"]}'))
         ratios = [r['learned']['quality']['length_ratio'] for r in res['new_situations'] if r['learned']['success']]
@@ -533,6 +538,9 @@ def main():
                   f' of {len(res["new_situations"])} paths; deviation beyond the object\'s extent for the arm '
                   f'(imitation arm {100 * FREE_REACH:.0f} cm clear) max '
                   f'{max(r["learned"]["quality"]["free_deviation_m"] for r in res["new_situations"] if r["learned"]["success"]):.3f} m')
+        bounds = [r['above_bound'] for r in res['new_situations']]
+        print(f'  shortest path over the grown object keeping the imitation\'s top view (gripper, hand and fingers '
+              f'clear; a lower bound for above): median {np.median(bounds):.2f}, max {max(bounds):.2f}')
         if peer is not None:
             print_peer(res['new_situations'])
         checks.update(checks_for(name, mode, res))

@@ -2,6 +2,7 @@
 import numpy as np
 import pytest
 
+from manip_learning_ros.adaptation import path_quality
 from manip_learning_ros.adaptation.feedback_trajectories import nudge, resample
 from manip_learning_ros.robot.kinematics import BaxterArm
 from manip_learning_ros.paths import share_path
@@ -49,6 +50,22 @@ def test_above_passes_over_the_centre_also_when_y_went_around(situation):
     assert np.min(np.linalg.norm(P_bar - obstacle[:3], axis=1)) >= obstacle[3] + MARGIN - 5e-3
     assert np.linalg.norm(P_bar[t, :2] - obstacle[:2]) < 0.3 * obstacle[3]    # over the centre
     assert P_bar[t, 2] > obstacle[2] + obstacle[3]
+    went = arm.fk_positions(y)[t, :2] - obstacle[:2]
+    went /= np.linalg.norm(went)   # the side y went around
+    assert np.min((P_bar[:, :2] - obstacle[:2]) @ went) > -0.01   # back over the centre, not 2 cm beyond it
+
+
+def test_above_is_the_shortest_way_over_a_tall_obstacle(situation):
+    """Over an obstacle far above the imitation, 'above' climbs from the start straight to where it clears
+    the obstacle and from there to the goal (the taut string of path_quality.upper_hull), never below y."""
+    arm, y_D, obstacle = situation
+    P_D = arm.fk_positions(y_D)
+    tall = obstacle + [0.0, 0.0, 0.06, 0.0]
+    P = arm.fk_positions(nudge(arm, y_D, tall[None], 'above', margin=MARGIN))
+    need = np.array([max(0.0, tall[2] + np.sqrt(max((tall[3] + MARGIN) ** 2 - np.sum((p[:2] - tall[:2]) ** 2), 0.0))
+                         - p[2]) if np.linalg.norm(p[:2] - tall[:2]) < tall[3] + MARGIN else 0.0 for p in P_D])
+    assert path_quality.length_ratio(P, P_D) <= 1.02 * path_quality.taut_length_ratio(P_D, need)
+    assert np.min(P[:, 2] - P_D[:, 2]) > -2e-3 and np.min(np.linalg.norm(P - tall[:3], axis=1)) > tall[3]
 
 
 def test_nudge_rejects_bad_requests(situation):

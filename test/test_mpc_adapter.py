@@ -302,3 +302,25 @@ def test_the_generated_code_does_not_grow_with_the_horizon(arm, tmp_path):
         MPCAdapter(arm, horizon=horizon, n_obstacles=1)._generate_code(str(source))
         sizes.append(source.stat().st_size)
     assert sizes[1] < 1.2 * sizes[0], sizes
+
+
+def test_over_a_tall_obstacle_the_path_is_the_taut_passage(arm, adapter, imitation):
+    """Over an object that stands far above the imitation, the MPC follows the 'above' passage (its guide,
+    the shortest way over the object for the gripper and fingers, feedback_trajectories.taut_lift) as its
+    imitation terms' reference, within 1 % of its length and a few per cent of what the geometry allows
+    (path_quality.taut_length_ratio); tracking the imitation it climbed in walls at the imitation's time."""
+    from manip_learning_ros.adaptation.feedback_trajectories import gripper_lift
+    y_D, sigma_D, P_D = imitation
+    spheres = np.array([[*(P_D[T // 2, :2]), z, 0.05] for z in (P_D[T // 2, 2] - 0.02, P_D[T // 2, 2] + 0.05)])
+    w = adapter.layout.initial()
+    w[adapter.layout.obstacle(0, 'above')] = 40.0
+    res = adapter.adapt(y_D, sigma_D, adapter.make_context(y_D, sigma_D, spheres, np.zeros(2, int)), w)
+    assert res.success and res.passage == 'above', res.reason
+    label, guide, _ = best_passage(arm, y_D, sigma_D, spheres, w, adapter.layout, groups=np.zeros(2, int))
+    assert label == 'above'
+    P = arm.fk_positions(res.y)
+    assert path_quality.passage_side(P, spheres) == 'above'
+    ratio = path_quality.length_ratio(P, P_D)
+    assert ratio <= 1.01 * path_quality.length_ratio(arm.fk_positions(guide), P_D)
+    assert ratio <= 1.06 * path_quality.taut_length_ratio(P_D, gripper_lift(arm, y_D, P_D, P_D, spheres, 1e-3))
+    assert np.min(res.step_clearance) >= -1e-6

@@ -10,7 +10,7 @@ def test_the_chosen_side_is_committed_and_the_side_weight_only_acts_around():
     w = lay.initial()
     w[lay.O[1]] = [0.0, 5.0, -30.0, 60.0]                       # obstacle 1: clear, above, beside, side
     above = committed_weights(w, lay, 'above', 1)
-    assert list(above[lay.O[1]]) == [0.0, W_COMMIT, 0.0, 0.0]   # over it: no side, no pull toward its axis
+    assert list(above[lay.O[1]]) == [0.0, 0.0, 0.0, 0.0]   # over it the guide leads: no side, no pull to its axis
     around = committed_weights(w, lay, 'around right', 1)
     assert list(around[lay.O[1]]) == [0.0, 5.0, W_COMMIT, 60.0]  # the learned side weight is kept, not raised
     w[lay.O[1].start + 2] = 3.0

@@ -73,3 +73,15 @@ def test_side_of_an_object_of_several_spheres():
     assert pq.passage_side(middle, stack) == 'through'
     assert pq.passage_side(middle, stack[:2]) == 'above'
     assert pq.passage_side(beside, stack) == 'around'
+
+
+def test_the_taut_string_over_lifted_points():
+    """upper_hull / taut_length_ratio: over a 0.3 m lift on the middle fifth of a 1 m line, the shortest way is
+    0.5 + 0.2 + 0.5 m (a straight climb from the start to the lift, across it, down to the goal)."""
+    s = np.linspace(0.0, 1.0, 101)
+    P_D = np.stack([np.zeros(101), s, np.zeros(101)], axis=1)
+    lift = np.where(np.abs(s - 0.5) <= 0.1 + 1e-9, 0.3, 0.0)
+    hull_s, hull_z = pq.upper_hull(s, P_D[:, 2], lift)
+    assert np.allclose(hull_s, [0.0, 0.4, 0.6, 1.0]) and np.allclose(hull_z, [0.0, 0.3, 0.3, 0.0])
+    assert pq.taut_length_ratio(P_D, lift) == pytest.approx(1.2)
+    assert pq.taut_length_ratio(P_D, np.zeros(101)) == pytest.approx(1.0)

@@ -9,15 +9,19 @@ that one direction by the smallest amount that puts it `margin` outside every ob
 ("above") or, for "around", `margin` outside the vertical cylinder of the sphere's radius wherever
 the waypoint is within the sphere's height band.  Before that, the other side's deviation of y is undone:
 for "around" waypoints that pass over the obstacle are lowered to at most half a radius above its centre
-(beside it, not over it), for "above" waypoints that pass beside it are moved sideways onto its centre
-line (over it, not diagonally beside and above it, also when y went around, up to BESIDE_BAND = 6 cm
-outside its cylinder + margin: the MPC keeps the fingers out of the obstacle, so its gripper point passes
-4-6 cm outside the cylinder, and with the band at 0 such a path got an 'above' feedback equal to y,
-e(i) = 0, measured in evidence_ch3's knife; a feedback that kept y's
-sideways detour would teach a diagonal direction whose horizontal part flips sign between updates), and
-the displacement profile is smoothed (running maximum under a Gaussian of width_fraction * T steps)
-so the correction is smooth and covers the whole stretch near the obstacle, and it is tapered linearly
-to zero over the first / last width_fraction * T / 2 steps (start and end of y unchanged).
+(beside it, not over it), for "above" waypoints that pass beside it (across the motion, start to goal,
+outside the footprint; a path crossing the footprint off-centre stays) are moved sideways onto its centre
+line, never beyond it (over it, not diagonally beside and above it, also when y went around, up to
+BESIDE_BAND = 6 cm outside its cylinder + margin: the MPC keeps the fingers out of the obstacle, so its
+gripper point passes 4-6 cm outside the cylinder, and with the band at 0 such a path got an 'above'
+feedback equal to y, e(i) = 0, measured in evidence_ch3's knife; a feedback that kept y's sideways detour
+would teach a diagonal direction whose horizontal part flips sign between updates).  The "around"
+displacement profile is smoothed (running maximum under a Gaussian of width_fraction * T steps) so the
+correction is smooth and covers the whole stretch near the obstacle, and it is tapered linearly to zero
+over the first / last width_fraction * T / 2 steps (start and end of y unchanged); the "above" lift is
+the shortest way over what the waypoints need (taut_lift: from the start
+straight up to where the path clears the obstacle and from there to the goal; the smoothed plateau
+climbed in walls, and a 30 cm box's feedback was 2.46x the imitation's length, evidence_ch3).
 The feedback is thus the smallest correction of y toward the preferred side that clears the obstacles,
 which is what co-active learning needs (f*(y_bar) > f*(y), Sec. 3.4.3).
 
@@ -30,6 +34,7 @@ phi_D (Eq. 3.22) and co-active learning lowers w_D for joints the user never mea
 """
 import numpy as np
 
+from manip_learning_ros.adaptation import path_quality
 from manip_learning_ros.adaptation.reward_features import left_of_motion
 
 PREFERENCES = ('around', 'above')
@@ -117,11 +122,29 @@ def _clearing_step(p, u, obstacle, margin, prefer='above'):
     return float(max(0.0, -b + np.sqrt(max(disc, 0.0))))
 
 
-def nudge(arm, y, obstacles, prefer, margin=0.05, width_fraction=0.12, side=None, positions=None):
+def gripper_lift(arm, y, positions, moved, obstacles, margin):
+    """Lift (N,) of the points `moved` that puts the gripper's rigid body spheres (hand, gripper base, fingers,
+    gripper point of kinematics.BODY_SPHERES, as placed around E(y) = positions by y's posture) `margin` over
+    the obstacle spheres (K, 4)."""
+    rigid = [i for i, label in enumerate(arm.body_labels) if label not in ('elbow', 'forearm', 'wrist')]
+    reach = obstacles[:, 3][None, :] + arm.body_radii[rigid][:, None] + margin   # (n, K)
+    lift = np.zeros(len(y))
+    for t, q in enumerate(y):
+        points = arm.body_points(q)[rigid] - positions[t] + moved[t]   # (n, 3)
+        h = np.linalg.norm(points[:, None, :2] - obstacles[None, :, :2], axis=2)
+        over = h < reach
+        if np.any(over):
+            top = obstacles[None, :, 2] + np.sqrt(np.where(over, reach ** 2 - h ** 2, 0.0)) - points[:, None, 2]
+            lift[t] = max(0.0, float(np.max(np.where(over, top, 0.0))))
+    return lift
+
+
+def nudge(arm, y, obstacles, prefer, margin=0.05, width_fraction=0.12, side=None, positions=None, body_margin=None):
     """Feedback "pass <prefer> the nearest obstacle" for the adapted trajectory y (T+1, d): the smallest
     smooth displacement along the preferred direction that clears the obstacles by `margin`.  side: for
     'around', +1 / -1 passes it on the left / right of the motion (default: the side where y passes it);
-    positions: E(y) if already computed."""
+    positions: E(y) if already computed; body_margin: for 'above', also lift the gripper's rigid body spheres
+    (its fingers, hand) that much over the obstacles (gripper_lift)."""
     y = np.asarray(y, dtype=float)
     positions = arm.fk_positions(y) if positions is None else positions
     t_star, k, obs = nearest_approach(positions, obstacles)
@@ -129,13 +152,22 @@ def nudge(arm, y, obstacles, prefer, margin=0.05, width_fraction=0.12, side=None
     u = _direction(positions, t_star, obstacle, prefer, side)
     # first undo the other side's deviation: "around" lowers waypoints that pass over the obstacle to at most
     # half a radius above its centre, "above" moves waypoints that pass beside it over its centre line
-    back = np.array([0.0, 0.0, 1.0]) if prefer == 'around' else _direction(positions, t_star, obstacle, 'around')
+    if prefer == 'around':
+        back = np.array([0.0, 0.0, 1.0])
+    else:   # across the whole motion (start to goal), toward where y passes the obstacle
+        chord = positions[-1, :2] - positions[0, :2]
+        across = np.array([-chord[1], chord[0]]) / max(np.linalg.norm(chord), 1e-12)
+        back = np.r_[across if np.dot(positions[t_star, :2] - obstacle[:2], across) >= 0 else -across, 0.0]
     undo = np.zeros(len(y))
     band = BESIDE_BAND if prefer == 'above' else 0.0
     for o in obs:
         near = (np.linalg.norm(positions[:, :2] - o[:2], axis=1) < o[3] + margin + band) & \
                (positions[:, 2] < o[2] + o[3] + margin)
-        excess = positions[:, 2] - (o[2] + 0.5 * o[3]) if prefer == 'around' else (positions - o[:3]) @ back
+        if prefer == 'around':
+            excess = positions[:, 2] - (o[2] + 0.5 * o[3])
+        else:   # beside: across the motion outside the footprint (a path crossing it off-centre stays)
+            excess = (positions - o[:3]) @ back
+            near &= excess >= o[3]
         undo = np.maximum(undo, np.where(near, excess, 0.0))
     n = len(y)
     kernel = np.exp(-0.5 * ((np.arange(n)[:, None] - np.arange(n)[None, :]) / (width_fraction * (n - 1))) ** 2)
@@ -143,12 +175,31 @@ def nudge(arm, y, obstacles, prefer, margin=0.05, width_fraction=0.12, side=None
     ramp = max(1.0, 0.5 * width_fraction * (n - 1))
     taper = np.minimum(1.0, np.minimum(steps, steps[-1] - steps) / ramp)   # zero at t = 0 and t = T
     undo = np.max(kernel * np.clip(undo, 0.0, None)[None, :], axis=1) * taper    # smooth envelope
+    if prefer == 'above':   # never past the centre line: the envelope alone moved neighbours 7 cm beyond it
+        undo = np.minimum(undo, np.clip(np.min([(positions - o[:3]) @ back for o in obs], axis=0), 0.0, None))
     moved = positions - undo[:, None] * back[None, :]
     need = np.array([max(_clearing_step(p, u, o, margin, prefer) for o in obs) for p in moved])
+    if prefer == 'above' and body_margin is not None:
+        need = np.maximum(need, gripper_lift(arm, y, positions, moved, obs, body_margin))
     if not np.any(need > 0) and not np.any(undo > 0):
         return y.copy()
-    amount = np.max(kernel * need[None, :], axis=1) * taper            # smooth envelope >= need
+    if prefer == 'above':
+        amount = taut_lift(moved, need, u)
+    else:
+        amount = np.max(kernel * need[None, :], axis=1) * taper            # smooth envelope >= need
     return displace(arm, y, amount[:, None] * u[None, :] - undo[:, None] * back[None, :])
+
+
+def taut_lift(positions, need, u):
+    """Displacement (N,) along the unit direction u (3,) of the path positions (N, 3) that moves every point at
+    least need (N,) along u on the shortest way: the upper concave hull (path_quality.upper_hull), over the
+    horizontal arc length, of the points' coordinates along u moved by need and of the two ends (a taut
+    string from the start past the obstacle to the goal), never moving a point back (module docstring)."""
+    s, height = path_quality.horizontal_arc_length(positions), positions @ u
+    hull_s, hull_height = path_quality.upper_hull(s, height, need)
+    amount = np.maximum(np.interp(s, hull_s, hull_height) - height, 0.0)
+    amount[[0, -1]] = 0.0
+    return amount
 
 
 def resample(times, positions, n_steps):

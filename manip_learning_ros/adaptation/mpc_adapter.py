@@ -77,8 +77,16 @@ Implementation choices:
   whole movement with the weights in use (passages.best_passage, f = w^T phi of Eq. 3.21); while the
   window covers steps where this best candidate, the guide, leaves the imitation, ipopt from the guide
   (its first node halfway from y(t)) comes right after the RTI, and elsewhere the warm start's new nodes
-  start on it; and the chosen side's obstacle weight is at least passages.W_COMMIT while adapting, so
-  that this side is also the window's local optimum.
+  start on it; and around it the chosen side's obstacle weight is at least passages.W_COMMIT while
+  adapting, so that this side is also the window's local optimum.  Over it the guide (the imitation lifted
+  along the shortest way over the object, feedback_trajectories.taut_lift) is the reference of the imitation
+  terms phi_D and phi_P and of the obstacle features' window (AdaptationContext.y_ref, p_ref: the NLP's
+  imitation parameters) and the object's w_above is 0 while adapting:
+  tracking the imitation at its own time, the path stayed on it until the object's surface pushed it up
+  and came down only after it, climbing in walls (evidence_ch3 knife at b8057eb, boxes of 21-29 cm:
+  length ratio median 1.50 against 1.27 that the geometry allows, path_quality.taut_length_ratio), and a
+  learned w_above raised it 2-3 cm above the guide through the feature's soft rounding (3 situations:
+  1.41-1.53 against the guide's 1.29-1.36).
 * Perception uncertainty: the obstacles come from perception, off by its error (evidence_ch3: 1 cm per axis,
   one displacement per object).  Kept the 1 mm margin out of the perceived spheres, the arm was up to 2.0 cm
   inside the true ones (evidence_ch3 at e6ea72a, 20 situations).  A context therefore carries perception_std
@@ -185,6 +193,7 @@ class AdaptationContext:
         self.lefts = obstacle_lefts(self.p_D, self.obstacles)   # the side features' directions
         self._arm, self._n_max = arm, n_max
         self.guide, self.passage, self.guided = y_D, None, np.zeros(len(y_D), dtype=bool)
+        self.y_ref, self.p_ref = y_D, self.p_D   # the imitation terms' reference (module docstring)
 
     def with_obstacles(self, obstacles, groups=None):
         """Same imitation and perception error, new (perceived) obstacles (cheap: reuses E(y_D)).  The chosen passage and its guide are kept
@@ -197,6 +206,7 @@ class AdaptationContext:
         if ctx.obstacles.shape == self.obstacles.shape and \
                 np.all(np.abs(ctx.obstacles - self.obstacles) <= KEEP_PASSAGE):
             ctx.guide, ctx.passage, ctx.guided = self.guide, self.passage, self.guided
+            ctx.y_ref, ctx.p_ref = self.y_ref, self.p_ref
         return ctx
 
 
@@ -477,7 +487,7 @@ class MPCAdapter:
         obs[:K, :4], obs[:K, 4:] = ctx.obstacles, ctx.lefts
         for k in range(K):   # sphere k carries the weights of its object's slot (zero: no sphere)
             w_eff[sph.O[k]] = w[lay.O[ctx.groups[k]]]
-        return np.concatenate([y_t, ctx.y_D[times].ravel(), ctx.exp_neg_var[times].ravel(), ctx.p_D[times].ravel(),
+        return np.concatenate([y_t, ctx.y_ref[times].ravel(), ctx.exp_neg_var[times].ravel(), ctx.p_ref[times].ravel(),
                                np.diff(np.r_[t, times]), obs.T.ravel(), w_eff])
 
     def step(self, state, context, weights):
@@ -622,6 +632,8 @@ class MPCAdapter:
                                                    ctx.p_D, ctx.groups)
         ctx.guide = ctx.y_D if guide is None else guide
         ctx.guided = np.max(np.abs(ctx.guide - ctx.y_D), axis=1) > 1e-3
+        if ctx.passage == 'above':   # the guide is the imitation terms' reference (module docstring)
+            ctx.y_ref, ctx.p_ref = ctx.guide, self.arm.fk_positions(ctx.guide)
         nearest = ctx.groups[nearest_approach(ctx.p_D, ctx.obstacles)[1]] if ctx.passage is not None else 0
         learned, w = w, committed_weights(w, self.layout, ctx.passage, nearest)
         passage = (ctx.passage, rewards, time.perf_counter() - chosen)

@@ -17,8 +17,12 @@ phi(y_c) (reward_features.trajectory_features, Eq. 3.21).  Candidates in which a
 best one is the passage the MPC then follows: started on it alone (mpc_adapter), the window slid off the
 obstacle on whichever side the sphere's surface led it where the window first met it (measured: 2 of 3
 knife paths with the initial weights went around when the best candidate went above), so while it adapts
-the MPC also uses at least W_COMMIT = 20 for the chosen side's obstacle feature (committed_weights: only
-that side's reward, never above a learned weight), which makes that side the local optimum too.  The
+around an obstacle the MPC also uses at least W_COMMIT = 20 for w_beside (committed_weights: never above
+a learned weight), which makes that side the local optimum too; over it the candidate itself is the
+reference of the MPC's imitation terms (mpc_adapter) and w_above is 0.  The 'above' candidate lifts the
+imitation along the shortest way over the object (feedback_trajectories.taut_lift) until the gripper's
+rigid body spheres (hand, fingers) are BODY_MARGIN over it; a candidate whose arm still enters an obstacle
+is nudged again with MARGIN_RETRIES more margin.  The
 signed w_side (reward_features: the left / right of the imitation's motion where it passes the obstacle,
 the direction the candidates 'around left / right' are nudged in) is not raised so: with w_beside 30 and
 w_side committed to -20 on 'around right' the path stayed out longer, 3.3 cm off the imitation 5 cm past
@@ -41,13 +45,17 @@ from manip_learning_ros.adaptation.reward_features import reward, trajectory_fea
 
 CANDIDATES = (('above', None), ('around left', 1), ('around right', -1))
 GUIDE_MARGIN = 0.05   # m between the candidate's gripper point and the obstacle sphere
+BODY_MARGIN = 0.005   # m between the 'above' candidate's fingers and hand and the obstacle spheres
+MARGIN_RETRIES = (0.0, 0.02)   # m added to the margin when a candidate's arm enters an obstacle (a finger at a
+# corner of the taut 'above' lift, feedback_trajectories.taut_lift)
 W_COMMIT = 20.0       # least weight of the chosen side's obstacle feature while the MPC adapts (module docstring)
 
 
 def passage_candidates(arm, y_D, obstacles, margin=GUIDE_MARGIN, p_D=None):
     """[(label, joint path (T+1, d))] of the imitation y_D nudged over / left / right of the obstacle
     nearest to it; [] if the imitation's gripper point is already `margin` clear of every obstacle.
-    Candidates whose IK fails or whose arm enters an obstacle are left out."""
+    A candidate whose arm enters an obstacle is nudged again with MARGIN_RETRIES more margin; candidates
+    whose IK fails or whose arm still enters an obstacle are left out."""
     obstacles = np.asarray(obstacles, dtype=float).reshape(-1, 4)
     p_D = arm.fk_positions(y_D) if p_D is None else p_D
     if not len(obstacles) or np.min(np.linalg.norm(p_D[:, None, :] - obstacles[None, :, :3], axis=2)
@@ -55,26 +63,31 @@ def passage_candidates(arm, y_D, obstacles, margin=GUIDE_MARGIN, p_D=None):
         return []
     out = []
     for label, side in CANDIDATES:
-        try:
-            y_c = nudge(arm, y_D, obstacles, label.split()[0], margin=margin, side=side, positions=p_D)
-        except ValueError:   # a waypoint out of reach
-            continue
-        if min(np.min(arm.body_clearance(q, obstacles)) for q in y_c) >= 0.0:
-            out.append((label, y_c))
+        for extra in MARGIN_RETRIES:
+            try:
+                above = label == 'above'   # over it, the gripper's body spheres set the lift, not the margin
+                y_c = nudge(arm, y_D, obstacles, label.split()[0], margin=(BODY_MARGIN if above else margin) + extra,
+                            side=side, positions=p_D, body_margin=BODY_MARGIN + extra if above else None)
+            except ValueError:   # a waypoint out of reach
+                break
+            if min(np.min(arm.body_clearance(q, obstacles)) for q in y_c) >= 0.0:
+                out.append((label, y_c))
+                break
     return out
 
 
 def committed_weights(w, layout, label, k):
-    """The weights the MPC uses on passage `label` of obstacle k: w with the chosen side's obstacle
-    feature (w_Ok_above for 'above', w_Ok_beside for 'around ...') at least W_COMMIT and, over it, the
-    signed w_Ok_side 0 and w_Ok_beside at least 0 (module docstring)."""
+    """The weights the MPC uses on passage `label` of obstacle k: around it, w with w_Ok_beside at least
+    W_COMMIT; over it (where the guide is the MPC's reference, mpc_adapter) w_Ok_above and the signed
+    w_Ok_side 0 and w_Ok_beside at least 0 (module docstring)."""
     w = np.array(w, dtype=float)
-    if label is not None:
-        j = layout.obstacle(k, 'above' if label == 'above' else 'beside')
-        w[j] = max(w[j], W_COMMIT)
-        if label == 'above':
-            beside = layout.obstacle(k, 'beside')
-            w[layout.obstacle(k, 'side')], w[beside] = 0.0, max(w[beside], 0.0)
+    if label == 'above':
+        beside = layout.obstacle(k, 'beside')
+        w[[layout.obstacle(k, 'above'), layout.obstacle(k, 'side')]] = 0.0
+        w[beside] = max(w[beside], 0.0)
+    elif label is not None:
+        beside = layout.obstacle(k, 'beside')
+        w[beside] = max(w[beside], W_COMMIT)
     return w
 
 

@@ -102,6 +102,42 @@ def deviation_where_free(P, P_D, free):
     return float(np.max(dist[ok])) if np.any(ok) else 0.0
 
 
+def horizontal_arc_length(P):
+    """Arc length (N,) along the top view of the path P (N, 3) from its first point."""
+    P = np.asarray(P, dtype=float)
+    return np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(P[:, :2], axis=0), axis=1))]
+
+
+def upper_hull(s, height, lift):
+    """Vertices (s, z) of the shortest way from the first to the last point of a path given by its arc
+    length s (N,, increasing) and height (N,) that passes at least lift (N,) over every point with lift > 0:
+    the upper concave hull of those lifted points and the two ends (a taut string)."""
+    s, height, lift = (np.asarray(a, dtype=float) for a in (s, height, lift))
+    keep = lift > 0
+    keep[[0, -1]] = True
+    points = np.stack([s, height + np.where(lift > 0, lift, 0.0)], axis=1)[keep]
+    hull = []
+    for q in points[np.argsort(points[:, 0], kind='stable')]:
+        while len(hull) >= 2 and ((hull[-1][0] - hull[-2][0]) * (q[1] - hull[-2][1])
+                                  - (hull[-1][1] - hull[-2][1]) * (q[0] - hull[-2][0])) >= 0:
+            hull.pop()   # hull[-1] lies on or below the chord from hull[-2] to q
+        if hull and q[0] <= hull[-1][0]:   # the same arc length: the higher point
+            hull[-1] = q if q[1] > hull[-1][1] else hull[-1]
+            continue
+        hull.append(q)
+    hull = np.array(hull)
+    return hull[:, 0], hull[:, 1]
+
+
+def taut_length_ratio(P_D, lift):
+    """Length of the taut string over P_D lifted by lift (N,) over the length of the imitation P_D: with lift what the gripper needs
+    to pass over an object (feedback_trajectories.gripper_lift), the shortest 'above' passage that keeps the
+    imitation's top view (upper_hull over its horizontal arc length), a lower bound of what the MPC can reach
+    there (its arm, timing and margins add)."""
+    s, z = upper_hull(horizontal_arc_length(P_D), np.asarray(P_D, dtype=float)[:, 2], lift)
+    return float(np.sum(np.hypot(np.diff(s), np.diff(z)))) / max(path_length(P_D), 1e-12)
+
+
 def passage_side(P, obstacle):
     """'above', 'around' or 'through' from the whole passage over the obstacle's extent (module docstring);
     obstacle: one sphere [x, y, z, r] or the spheres (K, 4) of one object (a stack, a grid): 'around' if

@@ -87,3 +87,18 @@ def test_resample_checks_recordings():
         resample(times[::-1], q, 200)
     with pytest.raises(ValueError):
         resample(times, q[:10], 200)
+
+
+def test_above_lifts_a_path_that_crossed_the_obstacle_in_one_step(situation):
+    """A path that jumps across the obstacle between two steps has no waypoint over it to lift: the nudge
+    first spreads the jump over its neighbours (smooth_timing), so the correction passes over it."""
+    arm, y_D, obstacle = situation
+    t = int(np.argmin(np.linalg.norm(arm.fk_positions(y_D) - obstacle[:3], axis=1)))
+    y = y_D[np.r_[np.arange(t - 30), np.arange(t + 30, len(y_D)), np.full(60, len(y_D) - 1)]]
+    P = arm.fk_positions(y)
+    assert np.max(np.linalg.norm(np.diff(P, axis=0), axis=1)) > 0.15    # the jump
+    assert path_quality.passage_side(P, obstacle) == 'around'          # no waypoint over it
+    P_bar = arm.fk_positions(nudge(arm, y, obstacle[None], 'above', margin=MARGIN))
+    assert path_quality.passage_side(P_bar, obstacle) == 'above'
+    assert np.max(np.linalg.norm(np.diff(P_bar, axis=0), axis=1)) < 0.05
+    assert np.min(np.linalg.norm(P_bar - obstacle[:3], axis=1)) > obstacle[3]

@@ -38,6 +38,7 @@ from manip_learning_ros.adaptation import path_quality
 from manip_learning_ros.adaptation.reward_features import left_of_motion
 
 PREFERENCES = ('around', 'above')
+JUMP = 0.03   # m: a longer gripper step of y is spread over its neighbours before nudging (smooth_timing)
 BESIDE_BAND = 0.06   # m outside the obstacle's cylinder + margin where 'above' still undoes a detour beside it
 
 
@@ -147,6 +148,7 @@ def nudge(arm, y, obstacles, prefer, margin=0.05, width_fraction=0.12, side=None
     (its fingers, hand) that much over the obstacles (gripper_lift)."""
     y = np.asarray(y, dtype=float)
     positions = arm.fk_positions(y) if positions is None else positions
+    original, y, positions = y, *smooth_timing(arm, y, positions, width_fraction)
     t_star, k, obs = nearest_approach(positions, obstacles)
     obstacle = obs[k]
     u = _direction(positions, t_star, obstacle, prefer, side)
@@ -182,12 +184,33 @@ def nudge(arm, y, obstacles, prefer, margin=0.05, width_fraction=0.12, side=None
     if prefer == 'above' and body_margin is not None:
         need = np.maximum(need, gripper_lift(arm, y, positions, moved, obs, body_margin))
     if not np.any(need > 0) and not np.any(undo > 0):
-        return y.copy()
+        return original.copy()
     if prefer == 'above':
         amount = taut_lift(moved, need, u)
     else:
         amount = np.max(kernel * need[None, :], axis=1) * taper            # smooth envelope >= need
     return displace(arm, y, amount[:, None] * u[None, :] - undo[:, None] * back[None, :])
+
+
+def smooth_timing(arm, y, positions, width_fraction=0.12):
+    """(y, E(y)) with every gripper step longer than JUMP spread over its neighbours (the excess under a
+    Gaussian of width_fraction * T / 4 steps, the path's length kept), y re-sampled along its joint-space
+    polyline at the new arc lengths; y itself if no step is longer.  A path that crossed an object in one
+    step (28 cm at step 105 of evidence_ch3's knife learning situation) had no waypoint over it to lift."""
+    steps = np.linalg.norm(np.diff(positions, axis=0), axis=1)
+    excess = np.maximum(steps - JUMP, 0.0)
+    if not np.any(excess > 0):
+        return y, positions
+    n = len(steps)
+    kernel = np.exp(-0.5 * ((np.arange(n)[:, None] - np.arange(n)[None, :]) / max(1.0, 0.25 * width_fraction * n)) ** 2)
+    spread = (kernel / kernel.sum(axis=0)[None, :]) @ excess   # each excess spread with total kept
+    s, target = np.r_[0.0, np.cumsum(steps)], np.r_[0.0, np.cumsum(steps - excess + spread)]
+    target *= s[-1] / target[-1]
+    k = np.clip(np.searchsorted(s, target, side='right') - 1, 0, n - 1)
+    f = np.clip((target - s[k]) / np.maximum(steps[k], 1e-12), 0.0, 1.0)[:, None]
+    timed = y[k] + f * (y[k + 1] - y[k])
+    timed[[0, -1]] = y[[0, -1]]
+    return timed, arm.fk_positions(timed)
 
 
 def taut_lift(positions, need, u):

@@ -12,5 +12,5 @@
     perception_position_std: 0.0   # noise of the perceived object poses (m)
     perception_yaw_std: 0.0        # (rad)
     obstacle_margin: 0.005         # m added to the obstacle spheres d_k (the MPC keeps the fingers' body spheres out)
-    obstacle_cover_spheres: 1      # each obstacle object as this many spheres fitted to its shape, all with its name
-                                   # (4 = evidence_ch3's model; then mpc_adapter max_spheres 12, see the README)
+    obstacle_cover_spheres: 4      # each obstacle object as this many spheres fitted to its shape, all with its name
+                                   # (3 objects of 4: mpc_adapter's max_spheres 12)

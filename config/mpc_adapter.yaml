@@ -3,7 +3,7 @@
   ros__parameters:
     horizon: 11                    # T_p
     max_obstacles: 3               # objects (weight slots of the reward)
-    max_spheres: 3                 # their spheres together (the NLP's slots); 12 for 3 objects of 4-sphere covers
+    max_spheres: 12                # their spheres together (the NLP's slots): 3 objects of baxter_sim's 4-sphere covers
     perception_std: 0.0            # m per axis of the perceived obstacle centres; spheres grown by 2.5 x it
     compiled: true                 # C code of the NLP compiled once with gcc, cached
     cache_dir: ''                  # '' = $MANIP_LEARNING_HOME/casadi_cache

@@ -151,7 +151,7 @@ class Demo:
     @staticmethod
     def perceived_bowl(context):
         """The sphere [x, y, z, r] around the bowl's perceived spheres (baxter_sim reports obstacle_cover_spheres
-        per object: one by default)."""
+        per object, its 4-sphere cover by default)."""
         bowl = np.array([np.r_[cv.point_to_array(o.center), o.radius] for o in context.obstacles if o.name == 'bowl'])
         if not len(bowl):
             raise StageFailed('the bowl is not perceived')
@@ -209,8 +209,10 @@ class Demo:
         """A new start/target for the transfer skill with the bowl in the way of its imitation."""
         bowl_now = self.perceived_bowl(self.context())
         try:
+            # the sphere around the cover keeps the arm clear of it at both ends; at 0.2-0.35 of its radius
+            # below the path the cover's spheres (flatter than it) are in the imitation's way
             start, goal, _, _, centre = obstacle_situation(np.random.default_rng(seed), self.promp, self.arm,
-                                                           bowl_now[3], min_end_clearance=0.02)
+                                                           bowl_now[3], depth=(0.2, 0.35), min_end_clearance=0.02)
         except ValueError as exc:
             raise StageFailed(str(exc)) from exc
         reply = self.call(ImitateMovement, '/promp_imitator/imitate', ImitateMovement.Request(

@@ -24,8 +24,7 @@ Result = ExecuteJointTrajectory.Result
 
 @pytest.fixture(scope='module')
 def sim():
-    node = NodeProcess('baxter_sim', 'sim_under_test', {'scene': 'table_bowl', 'real_time_factor': 3.0,
-                                                        'obstacle_cover_spheres': 4})
+    node = NodeProcess('baxter_sim', 'sim_under_test', {'scene': 'table_bowl', 'real_time_factor': 3.0})
     client = Client('sim_test_client')
     client.states = client.collect(JointState, '/robot/joint_states')
     client.contacts = client.collect(ContactEvents, '/robot/contacts')
@@ -74,7 +73,7 @@ def test_joint_states_clock_and_task_context(sim):
     wait_until(lambda: sim.contexts, 10.0, 'no task context')
     ctx = sim.contexts[-1]
     assert 'bowl' in ctx.object_names
-    # the bowl as its sphere cover (obstacle_cover_spheres 4), every sphere named after it
+    # the bowl as its sphere cover (obstacle_cover_spheres, 4 by default), every sphere named after it
     bowl = sorted((o.radius, o.center.x, o.center.y, o.center.z) for o in ctx.obstacles if o.name == 'bowl')
     assert len(bowl) == 4 and all(r > 0.03 for r, *_ in bowl)
     assert ctx.table_surface.z == pytest.approx(-0.1)

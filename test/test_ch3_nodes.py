@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Point
 from rclpy.action import ActionClient
 
@@ -34,10 +35,9 @@ pytestmark = pytest.mark.integration
 def graph(tmp_path_factory):
     home = tmp_path_factory.mktemp('ch3')
     params = {'coactive': {'weights_dir': str(home / 'coactive')}}
-    nodes = {'sim': NodeProcess('baxter_sim', 'ch3_sim', {'scene': 'table_bowl', 'real_time_factor': 3.0,
-                                                            'obstacle_cover_spheres': 4}),
+    nodes = {'sim': NodeProcess('baxter_sim', 'ch3_sim', {'scene': 'table_bowl', 'real_time_factor': 3.0}),
              'promp': NodeProcess('promp_imitator', 'ch3_promp', {'model_file': str(home / 'transfer.json')}),
-             'mpc': NodeProcess('mpc_adapter', 'ch3_mpc', {'compiled': False, 'max_spheres': 12}),
+             'mpc': NodeProcess('mpc_adapter', 'ch3_mpc', {}),   # the defaults: 4-sphere covers, 12 slots, compiled
              'coactive': NodeProcess('coactive_feedback', 'coactive_feedback', params['coactive'])}
     client = Client('ch3_test_client')
     client.nodes, client.params = nodes, params
@@ -45,13 +45,24 @@ def graph(tmp_path_factory):
     client.weights = client.collect(RewardWeights, '/reward_weights', WEIGHTS_QOS)
     client.contexts = client.collect(TaskContext, '/perception/task_context')
     client.contacts = client.collect(ContactEvents, '/robot/contacts', 50)
+    client.diagnostics = client.collect(DiagnosticArray, '/diagnostics')
     client.action = ActionClient(client.node, ExecuteJointTrajectory, '/robot/limb/left/follow_joint_trajectory')
     client.home = home
-    try:
+    try:   # the adaptations below run on the compiled NLP (its gcc build starts with the node: an empty cache)
+        wait_until(lambda: compiled_in_use(client), 600.0, 'mpc_adapter did not report its compiled NLP in use')
         yield client
     finally:
         client.close()
         stop_all(nodes)
+
+def compiled_in_use(graph):
+    """Whether ch3_mpc reported on /diagnostics that it adapts with the compiled NLP; a failed compilation
+    fails the test."""
+    reports = [s for d in graph.diagnostics for s in d.status if s.name == 'ch3_mpc']
+    failed = [s.message for s in reports if 'compiling the NLP failed' in s.message]
+    assert not failed, failed
+    return any(s.message == 'compiled NLP in use' for s in reports)
+
 
 def transfer_ends():
     """Start and goal of the longest training transfer (0.49 m): with an 8 cm ball midway the whole arm is

@@ -105,7 +105,9 @@ Implementation choices:
   goal posture that is itself in collision is reported before the first step (y(T) = y_D(T) could
   not hold).  A failed RTI leaves the previous solution as the warm start of the ipopt attempts.
 * compiled=True generates C code of the NLP functions (objective, constraints, gradients, exact
-  Hessian) and of the RTI's QP data, compiles it once with gcc -O1 (sizes and times above) and caches the library by content hash under $MANIP_LEARNING_CACHE or ~/.cache/manip_learning_ros; without a compiler it falls back to
+  Hessian) and of the RTI's QP data, compiles it once with gcc -O1 (sizes and times above; at nice 10:
+  while mpc_adapter_node compiled at normal priority in a fresh clone, make demo's microwave stage failed
+  in 2 of 2 runs at load 9-14, passing with a cached library) and caches the library by content hash under $MANIP_LEARNING_CACHE or ~/.cache/manip_learning_ros; without a compiler it falls back to
   casadi's SX virtual machine (compile_status tells which).  A cached library is loaded only from a
   folder of this user that group and others cannot write, and only if its SHA-256 is the one recorded
   beside it when it was built (else it is rebuilt; a foreign or shared folder means the VM).  casadi's
@@ -151,6 +153,7 @@ RTI_MIN_CURVATURE = 1e-4   # smallest eigenvalue of a node's Hessian block in th
 FAR_CENTRE = np.array([10.0, 10.0, 10.0])
 KEEP_PASSAGE = 0.02   # m: an obstacle update within this keeps the passage chosen (AdaptationContext.with_obstacles)
 UNCERTAINTY_K = 2.5   # a perceived obstacle sphere is grown by this many standard deviations of the perception error
+COMPILE_NICENESS = 10   # gcc yields the cores to the simulator and planner (module docstring, compiled=True)
 
 
 def inflate_obstacles(obstacles, perception_std=0.0, k=UNCERTAINTY_K):
@@ -451,7 +454,8 @@ class MPCAdapter:
                 self.compile_status = 'no C compiler: using the casadi virtual machine'
                 return None
             out = os.path.join(tmp, 'lib.so')
-            proc = subprocess.run([compiler, '-O1', '-shared', '-fPIC', source, '-o', out],
+            nice = [shutil.which('nice'), '-n', str(COMPILE_NICENESS)] if shutil.which('nice') else []
+            proc = subprocess.run(nice + [compiler, '-O1', '-shared', '-fPIC', source, '-o', out],
                                   capture_output=True, text=True)
             if proc.returncode != 0:
                 self.compile_status = f'compilation failed: {proc.stderr.strip()[:200]}'

@@ -68,7 +68,7 @@ class BaxterSimNode(Node):
                                        'spheres d_k (m); the MPC keeps the body spheres of the arm, fingers included, out of '
                                        'them', 0.0, 0.5,
                                        on_change=setter(self, 'obstacle_margin'))
-        self.cover_spheres = declare(self, 'obstacle_cover_spheres', 1, 'spheres per obstacle object on '
+        self.cover_spheres = declare(self, 'obstacle_cover_spheres', 4, 'spheres per obstacle object on '
                                      '/perception/task_context (its sphere cover, all with the object\'s name; '
                                      '1: one sphere around it)', 1, 8, on_change=setter(self, 'cover_spheres'))
         self.status = Status(self)

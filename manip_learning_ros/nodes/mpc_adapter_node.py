@@ -38,7 +38,7 @@ class MpcAdapterNode(Node):
         super().__init__('mpc_adapter')
         horizon = declare(self, 'horizon', 11, 'MPC prediction horizon T_p (steps)', 2, 100)
         n_obstacles = declare(self, 'max_obstacles', 3, 'obstacle objects: weight slots of the reward', 1, 10)
-        n_spheres = declare(self, 'max_spheres', 3, 'obstacle spheres of all objects together: sphere slots of '
+        n_spheres = declare(self, 'max_spheres', 12, 'obstacle spheres of all objects together: sphere slots of '
                             'the NLP (at least max_obstacles)', 1, 30)
         self.perception_std = declare(self, 'perception_std', 0.0, 'standard deviation (m per axis) of the '
                                       f'perceived obstacle centres: the arm is kept out of the spheres grown by '
@@ -50,8 +50,8 @@ class MpcAdapterNode(Node):
         self.status = Status(self)
         self.arm = BaxterArm('left')
         # serves at once with casadi's virtual machine; the compiled NLP (with the real-time iteration's QP
-        # data: 459 s at load 16 the first time, then cached) replaces it when it is ready, progress on
-        # /diagnostics meanwhile
+        # data: 39 s for 12 sphere slots at load 4.6 the first time, bench_ch3, then cached) replaces it when
+        # it is ready, progress on /diagnostics meanwhile
         self.adapter = MPCAdapter(self.arm, horizon=horizon, n_obstacles=n_obstacles, compiled=False,
                                   n_spheres=n_spheres)
         self.compiler = self.compile_failure = None

@@ -9,6 +9,8 @@ import sys
 import tempfile
 import xml.etree.ElementTree as ET
 
+import numpy as np
+
 PACKAGE = 'manip_learning_ros'
 _SOURCE_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -51,14 +53,16 @@ def baxter_urdf_path():
     return os.path.join(baxter_description_dir(), 'urdf', 'baxter.urdf')
 
 
-def baxter_simulation_urdf_path(keep=('left_gripper', 'right_gripper')):
+def baxter_simulation_urdf_path(keep=('left_gripper', 'right_gripper'), welded=None):
     """The Baxter URDF for pybullet without its placeholder frames: fixed leaf links without collision
     geometry (camera, range finder, accelerometer, display, interface-button frames; 0.1 g each) except the
     frames in `keep` (the gripper endpoints the simulator reads). Every link is one more body of the
-    multibody in every physics step; without these 15 a step takes about 12 % less time. Mesh references
-    become absolute paths. The file is named by its content's hash and written (atomically) to the temporary
-    directory if it is not there yet."""
+    multibody in every physics step; without these 15 a step takes about 12 % less time. welded: {joint name:
+    position (rad or m)} of joints made fixed at that position (weld_joints). Mesh references become absolute
+    paths. The file is named by its content's hash and written (atomically) to the temporary directory if it
+    is not there yet."""
     root = ET.parse(baxter_urdf_path()).getroot()
+    weld_joints(root, welded or {})
     links = {link.get('name'): link for link in root.findall('link')}
     pruned = True
     while pruned:  # a frame whose only children were pruned becomes a leaf
@@ -72,6 +76,33 @@ def baxter_simulation_urdf_path(keep=('left_gripper', 'right_gripper')):
                 root.remove(links.pop(child))
                 pruned = True
     return _write_urdf(root, 'baxter_sim')
+
+
+def weld_joints(root, positions):
+    """Make the named revolute/prismatic joints of a URDF tree fixed at the given positions (rad about the
+    axis, m along it), the position baked into the joint's origin: the child links stay where they are at
+    that position, and the joint is no degree of freedom of the multibody any more."""
+    from scipy.spatial.transform import Rotation
+    joints = {j.get('name'): j for j in root.findall('joint')}
+    for name, value in positions.items():
+        joint = joints[name]
+        if joint.get('type') not in ('revolute', 'continuous', 'prismatic'):
+            raise ValueError(f'joint {name!r} is {joint.get("type")}, not revolute or prismatic')
+        origin = joint.find('origin')
+        if origin is None:
+            origin = ET.SubElement(joint, 'origin')
+        xyz = np.array(origin.get('xyz', '0 0 0').split(), float)
+        rotation = Rotation.from_euler('xyz', np.array(origin.get('rpy', '0 0 0').split(), float))
+        axis = np.array(joint.find('axis').get('xyz').split(), float) if joint.find('axis') is not None \
+            else np.array([1.0, 0.0, 0.0])
+        axis = axis / np.linalg.norm(axis)
+        if joint.get('type') == 'prismatic':
+            xyz = xyz + rotation.apply(axis * float(value))
+        else:
+            rotation = rotation * Rotation.from_rotvec(axis * float(value))
+        origin.set('xyz', ' '.join(repr(float(v)) for v in xyz))
+        origin.set('rpy', ' '.join(repr(float(v)) for v in rotation.as_euler('xyz')))
+        joint.set('type', 'fixed')
 
 
 def arm_link_names(names, limb):

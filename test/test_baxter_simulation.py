@@ -446,3 +446,31 @@ def test_scene_switch_and_reset(sim):
     assert set(sim.scene.objects) == {'knife', 'duck'}
     sim.reset()
     assert sim.sim_time == 0.0 and sim.contact_events() == []
+
+
+def test_one_arm_simulation_welds_the_other_arm_where_it_stands(sim):
+    """limbs=('left',): the right arm (home, fingers open) and the head are welded, 9 degrees of freedom are
+    left; every link is where the full model has it at reset, and the left arm tracks a trajectory as in the
+    full model (the fixed base decouples the arms; the solver's shared iterations leave 6e-6 rad)."""
+    import pybullet as pb
+    one = BaxterSimulation('microwave', limbs=('left',))
+    full = BaxterSimulation('microwave')
+    try:
+        assert len(one._movable) == 9 and one.limbs == ('left',)
+        for s in (one, full):
+            s.reset()
+        links = [pb.getLinkState(s.robot, j, physicsClientId=s.client)[4]
+                 for s in (one, full) for j in range(pb.getNumJoints(s.robot, physicsClientId=s.client))]
+        n = len(links) // 2
+        assert np.allclose(links[:n], links[n:], atol=1e-9)
+        q0 = full.joint_positions('left')
+        times, pos = _smooth(q0, q0 + np.array([0.5, 0.3, -0.4, 0.5, 0.6, -0.4, 0.8]), 2.0)
+        ends = [s.execute_trajectory('left', s.joint_names['left'], times, pos)[1].q_actual for s in (one, full)]
+        assert ends[0].shape == ends[1].shape and np.max(np.abs(ends[0] - ends[1])) < 1e-4
+        with pytest.raises(ValueError, match='welded'):
+            one.joint_positions('right')
+        with pytest.raises(ValueError, match='subset'):
+            BaxterSimulation(limbs=('middle',))
+    finally:
+        one.close()
+        full.close()

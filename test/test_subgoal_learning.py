@@ -272,7 +272,7 @@ def test_a_states_episodes_are_a_function_of_its_seed():
         planners = _runner(load_task('microwave')).planners.values()
         return rec['history'], rec['mu'], sum(p.queries - p.direct - p.reused for p in planners)
     history, mu, searches = run()
-    learn_state('microwave', [0.9, 0.25, 0.0, 0.5], iterations=1, k=2, seed=0)
+    learn_state('microwave', [0.9, 0.25, 0.0, 0.5], iterations=1, k=4, seed=3)
     again, mu_again, _ = run()
     assert searches > 0
     assert again == history and mu_again == mu

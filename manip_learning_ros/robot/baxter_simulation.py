@@ -38,19 +38,23 @@ from manip_learning_ros.robot.trajectories import Tracking, TrajectoryStatus, pl
 HOME = np.array([0.0, -0.55, 0.0, 0.75, 0.0, 1.26, 0.0])  # rad, both arms' posture after reset
 
 
+
 class BaxterSimulation:
     """Baxter in pybullet: joint states, JointCommand, trajectories, grippers, contacts and scenes.
 
     scene: shipped name, YAML path or dict (see scenes.load_scene_spec); time_step in s (<= 1/240);
     seed of the perception noise; command_timeout in s of sim time; speed_ratio of POSITION_MODE (fraction
-    of the URDF velocity limits); gravity on/off; pybullet motor position/velocity gains. Per limb,
-    `joint_names[limb]` (7,) and the URDF limits `lower`, `upper` (7,) rad, `velocity_limits` (7,) rad/s,
-    `effort_limits` (7,) N m.
+    of the URDF velocity limits); gravity on/off; pybullet motor position/velocity gains. limbs: the arms
+    simulated (default both); without one, that arm (joints at HOME, fingers open) and the head are welded
+    (paths.weld_joints): the multibody loses those 12 degrees of freedom, and with the fixed base they never
+    moved the other arm, so one arm's episodes run the same in less time (README, chapter 4). Per simulated
+    limb, `joint_names[limb]` (7,) and the URDF limits `lower`, `upper` (7,) rad, `velocity_limits` (7,)
+    rad/s, `effort_limits` (7,) N m.
     """
 
     def __init__(self, scene='empty', gui=False, time_step=1.0 / 240.0, seed=0, command_timeout=0.2,
                  speed_ratio=0.3, gravity=True, position_gain=0.6, velocity_gain=1.0,
-                 scene_overrides=None):
+                 scene_overrides=None, limbs=LIMBS):
         if not (0 < time_step <= 1.0 / 240.0):
             raise ValueError(f'time_step must be in (0, 1/240] s, got {time_step}')
         if not (command_timeout > 0 and 0 < speed_ratio <= 1.0):
@@ -58,13 +62,22 @@ class BaxterSimulation:
         self.time_step, self.command_timeout, self.speed_ratio = float(time_step), float(command_timeout), \
             float(speed_ratio)
         self.seed = seed
+        if not limbs or any(limb not in LIMBS for limb in limbs):
+            raise ValueError(f'limbs must be a non-empty subset of {LIMBS}, got {limbs}')
+        self.limbs = tuple(limb for limb in LIMBS if limb in limbs)
+        welded = {}
+        for limb in [limb for limb in LIMBS if limb not in self.limbs]:
+            welded.update(zip(ARM_JOINTS[limb], HOME.tolist()))
+            welded.update(zip(GRIPPER_JOINTS[limb], (GRIPPER_STROKE, -GRIPPER_STROKE)))
+        if welded:
+            welded['head_pan'] = 0.0
         self.gravity = bool(gravity)
         self.client = pb.connect(pb.GUI if gui else pb.DIRECT)
         c = self.client
         pb.setTimeStep(self.time_step, physicsClientId=c)
         pb.setGravity(0, 0, -9.81 if gravity else 0.0, physicsClientId=c)
         pb.setPhysicsEngineParameter(deterministicOverlappingPairs=1, physicsClientId=c)
-        self.robot = pb.loadURDF(baxter_simulation_urdf_path(), useFixedBase=True,
+        self.robot = pb.loadURDF(baxter_simulation_urdf_path(welded=welded), useFixedBase=True,
                                  flags=pb.URDF_USE_INERTIA_FROM_FILE, physicsClientId=c)
         self._joint_index, self._link_index, self._link_name = {}, {}, {}
         info = {}
@@ -75,43 +88,49 @@ class BaxterSimulation:
         self._movable = [j for j, inf in info.items() if inf[2] != pb.JOINT_FIXED]
         self._max_force = {j: info[j][10] for j in self._movable}
         self.limits = {}
-        for limb in LIMBS:
+        for limb in self.limbs:
             urdf = np.array([info[self._joint_index[n]][8:12] for n in ARM_JOINTS[limb]])  # lower, upper, effort, vmax
             self.limits[limb] = JointLimits(limb, list(ARM_JOINTS[limb]), urdf[:, 0], urdf[:, 1], urdf[:, 3],
                                             urdf[:, 2])
-        self.joint_names = {limb: self.limits[limb].names for limb in LIMBS}
-        self.lower = {limb: self.limits[limb].lower for limb in LIMBS}
-        self.upper = {limb: self.limits[limb].upper for limb in LIMBS}
-        self.velocity_limits = {limb: self.limits[limb].velocity for limb in LIMBS}
-        self.effort_limits = {limb: self.limits[limb].effort for limb in LIMBS}
-        self._idx = {limb: [self._joint_index[n] for n in ARM_JOINTS[limb]] for limb in LIMBS}
-        self._gravity = GravityCompensation(c, self.robot, self._idx['left'] + self._idx['right'], self._movable)
-        self._arm_rows = {limb: [self._movable.index(j) for j in self._idx[limb]] for limb in LIMBS}
+        self.joint_names = {limb: self.limits[limb].names for limb in self.limbs}
+        self.lower = {limb: self.limits[limb].lower for limb in self.limbs}
+        self.upper = {limb: self.limits[limb].upper for limb in self.limbs}
+        self.velocity_limits = {limb: self.limits[limb].velocity for limb in self.limbs}
+        self.effort_limits = {limb: self.limits[limb].effort for limb in self.limbs}
+        self._idx = {limb: [self._joint_index[n] for n in ARM_JOINTS[limb]] for limb in self.limbs}
+        self._gravity = GravityCompensation(c, self.robot, sum((self._idx[limb] for limb in self.limbs), []),
+                                            self._movable)
+        self._arm_rows = {limb: [self._movable.index(j) for j in self._idx[limb]] for limb in self.limbs}
         self._q_movable = None  # positions of the movable joints read after the last step (None: not since reset)
         self._arms = {limb: ArmController(c, self.robot, self._idx[limb], self.limits[limb], self.time_step,
                                           self.command_timeout, self.speed_ratio, position_gain, velocity_gain)
-                      for limb in LIMBS}
-        self._finger_idx = {limb: [self._joint_index[n] for n in GRIPPER_JOINTS[limb]] for limb in LIMBS}
-        self._finger_rows = {limb: [self._movable.index(j) for j in self._finger_idx[limb]] for limb in LIMBS}
-        self._gripper_frame = {limb: self._link_index[f'{limb}_gripper'] for limb in LIMBS}
+                      for limb in self.limbs}
+        self._finger_idx = {limb: [self._joint_index[n] for n in GRIPPER_JOINTS[limb]] for limb in self.limbs}
+        self._finger_rows = {limb: [self._movable.index(j) for j in self._finger_idx[limb]] for limb in self.limbs}
+        self._gripper_frame = {limb: self._link_index[f'{limb}_gripper'] for limb in self.limbs}
         prefix = {'left': 'l_gripper_', 'right': 'r_gripper_'}
         self._grippers = {limb: Gripper(c, self.robot, self._finger_idx[limb], tuple(
             {self._link_index[prefix[limb] + f'{side}_finger'], self._link_index[prefix[limb] + f'{side}_finger_tip']}
-            for side in 'lr'), self._link_index[f'{limb}_gripper_base_link'], self.time_step) for limb in LIMBS}
+            for side in 'lr'), self._link_index[f'{limb}_gripper_base_link'], self.time_step) for limb in self.limbs}
         limb_of_link = {}
         for j, link in self._link_name.items():
-            for limb in LIMBS:
+            for limb in LIMBS:  # a welded arm is still touched by what it touches
                 if link.startswith((f'{limb}_', prefix[limb])) and link not in (
                         f'{limb}_arm_mount', f'{limb}_torso_itb'):
                     limb_of_link[j] = limb
         self._contacts = ContactLog(c, self.robot, limb_of_link, self._link_name)
-        self._home = {limb: HOME.copy() for limb in LIMBS}
+        self._home = {limb: HOME.copy() for limb in self.limbs}
         self._fk_arms = {}
         self._goal_counter = 0  # goal ids stay unique over resets
-        self._traj = {limb: None for limb in LIMBS}
+        self._traj = {limb: None for limb in self.limbs}
         self.scene = None
         self._loaded_state = None  # pybullet snapshot of the physics just after the scene was loaded
         self.load_scene(scene, overrides=scene_overrides)
+
+    def _check_limb(self, limb):
+        check_limb(limb)
+        if limb not in self.limbs:
+            raise ValueError(f'limb {limb!r} is welded in this simulation (limbs={self.limbs})')
 
     # ------------------------------------------------------------------ lifecycle / scenes
     def close(self):
@@ -141,7 +160,7 @@ class BaxterSimulation:
         (PREEMPTED, 'aborted by a scene reset'). The physics starts from its snapshot taken when the scene was
         loaded (pybullet's contact caches included), so that what runs after a reset does not depend on what
         ran before it: without it, the same episode after other ones differed in its costs by up to 4e-14."""
-        for limb in LIMBS:
+        for limb in self.limbs:
             if self._traj[limb] is not None:
                 self._end_goal(limb, 'aborted', PREEMPTED, 'aborted by a scene reset')
         self._release_all()
@@ -151,7 +170,7 @@ class BaxterSimulation:
         self._step_count = 0
         self._contacts.reset()
         arm_positions = arm_positions or {}
-        for limb in LIMBS:
+        for limb in self.limbs:
             q = self._home[limb] if limb not in arm_positions else self.limits[limb].check_positions(
                 self.joint_names[limb], arm_positions[limb], 'arm_positions')
             for j, qj in zip(self._idx[limb], q):
@@ -162,11 +181,11 @@ class BaxterSimulation:
             current = pb.getJointState(self.robot, j, physicsClientId=self.client)[0]
             pb.setJointMotorControl2(self.robot, j, pb.POSITION_CONTROL, targetPosition=current,
                                      force=self._max_force[j], physicsClientId=self.client)
-        self._traj = {limb: None for limb in LIMBS}
-        self._status = {limb: None for limb in LIMBS}
+        self._traj = {limb: None for limb in self.limbs}
+        self._status = {limb: None for limb in self.limbs}
         self._gravity.reset()
         self._q_movable = None
-        for limb in LIMBS:
+        for limb in self.limbs:
             self._grippers[limb].reset()
             self._arms[limb].hold()
         self.scene.reset()
@@ -177,7 +196,7 @@ class BaxterSimulation:
         (18,) rad or m, velocity (18,), effort (18,) N m or N). Efforts are the motor torques (the commanded
         ones in torque mode)."""
         names, pos, vel, eff = [], [], [], []
-        for limb in LIMBS:
+        for limb in self.limbs:
             q, dq, tau = self._arms[limb].measured()
             names += self.joint_names[limb]
             pos += q.tolist()
@@ -193,12 +212,12 @@ class BaxterSimulation:
 
     def joint_positions(self, limb):
         """Measured joint positions (7,) rad of a limb in the order of joint_names[limb]."""
-        check_limb(limb)
+        self._check_limb(limb)
         return self._arms[limb].measured()[0]
 
     def endpoint_state(self, limb):
         """Pose of the `<limb>_gripper` frame in `base`: (position (3,) m, quaternion xyzw (4,))."""
-        check_limb(limb)
+        self._check_limb(limb)
         s = pb.getLinkState(self.robot, self._gripper_frame[limb], computeForwardKinematics=True,
                             physicsClientId=self.client)
         return np.array(s[4]), np.array(s[5])
@@ -213,7 +232,7 @@ class BaxterSimulation:
         A command ends an active trajectory of the limb (aborted, PREEMPTED, 'preempted by a joint command').
         Must be repeated within command_timeout; then the limb holds the position measured at the timeout.
         """
-        check_limb(limb)
+        self._check_limb(limb)
         sel, values = self.limits[limb].check_command(mode, names, command)
         if self._traj[limb] is not None:
             self._finish(limb, 'aborted', PREEMPTED, 'preempted by a joint command')
@@ -231,7 +250,7 @@ class BaxterSimulation:
         Preempts an active goal (it ends aborted, PREEMPTED). The check of the interpolant is exact and O(number
         of points), so any duration is accepted quickly (a 1e5 s goal as fast as a 1 s one).
         """
-        check_limb(limb)
+        self._check_limb(limb)
         q_now, dq_now, _ = self._arms[limb].measured()
         traj = plan_trajectory(self._goal_counter + 1, self.limits[limb], names, times, positions, velocities,
                                self.sim_time, q_now, dq_now, start_time, path_tolerance, goal_tolerance,
@@ -247,13 +266,13 @@ class BaxterSimulation:
 
     def trajectory_status(self, limb):
         """TrajectoryStatus of the limb's last goal (None if none was sent since reset)."""
-        check_limb(limb)
+        self._check_limb(limb)
         return self._status[limb]
 
     def cancel_trajectory(self, limb, reason='canceled'):
         """Cancel the limb's active goal (canceled, PREEMPTED, `reason`; the arm holds where it is). Returns True
         if one was active."""
-        check_limb(limb)
+        self._check_limb(limb)
         if self._traj[limb] is None:
             return False
         self._finish(limb, 'canceled', PREEMPTED, str(reason))
@@ -325,12 +344,12 @@ class BaxterSimulation:
     # ------------------------------------------------------------------ gripper
     def command_gripper(self, limb, position, max_force=None):
         """Command the opening 0 (closed) .. 100 % (open); max_force in N (default: URDF effort 20 N)."""
-        check_limb(limb)
+        self._check_limb(limb)
         self._grippers[limb].set_command(position, max_force)
 
     def gripper_state(self, limb):
         """dict: position (% opening), command, gripping, missed, force (N on the fingers), object, attached."""
-        check_limb(limb)
+        self._check_limb(limb)
         return self._grippers[limb].state(self._contacts.now, self.scene)
 
     def _release_all(self):
@@ -347,7 +366,7 @@ class BaxterSimulation:
             raise ValueError(f'step count must be >= 0, got {n}')
         c, robot, movable = self.client, self.robot, self._movable
         for _ in range(n):
-            for limb in LIMBS:
+            for limb in self.limbs:
                 if self._traj[limb] is not None:
                     self._apply_trajectory(limb)
                 else:
@@ -360,7 +379,7 @@ class BaxterSimulation:
             self.sim_time = self._step_count * self.time_step
             q = self._q_movable = [st[0] for st in pb.getJointStates(robot, movable, physicsClientId=c)]
             self._contacts.record(self.scene, self.sim_time)
-            for limb in LIMBS:
+            for limb in self.limbs:
                 if self._traj[limb] is not None:
                     self._check_trajectory(limb, np.array([q[k] for k in self._arm_rows[limb]]))
                 self._grippers[limb].update(self._contacts.now, self.scene, [q[k] for k in self._finger_rows[limb]])

@@ -72,7 +72,8 @@ class EpisodeRunner:
         self.arm = BaxterArm(LIMB)
         # robot: an in-process BaxterSimulation (default, for learning episodes) or any object with its
         # interface, e.g. ros_robot.RosRobot for the robot on the ROS graph
-        self.sim = BaxterSimulation(self.task.scene) if robot is None else robot
+        self.sim = BaxterSimulation(self.task.scene, limbs=(LIMB,)) if robot is None else robot
+        self.own_sim = robot is None
         # plan_time: a wall-time bound of the PRM* queries (None: only their sample budget, so that an episode
         # does not depend on the machine's load)
         self.delta, self.plan_time = float(delta), plan_time
@@ -99,7 +100,13 @@ class EpisodeRunner:
         if self.state is not None and np.array_equal(state, self.state):
             return
         overrides = scene_overrides(self.task, state)
-        self.sim.load_scene(self.task.scene, overrides)
+        if self.own_sim:
+            # the simulator is built anew for each state: pybullet's results depend on how its world came about
+            # (a state learned after another one differed from the same state learned first)
+            self.sim.close()
+            self.sim = BaxterSimulation(self.task.scene, scene_overrides=overrides, limbs=(LIMB,))
+        else:
+            self.sim.load_scene(self.task.scene, overrides)
         if self.checker is None:
             self.checker = SceneCollisionChecker(self.task.scene, overrides)
         self.checker.set_object_pose(self.task.object, state[:3], state[3])

@@ -169,8 +169,11 @@ class MpcAdapterNode(Node):
             return response
         response.adapted = cv.arrays_to_joint_trajectory(self.arm.joint_names, times, result.y)
         response.success = True
+        cpu = 1e3 * result.cpu_times   # the step's own CPU time: the wall clock also counts the machine's load
         response.message = (f'adapted {len(times)} steps, min clearance {np.round(result.min_clearance, 3).tolist()} m, '
-                            f'{response.mean_step_time * 1000:.1f} ms/step')
+                            f'{response.mean_step_time * 1000:.1f} ms/step (CPU median {np.median(cpu):.2f}, p99 '
+                            f'{np.percentile(cpu, 99):.2f} ms; {int(np.sum(~result.rti))} of {len(cpu)} steps by ipopt; '
+                            f'{"compiled" if adapter.compile_status.startswith(("compiled", "cached")) else "casadi VM"})')
         out = AdaptedTrajectory(imitation=imitation, adapted=response.adapted, context=context,
                                 weights=response.weights, min_clearance=response.min_clearance,
                                 mean_step_time=response.mean_step_time, max_step_time=response.max_step_time,

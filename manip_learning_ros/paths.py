@@ -53,16 +53,21 @@ def baxter_urdf_path():
     return os.path.join(baxter_description_dir(), 'urdf', 'baxter.urdf')
 
 
-def baxter_simulation_urdf_path(keep=('left_gripper', 'right_gripper'), welded=None):
+def baxter_simulation_urdf_path(keep=('left_gripper', 'right_gripper'), welded=None, visuals=True):
     """The Baxter URDF for pybullet without its placeholder frames: fixed leaf links without collision
     geometry (camera, range finder, accelerometer, display, interface-button frames; 0.1 g each) except the
     frames in `keep` (the gripper endpoints the simulator reads). Every link is one more body of the
     multibody in every physics step; without these 15 a step takes about 12 % less time. welded: {joint name:
-    position (rad or m)} of joints made fixed at that position (weld_joints). Mesh references become absolute
-    paths. The file is named by its content's hash and written (atomically) to the temporary directory if it
-    is not there yet."""
+    position (rad or m)} of joints made fixed at that position (weld_joints). visuals False: without the
+    visual geometry, which nothing but the GUI uses (pybullet's Collada import of the visual meshes took 0.67
+    of the 0.70 s that loading the robot took). Mesh references become absolute paths. The file is named by
+    its content's hash and written (atomically) to the temporary directory if it is not there yet."""
     root = ET.parse(baxter_urdf_path()).getroot()
     weld_joints(root, welded or {})
+    if not visuals:
+        for link in root.findall('link'):
+            for visual in link.findall('visual'):
+                link.remove(visual)
     links = {link.get('name'): link for link in root.findall('link')}
     pruned = True
     while pruned:  # a frame whose only children were pruned becomes a leaf
@@ -117,8 +122,8 @@ def baxter_arm_collision_urdf_path(limb='left'):
     and gripper links and their ancestors (base, torso, mount), the ancestors without collision geometry.
     pybullet's closest-point query visits every link of the robot, so the 23 links a check of this arm
     against the scene does not need cost it 35-50 % of its time (kinematics, joint names and the arm's
-    collision geometry are those of the full model)."""
-    root = ET.parse(baxter_simulation_urdf_path()).getroot()
+    collision geometry are those of the full model; no visual geometry)."""
+    root = ET.parse(baxter_simulation_urdf_path(visuals=False)).getroot()
     links = {link.get('name'): link for link in root.findall('link')}
     parent = {j.find('child').get('link'): j.find('parent').get('link') for j in root.findall('joint')}
     arm = arm_link_names(links, limb)

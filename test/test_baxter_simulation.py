@@ -63,6 +63,9 @@ def test_simulation_urdf_drops_only_placeholder_frames():
     movable = [j.get('name') for j in sim_urdf.findall('joint') if j.get('type') != 'fixed']
     assert movable == [j.get('name') for j in full.findall('joint') if j.get('type') != 'fixed']
     assert 'package://' not in ET.tostring(sim_urdf, encoding='unicode')
+    bare = ET.parse(baxter_simulation_urdf_path(visuals=False)).getroot()  # what the simulator loads without GUI
+    assert not bare.findall('link/visual') and sim_urdf.findall('link/visual')
+    assert [ET.tostring(c) for c in bare.iter('collision')] == [ET.tostring(c) for c in sim_urdf.iter('collision')]
 
 
 def test_joint_state_lists_both_limbs(sim):

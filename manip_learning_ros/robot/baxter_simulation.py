@@ -77,7 +77,7 @@ class BaxterSimulation:
         pb.setTimeStep(self.time_step, physicsClientId=c)
         pb.setGravity(0, 0, -9.81 if gravity else 0.0, physicsClientId=c)
         pb.setPhysicsEngineParameter(deterministicOverlappingPairs=1, physicsClientId=c)
-        self.robot = pb.loadURDF(baxter_simulation_urdf_path(welded=welded), useFixedBase=True,
+        self.robot = pb.loadURDF(baxter_simulation_urdf_path(welded=welded, visuals=gui), useFixedBase=True,
                                  flags=pb.URDF_USE_INERTIA_FROM_FILE, physicsClientId=c)
         self._joint_index, self._link_index, self._link_name = {}, {}, {}
         info = {}

@@ -148,11 +148,13 @@ def test_resampling_keeps_the_roadmap_and_what_was_evaluated_of_it():
     st = SpatiotemporalRoadmap(runner, SubgoalPolicy.fixed('microwave'), seed=1)
     st.update(runner.perceive(), grow_seconds=0.1)
     roadmap = {k: e for k, e in st.edges.items() if k[0][0] == k[1][0] == 'r'}
-    assert roadmap and all(e.evaluated for e in roadmap.values())  # validated by PRM* in this scene
+    assert roadmap and not any(e.evaluated for e in roadmap.values())  # checked lazily, in this scene
+    checked = next(iter(roadmap.values()))
+    st._evaluate(checked)
     before, n_vertices = st.samples.copy(), len(st.V)
     st.resample(2.0)
     assert len(st.V) == n_vertices and not np.allclose(st.samples, before)
-    assert all(st.edges[k] is e for k, e in roadmap.items())
+    assert all(st.edges[k] is e for k, e in roadmap.items()) and checked.evaluated
     runner.sim.set_object_pose('microwave', [0.85, 0.2, 0.0], pb.getQuaternionFromEuler([0, 0, 0.1]))
     st.update(runner.perceive(), grow_seconds=0.0)  # the scene changed: the roadmap's edges are re-validated
     assert not any(st.edges[k].evaluated for k in roadmap)
@@ -190,3 +192,17 @@ def test_the_closed_loop_plans_on_the_estimate_and_replans_when_it_changes():
     first, last = (np.linalg.norm(np.array(info['grasp_links'][k]) - handle) for k in (0, -1))
     assert last < first and last < 0.003, (first, last)
     assert not info['reason'].startswith('reach_grasp') and 'grasp failed' not in info['reason'], info['reason']
+
+
+def test_the_reach_is_checked_on_a_roadmap_other_episodes_grew():
+    """Episodes at a state grow its reach roadmap (PRM*, which keeps no validity between queries); the closed
+    loop's first update then searches that roadmap: its edges are checked in this scene. Trusting them sent the
+    reach through the table here (the finger tip 911 N on it; the executed path's waypoints 9-39 in collision)."""
+    runner = EpisodeRunner('microwave')
+    state = np.array([0.898, 0.243, -0.044, 0.227])
+    runner.set_state(state)
+    for _ in range(3):
+        assert runner.run(load_task('microwave').mu0).success
+    info = run_closed_loop(runner, SubgoalPolicy.fixed('microwave'), state, seed=0)
+    runner.close()
+    assert info['success'], info['reason']

@@ -19,7 +19,7 @@ For the microwave (microwave.py): p1 reach_grasp (transit to the pre-grasp of g1
 (from the grasp of g1: pull to g2, release, retract; D = {1, 2}), p3 insert_push (transit with the door at
 the angle of g2 to above the wedge of (g2, g3), descent, push; D = {2, 3}): 10 + 100 + 1000 + 100 edges besides the
 roadmap's.
-The geometry-dependent edges (everything but the roadmap itself) are evaluated lazily: Dijkstra (heapq)
+Every edge, the spatial roadmap's too (the PRM* keeps no validity between queries), is evaluated lazily: Dijkstra (heapq)
 runs with estimated costs for edges not evaluated yet (their -log p plus the mean length of the evaluated
 edges of the same kind, or the straight-line distance), the edges of the best path are then evaluated (IK,
 collision checks; the PRM* queries last, up to the first edge that fails) and the search repeats until the
@@ -171,7 +171,10 @@ class SpatiotemporalRoadmap:
         sigma = self.policy.sigma
         self.nlp = np.array([[neg_log_prob(g, m, s) for g, m, s in zip(row, self.mu, sigma)] for row in self.samples])
         self.V, rm_edges = self.runner.planner(self.plans[0].transit).roadmap()
-        fresh = not self.edges  # first update: the roadmap edges were validated by PRM* in this scene
+        # the roadmap's edges are evaluated lazily like the others: the PRM* (primitive_planning) keeps its
+        # roadmap's geometry between queries but not its validity, so its edges and vertices may be in collision
+        # in this scene (trusting them on the first update sent the reach through the table after the same
+        # state's episodes had grown the roadmap)
         old = self.edges if keep_roadmap_edges else {}
         self.edges, self.entries, self.exits, self.anchors = {}, {}, {}, {}
         for i, j, L in rm_edges:
@@ -180,7 +183,7 @@ class SpatiotemporalRoadmap:
                 if key in old:
                     self.edges[key] = old[key]
                 else:
-                    self._add(*key, length=L).evaluated = fresh
+                    self._add(*key, length=L)
         for key in self._keys(self.plans[0].depends):  # p1's entries connect to the roadmap
             node = ('E', 0, key)
             q = (anchored or {}).get(node)

@@ -34,15 +34,18 @@ Implementation choices:
   obstacle slots (3); n_spheres gives more (mpc_adapter_node: 3 objects of 4 spheres each, 12 slots).
 * One function per node: a node's reward and its N_max soft-minimum constraints are one SX function of
   that node's y (FK, reward, constraints), the control cost of moving there from the previous node another;
-  an MX graph calls each once for all T_p nodes (Function.map) and ipopt's derivatives are casadi's AD of
-  that graph with respect to y alone (the parameters are not differentiable inputs, is_diff_in).  The RTI's
-  data is a third node function (the node's gradient, constraints, their Jacobian and its Lagrangian's
-  Hessian block) mapped the same way.  So the generated C holds each node function and its derivatives
-  once: it grows with the sphere slots, not with the horizon.  Expanded over nodes x slots x body spheres in
-  one SX graph (as before) it was 19 MB for 3 sphere slots (gcc -O1 92 CPU s, 2.2 GB) and 65 MB for 12 (not
-  compiled after 73 min, 9 GB); as node functions 2.7 MB (15 CPU s, 0.7 GB) and 7.7 MB (27 CPU s, 0.9 GB),
-  with the same adapted trajectories (bench_ch3's 9 timed runs and 24 side-by-side paths within 1.7e-12 rad)
-  and faster compiled steps (3 obstacles: CPU median 0.52 vs 0.68 ms, p99 0.73 vs 2.43 ms; load 5-6).
+  an MX graph calls each once for all T_p nodes (Function.map); ipopt's gradient and Jacobian are casadi's
+  AD of that graph with respect to y alone (the parameters are not differentiable inputs, is_diff_in).  A
+  third node function gives the node's gradient, constraints, their Jacobian and its Lagrangian's Hessian
+  block, mapped the same way: the RTI's data, and ipopt's Hessian (hess_lag: the blocks plus the control
+  cost's; by AD of the graph ipopt spent 2.8 of its 6.5 CPU s in the Hessian over bench_ch3's 200 covers
+  steps, now 1.0 of 4.5 s, median step 24 -> 16 ms, the same 3567 iterations +- 1).  So the generated C
+  holds each node function and its derivatives once: it grows with the sphere slots, not the horizon.
+  Expanded over nodes x slots x body spheres in one SX graph (as before) it was 19 MB for 3 sphere slots
+  (gcc -O1 92 CPU s, 2.2 GB) and 65 MB for 12 (not compiled after 73 min, 9 GB); now 1.1 MB (4.2 CPU s,
+  0.25 GB) and 3.8 MB (11.8 CPU s, 0.54 GB), with the same adapted trajectories (bench_ch3's 9 timed runs
+  and 24 side-by-side paths within 1.7e-12 rad of the SX graph's) and faster compiled steps (3 obstacles:
+  CPU median 0.52 vs 0.68 ms, p99 0.73 vs 2.43 ms; load 5-6).
 * Real-time iteration (Diehl's RTI): a step starts from the previous step's solution and multipliers
   moved on by one step (interpolated at the new nodes' times) and takes one full SQP step: the QP with
   the linearised constraints, the objective's gradient and the Lagrangian's exact Hessian, made
@@ -357,10 +360,11 @@ class MPCAdapter:
         # derivatives with respect to y only: the parameters are not differentiated (nor their seeds generated)
         only_y = {'is_diff_in': [True] + [False] * (len(inputs) - 1)}
         node = ca.Function('mpc_node', inputs, [reward, g], names, ['reward', 'g'], only_y)
-        lam = ca.SX.sym('lam', K)
-        rti_node = ca.Function('rti_node', inputs + [lam],
-                               [ca.gradient(-reward, y), g, ca.jacobian(g, y), ca.hessian(ca.dot(lam, g) - reward, y)[0]],
-                               names + ['lam'], ['grad', 'g', 'jac', 'hess'])
+        lam, sigma = ca.SX.sym('lam', K), ca.SX.sym('sigma')   # sigma: the objective's factor in the Lagrangian
+        rti_node = ca.Function('rti_node', inputs + [lam, sigma],
+                               [ca.gradient(-reward, y), g, ca.jacobian(g, y),
+                                ca.hessian(ca.dot(lam, g) - sigma * reward, y)[0]],
+                               names + ['lam', 'sigma'], ['grad', 'g', 'jac', 'hess'])
         # moving to y in dt equal steps costs ||dy||^2 / dt (control_step is -||dy||^2)
         move = ca.Function('mpc_move', [y, prev, dt, w_C], [w_C * control_step(CASADI_OPS, y, prev, d) / ca.fmax(dt, 1.0)],
                            ['y', 'prev', 'dt', 'wC'], ['reward'], {'is_diff_in': [True, True, False, False]})
@@ -387,21 +391,28 @@ class MPCAdapter:
                           'warm_start_bound_push': 1e-6, 'warm_start_mult_bound_push': 1e-6,
                           'mu_init': 1e-3, 'mu_strategy': 'adaptive', 'bound_relax_factor': 0.0,
                           'constr_viol_tol': 1e-7, 'linear_solver': 'mumps'}}
+        # The Lagrangian's Hessian is that of the control cost (convex, couples neighbouring nodes, constant) plus
+        # one 7x7 block per node (reward and constraints of that node): ipopt's from the nodes' blocks (casadi's
+        # AD of the whole graph took 0.74 ms per evaluation with 12 sphere slots, the blocks 0.29 ms), and the
+        # real-time iteration's QP data at a linearisation point x with multipliers lam (module docstring),
+        # whose blocks _rti makes positive definite
+        lam, sigma = ca.MX.sym('lam', G.numel()), ca.MX.sym('sigma')
+        node_data = rti_node.map('rti_nodes', 'serial', Tp, [5, 6, 8], [])
+        _, _, _, hess_blocks = node_data(Y, yD, ev, pD, dt.T, obs, w, ca.reshape(lam, K, Tp), sigma)
+        move_hess = ca.hessian(-f_moves, x)[0]
+        opts['hess_lag'] = ca.Function('nlp_hess_l', [x, params, sigma, lam],
+                                       [ca.triu(ca.diagcat(*ca.horzsplit(hess_blocks, d)) + sigma * move_hess)],
+                                       ['x', 'p', 'lam_f', 'lam_g'], ['triu_hess_gamma_x_x'])
         self.solver = ca.nlpsol('mpc', 'ipopt', nlp, opts)
-        # real-time iteration (module docstring): the QP data at a linearisation point x with multipliers lam.
-        # The Lagrangian's Hessian is that of the control cost (convex, couples neighbouring nodes) plus one
-        # 7x7 block per node (reward and constraints of that node), which _rti makes positive definite
-        lam = ca.MX.sym('lam', G.numel())
-        grad, _, jac, blocks = rti_node.map('rti_nodes', 'serial', Tp, [5, 6], [])(Y, yD, ev, pD, dt.T, obs, w,
-                                                                                 ca.reshape(lam, K, Tp))
+        grad, _, jac, blocks = node_data(Y, yD, ev, pD, dt.T, obs, w, ca.reshape(lam, K, Tp), 1.0)
         rti_data = ca.Function('rti_data', [x, params, lam],   # dense outputs: _InPlace returns their nonzeros
                                [ca.densify(e) for e in (ca.vec(grad) - ca.gradient(f_moves, x), G,
-                                                        ca.diagcat(*ca.horzsplit(jac, d)), blocks,
-                                                        ca.hessian(-f_moves, x)[0])])
+                                                        ca.diagcat(*ca.horzsplit(jac, d)), blocks, move_hess)])
         self._rti_function = rti_data   # what _generate_code writes
         if compiled:
             library = self._compiled_library(cache_dir)
             if library is not None:
+                opts.pop('hess_lag')   # the library's nlp_hess_l is that function compiled
                 self.solver = ca.nlpsol('mpc', 'ipopt', library, opts)
                 rti_data = ca.external('rti_data', library)
         self._rti_data = _InPlace(rti_data)

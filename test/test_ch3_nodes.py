@@ -170,9 +170,14 @@ def execute(graph, arm, y):
     times, velocities = execution_timing(arm, y)
     lead = 3.0
     del graph.contacts[:]
-    sent = graph.action.send_goal_async(ExecuteJointTrajectory.Goal(trajectory=cv.arrays_to_joint_trajectory(
-        arm.joint_names, times + lead, y, velocities)))
-    wait_until(sent.done, 30.0, 'trajectory goal not answered')
+    goal = ExecuteJointTrajectory.Goal(trajectory=cv.arrays_to_joint_trajectory(arm.joint_names, times + lead, y,
+                                                                               velocities))
+    # sent from the client's executor thread: sent from this one, the goal response can come in before the
+    # client registers the request and is dropped ('Ignoring unexpected goal response', rclpy issue 1123, not
+    # fixed in this rclpy; 2 of 7 runs here ended 'trajectory goal not answered')
+    task = graph.executor.create_task(graph.action.send_goal_async, goal)
+    wait_until(lambda: task.done() and task.result().done(), 30.0, 'trajectory goal not answered')
+    sent = task.result()
     assert sent.result().accepted
     result = sent.result().get_result_async()
     wait_until(result.done, 120.0 + 4.0 * (times[-1] + lead), 'execution did not finish')

@@ -21,7 +21,7 @@ the yaw (README, chapter 4), and regresses only the subgoals the state explains 
 True), state_explained: a one-way ANOVA of the first iteration's successful samples, where every state
 samples from N(mu0, Sigma_g)); the others keep the constant mean of the tuned subgoals, since regressing them
 carried only sampling noise to new poses (README). L = 2 iterations by default (the full 625-state grid
-took 28 min with them with the earlier task model; now about 75 min on 2 workers, extrapolated, README); the
+took 28 min with them with the earlier task model; now 2140 CPU s, 18-28 min on 2 workers, extrapolated, README); the
 shipped policy used L = 3 on the stride-2 grid, where the sampled episodes' success rose over all three (README).
 
 Parallelism: the unit of work is one training state (all its iterations run in one worker, so the per-state

@@ -43,8 +43,9 @@
   (path_quality.passage_side): 'around' if no point is over a footprint of the object's spheres, 'above'
   if every point over one is higher than that sphere's centre, 'through' otherwise.  What the geometry
   allows: the shortest path over the MPC's grown model of the object that keeps the imitation's top view
-  and the gripper, hand and fingers clear (path_quality.taut_length_ratio of feedback_trajectories.
-  gripper_lift), a lower bound of the length ratio of any path over it (the forearm is left out).
+  and the gripper, hand and fingers clear, at most BACK_ON_PATH off the imitation where its whole arm is
+  FREE_REACH clear of the object (path_quality.taut_length_ratio of feedback_trajectories.gripper_lift), a
+  lower bound of the length ratio of any path over it that meets the deviation goal (the forearm is left out).
 e(i) is measured in joint space against the fixed feedback, which the MPC cannot reproduce exactly
 (other posture / timing), so it converges to a plateau above 0.
 Exit status 1 if any check fails (the failed checks are printed).
@@ -375,8 +376,9 @@ def scenario(name, mode, kinds, box_size, promp, arm, adapter, out, iterations, 
         PnD = arm.fk_positions(yn)
         row = {'situation': k + 1, 'obstacle': true_n.tolist(), 'perceived': perc_n.tolist(), 'placed': placed_n,
                'imitation_clearance_m': arm_clearance(arm, yn, true_n),
-               'above_bound': path_quality.taut_length_ratio(PnD, gripper_lift(arm, yn, PnD, PnD, model(perc_n),
-                                                                                 adapter.margin))}
+               'above_bound': path_quality.taut_length_ratio(
+                   PnD, gripper_lift(arm, yn, PnD, PnD, model(perc_n), adapter.margin),
+                   np.where([np.min(arm.body_clearance(q, true_n)) >= FREE_REACH for q in yn], BACK_ON_PATH, np.inf))}
         status, contacts, _, _ = world.execute(arm, yn, placed_n)
         row['imitation_sim'] = {'state': status.state, 'contact': bool(contacts)}
         row['initial'] = {key: v for key, v in init.items() if key != 'y'}
@@ -540,7 +542,7 @@ def main():
                   f'{max(r["learned"]["quality"]["free_deviation_m"] for r in res["new_situations"] if r["learned"]["success"]):.3f} m')
         bounds = [r['above_bound'] for r in res['new_situations']]
         print(f'  shortest path over the grown object keeping the imitation\'s top view (gripper, hand and fingers '
-              f'clear; a lower bound for above): median {np.median(bounds):.2f}, max {max(bounds):.2f}')
+              f'clear, within {100 * BACK_ON_PATH:.0f} cm of it where its arm is free; a lower bound for above): median {np.median(bounds):.2f}, max {max(bounds):.2f}')
         if peer is not None:
             print_peer(res['new_situations'])
         checks.update(checks_for(name, mode, res))

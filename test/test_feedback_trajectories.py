@@ -57,7 +57,7 @@ def test_above_passes_over_the_centre_also_when_y_went_around(situation):
 
 def test_above_is_the_shortest_way_over_a_tall_obstacle(situation):
     """Over an obstacle far above the imitation, 'above' climbs from the start straight to where it clears
-    the obstacle and from there to the goal (the taut string of path_quality.upper_hull), never below y."""
+    the obstacle and from there to the goal (the taut string of path_quality.taut_heights), never below y."""
     arm, y_D, obstacle = situation
     P_D = arm.fk_positions(y_D)
     tall = obstacle + [0.0, 0.0, 0.06, 0.0]

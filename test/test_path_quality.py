@@ -76,12 +76,18 @@ def test_side_of_an_object_of_several_spheres():
 
 
 def test_the_taut_string_over_lifted_points():
-    """upper_hull / taut_length_ratio: over a 0.3 m lift on the middle fifth of a 1 m line, the shortest way is
-    0.5 + 0.2 + 0.5 m (a straight climb from the start to the lift, across it, down to the goal)."""
+    """taut_heights / taut_length_ratio: over a 0.3 m lift on the middle fifth of a 1 m line, the shortest way is
+    0.5 + 0.2 + 0.5 m (a straight climb from the start to the lift, across it, down to the goal); with a
+    ceiling of 5 cm over the first 0.3 m it climbs only after it, steeper and longer."""
     s = np.linspace(0.0, 1.0, 101)
     P_D = np.stack([np.zeros(101), s, np.zeros(101)], axis=1)
     lift = np.where(np.abs(s - 0.5) <= 0.1 + 1e-9, 0.3, 0.0)
-    hull_s, hull_z = pq.upper_hull(s, P_D[:, 2], lift)
-    assert np.allclose(hull_s, [0.0, 0.4, 0.6, 1.0]) and np.allclose(hull_z, [0.0, 0.3, 0.3, 0.0])
-    assert pq.taut_length_ratio(P_D, lift) == pytest.approx(1.2)
+    z = pq.taut_heights(s, P_D[:, 2], lift)
+    assert np.allclose(z, np.interp(s, [0.0, 0.4, 0.6, 1.0], [0.0, 0.3, 0.3, 0.0]), atol=1e-4)
+    assert pq.taut_length_ratio(P_D, lift) == pytest.approx(1.2, abs=1e-4)
     assert pq.taut_length_ratio(P_D, np.zeros(101)) == pytest.approx(1.0)
+    ceiling = np.where(s <= 0.3 + 1e-9, 0.05, np.inf)
+    z = pq.taut_heights(s, P_D[:, 2], lift, ceiling)
+    assert np.max(z[s <= 0.3]) <= 0.05 + 1e-9 and z[30] == pytest.approx(0.05, abs=1e-4)
+    expected = np.hypot(0.3, 0.05) + np.hypot(0.1, 0.25) + 0.2 + 0.5
+    assert pq.taut_length_ratio(P_D, lift, ceiling) == pytest.approx(expected, abs=1e-4)

@@ -19,9 +19,10 @@ would teach a diagonal direction whose horizontal part flips sign between update
 displacement profile is smoothed (running maximum under a Gaussian of width_fraction * T steps) so the
 correction is smooth and covers the whole stretch near the obstacle, and it is tapered linearly to zero
 over the first / last width_fraction * T / 2 steps (start and end of y unchanged); the "above" lift is
-the shortest way over what the waypoints need (taut_lift: from the start
-straight up to where the path clears the obstacle and from there to the goal; the smoothed plateau
-climbed in walls, and a 30 cm box's feedback was 2.46x the imitation's length, evidence_ch3).
+the shortest way over what the waypoints need (taut_lift: from the start straight up to where the path
+clears the obstacle and from there to the goal; the smoothed plateau climbed in walls, and a 30 cm box's
+feedback was 2.46x the imitation's length, evidence_ch3); a step of y longer than JUMP is first spread over
+its neighbours (smooth_timing).
 The feedback is thus the smallest correction of y toward the preferred side that clears the obstacles,
 which is what co-active learning needs (f*(y_bar) > f*(y), Sec. 3.4.3).
 
@@ -215,14 +216,10 @@ def smooth_timing(arm, y, positions, width_fraction=0.12):
 
 def taut_lift(positions, need, u):
     """Displacement (N,) along the unit direction u (3,) of the path positions (N, 3) that moves every point at
-    least need (N,) along u on the shortest way: the upper concave hull (path_quality.upper_hull), over the
-    horizontal arc length, of the points' coordinates along u moved by need and of the two ends (a taut
-    string from the start past the obstacle to the goal), never moving a point back (module docstring)."""
-    s, height = path_quality.horizontal_arc_length(positions), positions @ u
-    hull_s, hull_height = path_quality.upper_hull(s, height, need)
-    amount = np.maximum(np.interp(s, hull_s, hull_height) - height, 0.0)
-    amount[[0, -1]] = 0.0
-    return amount
+    least need (N,) along u on the shortest way (path_quality.taut_heights over the horizontal arc length: a
+    taut string from the start past the obstacle to the goal), never moving a point back (module docstring)."""
+    height = positions @ u
+    return path_quality.taut_heights(path_quality.horizontal_arc_length(positions), height, need) - height
 
 
 def resample(times, positions, n_steps):

@@ -23,6 +23,7 @@ All functions take gripper paths as (N, 3) arrays in the base frame (E(y) of the
   points near the footprint's rim are lower than the sphere's top.
 """
 import numpy as np
+from scipy import optimize
 
 
 def path_length(P):
@@ -108,33 +109,38 @@ def horizontal_arc_length(P):
     return np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(P[:, :2], axis=0), axis=1))]
 
 
-def upper_hull(s, height, lift):
-    """Vertices (s, z) of the shortest way from the first to the last point of a path given by its arc
-    length s (N,, increasing) and height (N,) that passes at least lift (N,) over every point with lift > 0:
-    the upper concave hull of those lifted points and the two ends (a taut string)."""
+def taut_heights(s, height, lift, ceiling=None):
+    """Heights (N,) of the shortest way from the first to the last point of a path given by its arc length s
+    (N,, non-decreasing) and height (N,) that passes at least lift (N,, >= 0) over every point and at most
+    ceiling (N,, inf: no bound) over it, the ends kept: a taut string over what the lift needs, in the
+    corridor the ceiling leaves (L-BFGS-B on the polyline's length; without a ceiling the upper concave hull
+    of the lifted points)."""
     s, height, lift = (np.asarray(a, dtype=float) for a in (s, height, lift))
-    keep = lift > 0
-    keep[[0, -1]] = True
-    points = np.stack([s, height + np.where(lift > 0, lift, 0.0)], axis=1)[keep]
-    hull = []
-    for q in points[np.argsort(points[:, 0], kind='stable')]:
-        while len(hull) >= 2 and ((hull[-1][0] - hull[-2][0]) * (q[1] - hull[-2][1])
-                                  - (hull[-1][1] - hull[-2][1]) * (q[0] - hull[-2][0])) >= 0:
-            hull.pop()   # hull[-1] lies on or below the chord from hull[-2] to q
-        if hull and q[0] <= hull[-1][0]:   # the same arc length: the higher point
-            hull[-1] = q if q[1] > hull[-1][1] else hull[-1]
-            continue
-        hull.append(q)
-    hull = np.array(hull)
-    return hull[:, 0], hull[:, 1]
+    low = height + np.maximum(lift, 0.0)
+    high = np.full(len(s), np.inf) if ceiling is None else height + np.maximum(np.asarray(ceiling, dtype=float), lift)
+    low[[0, -1]] = high[[0, -1]] = height[[0, -1]]
+    ds = np.diff(s)
+
+    def length(z):
+        dz = np.diff(z)
+        seg = np.sqrt(ds ** 2 + dz ** 2 + 1e-10)
+        grad = dz / seg
+        return float(np.sum(seg)), np.r_[0.0, grad] - np.r_[grad, 0.0]
+
+    bounds = [(a, None if not np.isfinite(b) else b) for a, b in zip(low, high)]
+    z = optimize.minimize(length, low, jac=True, bounds=bounds, method='L-BFGS-B',
+                          options={'maxiter': 5000, 'ftol': 1e-10, 'gtol': 1e-7}).x
+    return np.clip(z, low, high)
 
 
-def taut_length_ratio(P_D, lift):
-    """Length of the taut string over P_D lifted by lift (N,) over the length of the imitation P_D: with lift what the gripper needs
+def taut_length_ratio(P_D, lift, ceiling=None):
+    """Length of the taut string over the imitation P_D (N, 3) lifted by lift (N,) (taut_heights over its
+    horizontal arc length, at most ceiling over it) over the length of P_D: with lift what the gripper needs
     to pass over an object (feedback_trajectories.gripper_lift), the shortest 'above' passage that keeps the
-    imitation's top view (upper_hull over its horizontal arc length), a lower bound of what the MPC can reach
-    there (its arm, timing and margins add)."""
-    s, z = upper_hull(horizontal_arc_length(P_D), np.asarray(P_D, dtype=float)[:, 2], lift)
+    imitation's top view, a lower bound of what the MPC can reach there (its arm, timing and margins add)."""
+    P_D = np.asarray(P_D, dtype=float)
+    s = horizontal_arc_length(P_D)
+    z = taut_heights(s, P_D[:, 2], lift, ceiling)
     return float(np.sum(np.hypot(np.diff(s), np.diff(z)))) / max(path_length(P_D), 1e-12)
 
 

@@ -86,10 +86,10 @@ Implementation choices:
   terms phi_D and phi_P and of the obstacle features' window (AdaptationContext.y_ref, p_ref: the NLP's
   imitation parameters) and the object's w_above is 0 while adapting:
   tracking the imitation at its own time, the path stayed on it until the object's surface pushed it up
-  and came down only after it, climbing in walls (evidence_ch3 knife at b8057eb, boxes of 21-29 cm:
-  length ratio median 1.50 against 1.27 that the geometry allows, path_quality.taut_length_ratio), and a
-  learned w_above raised it 2-3 cm above the guide through the feature's soft rounding (3 situations:
-  1.41-1.53 against the guide's 1.29-1.36).
+  and came down only after it, climbing in walls (evidence_ch3 knife at b8057eb: length ratio median 1.50;
+  tracking the guide, each path is 0.01-0.02 over its situation's bound, path_quality.taut_length_ratio,
+  evidence_ch3 at 77e735b), and a learned w_above raised it 2-3 cm above the guide through the feature's
+  soft rounding (3 situations: 1.41-1.53 against the guide's 1.29-1.36).
 * Perception uncertainty: the obstacles come from perception, off by its error (evidence_ch3: 1 cm per axis,
   one displacement per object).  Kept the 1 mm margin out of the perceived spheres, the arm was up to 2.0 cm
   inside the true ones (evidence_ch3 at e6ea72a, 20 situations).  A context therefore carries perception_std
@@ -99,7 +99,8 @@ Implementation choices:
   the grown spheres (the obstacle model in effect, ctx.obstacles), and a learner given the adapted path
   should get the same spheres (evidence_ch3.model).  Measured (evidence_ch3 at b8057eb, 20 new situations,
   initial and learned weights): the worst arm clearance to the true spheres +0.5 cm; the price is the
-  detour, 2.5 cm more on every side (the knife's climbs: length ratio median 1.50, 1.29 before).
+  detour, 2.5 cm more on every side (the knife's bound, path_quality.taut_length_ratio: median 1.27 against
+  1.16 without the growth, 12 random situations).
 * Never stuck without a reason: a step whose solve does not converge or whose next state breaks a
   constraint is solved again (ATTEMPTS): the RTI, ipopt from the previous solution, from rest at y(t)
   (the first node is then feasible), from the guide, then with a 2x and 4x longer look-ahead (the

@@ -165,7 +165,7 @@ def summarise_sweeps(task, sweeps, learned, constant):
         r.sim.reset()
         phi = r.task.features(r.sim.task_context())
         picks = {b: float(pols[b].mean(phi)[i]) for b in BASELINES}
-        near = {b: bool(good) and min(abs(v - picks[b]) for v in good) <= step / 2 for b in BASELINES}
+        near = {b: bool(good) and min(abs(v - picks[b]) for v in good) <= step / 2 + 1e-9 for b in BASELINES}
         out.append({'state': sw['state'], 'subgoal': task.primitives[i].subgoal, 'always_succeeded': good,
                     'picked': picks, 'pick_in_the_successful_values': near})
     return out
@@ -240,10 +240,13 @@ def state_dependence(records, names):
     samples from the same N(mu0, Sigma_g), so differences between the states' successful subgoals come from
     the state or from sampling alone. Per subgoal: one-way ANOVA over the states (>= 2 successes) of the
     successful samples, the share of their variance the state explains (eta^2), the spread of the per-state
-    means, and the standard error that sampling alone gives a per-state mean (sd / sqrt(successes))."""
+    means, and the standard error that sampling alone gives a per-state mean (sd / sqrt(successes)); {} with
+    fewer than 2 such states."""
     from scipy.stats import f_oneway
     out = {}
     groups = first_iteration_successes(records)
+    if len(groups) < 2:  # e.g. a learning run that has just started: nothing to compare
+        return out
     for i, name in enumerate(names):
         g = [x[:, i] for x in groups]
         allv = np.concatenate(g)
@@ -339,12 +342,12 @@ def main():
     ap.add_argument('--curve-states', type=int, default=8)
     ap.add_argument('--lambdas', type=float, nargs='+', default=[0.1, 1.0, 10.0])
     ap.add_argument('--noise-poses', type=int, default=20)
-    ap.add_argument('--sweep-states', type=float, nargs='+', default=[0.8, 0.2, -0.1, -0.5, 0.8, 0.2, -0.1, -0.25,
-                                                                      0.8, 0.2, -0.1, 0.0, 0.85, 0.25, -0.05, 0.25],
-                    help='poses [x y z yaw ...] of the subgoal sweeps')
+    ap.add_argument('--sweep-states', type=float, nargs='+',
+                    default=[c for yaw in (-0.75, -0.5, -0.25, 0.0, 0.25) for c in (0.8, 0.2, 0.0, yaw)],
+                    help='poses [x y z yaw ...] of the subgoal sweeps (default: the training yaws at the grid centre)')
     ap.add_argument('--sweep-subgoal', type=int, default=1, help='index of the swept subgoal')
-    ap.add_argument('--sweep-base', type=float, nargs='+', default=[-0.04, 0.8, 0.0], help='the other subgoals')
-    ap.add_argument('--sweep-values', type=int, default=9)
+    ap.add_argument('--sweep-base', type=float, nargs='+', default=[-0.06, 1.05, 0.0], help='the other subgoals')
+    ap.add_argument('--sweep-values', type=int, default=19, help='values across the bounds (19: 0.1 rad for g2)')
     ap.add_argument('--sweep-episodes', type=int, default=3)
     ap.add_argument('--parts', nargs='+', default=list(PARTS), choices=PARTS)
     ap.add_argument('--curves-from', default=None,

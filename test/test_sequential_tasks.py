@@ -13,7 +13,7 @@ GOOD_STATE = np.array([0.7, 0.1, -0.1, -0.5])
 def test_task_models_load():
     mw = load_task('microwave')
     assert [p.name for p in mw.primitives] == ['reach_grasp', 'pull_open', 'insert_push']
-    assert np.allclose(mw.mu0, [-0.1, 0.8, 0.0])
+    assert np.allclose(mw.mu0, [-0.1, 1.05, 0.0])  # g2: the thesis' door angle 0.8 at the range's central yaw
     pp = load_task('pick_place')
     assert [p.name for p in pp.primitives] == ['reach', 'grasp', 'transport', 'place', 'withdraw']
     spec = {'name': 'x', 'scene': 'microwave', 'object': 'microwave', 'training': {}, 'costs': {}, 'success': {},
@@ -33,14 +33,14 @@ def test_task_models_load():
 def test_training_grid():
     states = training_states('microwave')
     assert states.shape == (625, 4)
-    assert np.allclose(states.min(axis=0), [0.7, 0.1, -0.1, -0.5])
-    assert np.allclose(states.max(axis=0), [0.9, 0.3, 0.1, 0.5])
+    assert np.allclose(states.min(axis=0), [0.7, 0.1, -0.1, -0.75])
+    assert np.allclose(states.max(axis=0), [0.9, 0.3, 0.1, 0.25])
     assert training_states('microwave', 2).shape == (81, 4)
     assert training_states('microwave', 4).shape == (16, 4)
     with pytest.raises(ValueError):
         training_states('microwave', 0)
     r = random_states('microwave', 50, np.random.default_rng(0))
-    assert r.shape == (50, 4) and np.all(r[:, 3] >= -0.5) and np.all(r[:, 3] <= 0.5)
+    assert r.shape == (50, 4) and np.all(r[:, 3] >= -0.75) and np.all(r[:, 3] <= 0.25)
 
 
 @pytest.fixture(scope='module')

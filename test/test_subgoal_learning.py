@@ -162,7 +162,7 @@ def test_only_the_subgoals_the_state_explains_are_regressed():
 
 def test_policy_roundtrip_and_shipped_policy(tmp_path):
     fixed = SubgoalPolicy.fixed('microwave')
-    assert np.allclose(fixed.mean(np.array([0.5, 0.2, 0.1, 1.0, 0.0, 1.0])), [-0.1, 0.8, 0.0])
+    assert np.allclose(fixed.mean(np.array([0.5, 0.2, 0.1, 1.0, 0.0, 1.0])), load_task('microwave').mu0)
     path = os.path.join(tmp_path, 'p.json')
     fixed.save(path)
     assert np.allclose(SubgoalPolicy.load(path).W, fixed.W)

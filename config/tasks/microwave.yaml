@@ -4,8 +4,14 @@
 # pull_angle is measured in the robot's frame (the opened door's plane ends at yaw -g2 in the base frame; the
 # door angle is g2 + yaw, microwave.py "Subgoal frames"): in the microwave's frame (the thesis' wording) the
 # same door angles (near 0.7 rad) succeeded at every pose swept and a constant subgoal did as well as a learned
-# one; in the robot's frame the best g2 moves with the yaw (about 0.6 at yaw 0, 1.2-1.4 at yaw -0.5), so it
-# has to be learned per state. Sigma_g is the thesis' "known independent standard covariance", read as the
+# one; in the robot's frame the best g2 moves with the yaw, so it has to be learned per state. mu0 of g2 is the
+# thesis' 0.8 as a door angle at the training range's central yaw (-0.25): 0.8 + 0.25 = 1.05.
+# The yaw range is the thesis' width and step (1 rad, 0.25) turned by -0.25 rad: one-episode sweeps of g2 at
+# [0.8, 0.2, 0] (g1 -0.06, g3 0) succeeded for g2 1.2-1.4 at yaw -0.75, 0.9-1.2 at -0.5, 0.7-1.2 at -0.25 and
+# 0.4-1.0 at 0, so in the thesis' [-0.5, 0.5] one constant near 0.95 sat in every window (the constant
+# mean of the tuned subgoals did as well as the learned policy); with -0.75 no constant does. The arm reaches
+# the turned range better: feasible stride-2 states 18/27/27/21/12 of 27 at yaw -0.75/-0.5/-0.25/0/0.25, 7 at
+# 0.5 (README, chapter 4). Sigma_g is the thesis' "known independent standard covariance", read as the
 # exploration width the subgoals' success windows allow: one-episode sweeps of one subgoal (the others at a
 # successful sample) at 4 training states succeeded over spans of 0.14-0.18 m of grasp height (0.02 m steps;
 # the lower edge 0-0.04 m below mu0), 0.3-0.4 rad of g2 (0.1 rad steps) and 0-0.2 rad of pitch (0.1 steps):
@@ -21,15 +27,15 @@ object: microwave
 implementation: manip_learning_ros.sequential.microwave:MicrowaveTask   # the TaskImplementation of its primitives
 primitives:
   - {name: reach_grasp, subgoal: grasp_z_offset, unit: m, mu0: -0.1, sigma: 0.02, bounds: [-0.16, 0.16]}
-  - {name: pull_open, subgoal: pull_angle, unit: rad, mu0: 0.8, sigma: 0.12, bounds: [0.0, 1.8]}
+  - {name: pull_open, subgoal: pull_angle, unit: rad, mu0: 1.05, sigma: 0.12, bounds: [0.0, 1.8]}
   - {name: insert_push, subgoal: insert_pitch, unit: rad, mu0: 0.0, sigma: 0.05, bounds: [-0.9, 0.9]}
-# training states: microwave position grid and yaw grid (thesis: 5 cm, 0.25 rad -> 625 states)
+# training states: microwave position grid and yaw grid (thesis: 5 cm, 0.25 rad -> 625 states; yaw turned, above)
 training:
   position_min: [0.7, 0.1, -0.1]
   position_max: [0.9, 0.3, 0.1]
   position_step: 0.05
-  yaw_min: -0.5
-  yaw_max: 0.5
+  yaw_min: -0.75
+  yaw_max: 0.25
   yaw_step: 0.25
 costs: {w_T: 10.0, w_c: 0.1}   # eqs. 4.7-4.8: a failure (10) outweighs any path (~1-3)
 success: {door_open: 1.45}       # rad: "fully open" (door limit 1.9)

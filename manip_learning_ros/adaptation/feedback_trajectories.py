@@ -21,8 +21,8 @@ correction is smooth and covers the whole stretch near the obstacle, and it is t
 over the first / last width_fraction * T / 2 steps (start and end of y unchanged); the "above" lift is
 the shortest way over what the waypoints need (taut_lift: from the start straight up to where the path
 clears the obstacle and from there to the goal; the smoothed plateau climbed in walls, and a 30 cm box's
-feedback was 2.46x the imitation's length, evidence_ch3); a step of y longer than JUMP is first spread over
-its neighbours (smooth_timing).
+feedback was 2.46x the imitation's length, evidence_ch3).  For either preference a step of y longer than
+JUMP is first spread over its neighbours (smooth_timing).
 The feedback is thus the smallest correction of y toward the preferred side that clears the obstacles,
 which is what co-active learning needs (f*(y_bar) > f*(y), Sec. 3.4.3).
 

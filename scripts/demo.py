@@ -27,7 +27,6 @@ import time
 import numpy as np
 import rclpy
 from geometry_msgs.msg import Point
-from rclpy.action import ActionClient
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 
@@ -43,6 +42,7 @@ from manip_learning_ros.ros.graph_runner import GraphProcesses
 from manip_learning_ros.robot.kinematics import BaxterArm
 from manip_learning_ros.ros.mcap_recorder import McapRecorder
 from manip_learning_ros.ros.node_tools import SKILLS_QOS, WEIGHTS_QOS, wait_for
+from manip_learning_ros.ros.trajectory_client import ThreadSafeActionClient
 from manip_learning_ros.paths import share_path
 from manip_learning_ros.adaptation.promp import ProMP
 from manip_learning_ros.adaptation.transfer_demonstrations import load_demos, obstacle_situation
@@ -81,7 +81,7 @@ class Demo:
         node.create_subscription(RewardWeights, '/reward_weights', self.weights.append, WEIGHTS_QOS)
         self.joints = None
         node.create_subscription(JointState, '/robot/joint_states', self.on_joints, 10)
-        self.action = ActionClient(node, ExecuteJointTrajectory, '/robot/limb/left/follow_joint_trajectory')
+        self.action = ThreadSafeActionClient(node, ExecuteJointTrajectory, '/robot/limb/left/follow_joint_trajectory')
         # the operator's own model of the transfer skill, only to pick situations with the bowl in the way
         self.promp = ProMP().fit([(d['stamps'], d['positions'])
                                   for d in load_demos(share_path('data', 'transfer_demos', 'train.json'))])

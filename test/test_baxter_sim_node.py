@@ -4,7 +4,6 @@ import time
 import numpy as np
 import pytest
 from action_msgs.msg import GoalStatus
-from rclpy.action import ActionClient
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker, MarkerArray
@@ -16,6 +15,7 @@ from manip_learning_ros.ros import conversions as cv
 from manip_learning_ros.robot.kinematics import LEFT_ARM_JOINTS, BaxterArm
 from manip_learning_ros.ros.node_tools import LATCHED
 from manip_learning_ros.robot.joint_interface import PREEMPTED
+from manip_learning_ros.ros.trajectory_client import ThreadSafeActionClient
 from ros_harness import Client, NodeProcess, stop_all, wait_until
 
 pytestmark = pytest.mark.integration
@@ -33,7 +33,7 @@ def sim():
     client.scene_markers = client.collect(MarkerArray, '/visualization/scene', LATCHED)
     client.grippers = client.collect(GripperState, '/robot/end_effector/left_gripper/state')
     client.commands = client.node.create_publisher(JointCommand, '/robot/limb/left/joint_command', 10)
-    client.action = ActionClient(client.node, ExecuteJointTrajectory, '/robot/limb/left/follow_joint_trajectory')
+    client.action = ThreadSafeActionClient(client.node, ExecuteJointTrajectory, '/robot/limb/left/follow_joint_trajectory')
     try:
         wait_until(lambda: len(client.states) > 5, 60.0, 'no joint states from baxter_sim')
         assert client.action.wait_for_server(timeout_sec=30.0)

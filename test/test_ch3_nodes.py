@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Point
-from rclpy.action import ActionClient
 
 from manip_learning_msgs.action import ExecuteJointTrajectory
 from manip_learning_msgs.msg import AdaptedTrajectory, ContactEvents, ObstacleSphere, RewardWeights, TaskContext
@@ -23,6 +22,7 @@ from manip_learning_ros.robot.baxter_simulation import BaxterSimulation
 from manip_learning_ros.ros import conversions as cv
 from manip_learning_ros.robot.kinematics import BaxterArm
 from manip_learning_ros.ros.node_tools import LATCHED, WEIGHTS_QOS
+from manip_learning_ros.ros.trajectory_client import ThreadSafeActionClient
 from manip_learning_ros.paths import share_path
 from manip_learning_ros.adaptation.transfer_demonstrations import load_demos
 from manip_learning_ros.robot.scenes import models_dir
@@ -46,7 +46,7 @@ def graph(tmp_path_factory):
     client.contexts = client.collect(TaskContext, '/perception/task_context')
     client.contacts = client.collect(ContactEvents, '/robot/contacts', 50)
     client.diagnostics = client.collect(DiagnosticArray, '/diagnostics')
-    client.action = ActionClient(client.node, ExecuteJointTrajectory, '/robot/limb/left/follow_joint_trajectory')
+    client.action = ThreadSafeActionClient(client.node, ExecuteJointTrajectory, '/robot/limb/left/follow_joint_trajectory')
     client.home = home
     try:   # the adaptations below run on the compiled NLP (its gcc build starts with the node: an empty cache)
         wait_until(lambda: compiled_in_use(client), 600.0, 'mpc_adapter did not report its compiled NLP in use')
@@ -172,12 +172,8 @@ def execute(graph, arm, y):
     del graph.contacts[:]
     goal = ExecuteJointTrajectory.Goal(trajectory=cv.arrays_to_joint_trajectory(arm.joint_names, times + lead, y,
                                                                                velocities))
-    # sent from the client's executor thread: sent from this one, the goal response can come in before the
-    # client registers the request and is dropped ('Ignoring unexpected goal response', rclpy issue 1123, not
-    # fixed in this rclpy; 2 of 7 runs here ended 'trajectory goal not answered')
-    task = graph.executor.create_task(graph.action.send_goal_async, goal)
-    wait_until(lambda: task.done() and task.result().done(), 30.0, 'trajectory goal not answered')
-    sent = task.result()
+    sent = graph.action.send_goal_async(goal)   # from this thread: ThreadSafeActionClient (rclpy issue 1123)
+    wait_until(sent.done, 30.0, 'trajectory goal not answered')
     assert sent.result().accepted
     result = sent.result().get_result_async()
     wait_until(result.done, 120.0 + 4.0 * (times[-1] + lead), 'execution did not finish')

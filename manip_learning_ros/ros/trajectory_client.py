@@ -8,6 +8,10 @@
   DEADLINE_MARGIN have passed in robot time (the feedback stamps), or until the robot sent no feedback for
   SILENCE_LIMIT s of wall time (it died); then the goal is cancelled and the call reports why.
 - Shutdown: `close()` cancels the goals still running.
+- Requests from any thread: `send` is called from the caller's thread while the executor spins in another;
+  rclpy's ActionClient can then lose the answer (ros2/rclpy#1123, open): the executor may take and drop the
+  response ('Ignoring unexpected goal response') before the request is registered, and the goal's future
+  never completes. ThreadSafeActionClient closes that window.
 A goal that ends early has error code joint_interface.PREEMPTED (-6, beyond control_msgs' codes).
 """
 import threading
@@ -44,6 +48,33 @@ def heartbeat_topic(limb):
     return f'{action_name(limb)}/heartbeat'
 
 
+class ThreadSafeActionClient(ActionClient):
+    """rclpy's ActionClient whose goal, cancel and result requests may be sent from any thread: sending a
+    request and registering its future happen under one lock, and the executor passes that lock before it
+    looks a response up, so a response can no longer arrive between the two (ros2/rclpy#1123)."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._request_lock = threading.RLock()
+
+    def send_goal_async(self, *args, **kwargs):
+        with self._request_lock:
+            return super().send_goal_async(*args, **kwargs)
+
+    def _cancel_goal_async(self, goal_handle):
+        with self._request_lock:
+            return super()._cancel_goal_async(goal_handle)
+
+    def _get_result_async(self, goal_handle):
+        with self._request_lock:
+            return super()._get_result_async(goal_handle)
+
+    async def execute(self, taken_data):
+        with self._request_lock:   # a request being sent now is registered once this is passed
+            pass
+        await super().execute(taken_data)
+
+
 class TrajectoryOutcome:
     """How a goal ended: `state` succeeded/aborted/canceled/rejected/timeout, control_msgs `error_code`,
     `error_string` (reason), `rms_error` (m, gripper path RMS error reported by the robot)."""
@@ -63,7 +94,8 @@ class TrajectoryClient:
 
     def __init__(self, node, limb, callback_group=None):
         self.node = node
-        self.action = ActionClient(node, ExecuteJointTrajectory, action_name(limb), callback_group=callback_group)
+        self.action = ThreadSafeActionClient(node, ExecuteJointTrajectory, action_name(limb),
+                                             callback_group=callback_group)
         self._heartbeat = node.create_publisher(UUID, heartbeat_topic(limb), 10)
         self._running = {}  # goal UUID bytes -> ClientGoalHandle
         self._lock = threading.Lock()

@@ -1,11 +1,14 @@
+from types import SimpleNamespace
+
 import numpy as np
 import pybullet as pb
 import pytest
 
 from manip_learning_ros.sequential.episodes import HOME, EpisodeRunner
-from manip_learning_ros.sequential.microwave import (BAR_TURN, MicrowaveGeometry, PullArc, plan_grasp, plan_pull,
-                                                    pull_target, reach_grasp)
-from manip_learning_ros.sequential.task_model import PoseEstimator, features, load_task, random_states, training_states
+from manip_learning_ros.sequential.microwave import (BAR_TURN, MicrowaveGeometry, PullArc, close_on_handle, plan_grasp,
+                                                    plan_pull, pull_target, reach_grasp)
+from manip_learning_ros.sequential.task_model import (PoseEstimator, PrimitiveOutcome, features, load_task, random_states,
+                                                      training_states)
 
 GOOD_STATE = np.array([0.7, 0.1, -0.1, -0.5])
 
@@ -249,3 +252,31 @@ def test_the_pose_estimate_filters_fresh_measurements_improves_nearer_and_restar
         PoseEstimator('microwave', position_std=-0.01)
     with pytest.raises(ValueError):
         PoseEstimator('microwave', position_std=0.01, reference_distance=0.05)
+
+
+def test_a_grasp_waits_for_a_gripper_that_is_still_closing():
+    """Over ROS on a loaded machine the gripper command arrives late: 0.35 s of sim time after it the gripper
+    was still at 56-87 % (make demo's stage 6 'grasp failed'). close_on_handle waits while it still moves; a
+    gripper that stopped without gripping fails as before."""
+    class Gripper:  # starts closing 0.3 s late at 200 %/s, grips the bar at 40 % (or never: blocked at 70 %)
+        def __init__(self, blocked):
+            self.t, self.blocked = 0.0, blocked
+
+        def run(self, seconds):
+            self.t += seconds
+
+        def joint_positions(self, limb):
+            return np.zeros(7)
+
+        def command_gripper(self, limb, position):
+            pass
+
+        def gripper_state(self, limb):
+            p = max(40.0, 100.0 - 200.0 * max(0.0, self.t - 0.3))
+            p = max(p, 70.0) if self.blocked else p
+            return {'position': p, 'attached': p <= 40.0 and not self.blocked, 'object': 'microwave'}
+    for blocked in (False, True):
+        sim = Gripper(blocked)
+        runner = SimpleNamespace(sim=sim, task=SimpleNamespace(object='microwave'),
+                                 wait=lambda s, *_: (sim.run(s), PrimitiveOutcome(True, 0.0))[1])
+        assert close_on_handle(runner).success is not blocked

@@ -61,6 +61,9 @@ DOOR_RANGE = (0.1, 1.6)  # rad: door angles a pull may aim at (the door's limit 
 # after pulling to 1.10)
 BAR_TURN = 0.3
 PULL_SHORTFALL = 0.15  # rad: a pull whose door stays this far short of its target failed
+# 0.1 s waits a closing gripper gets after the first 0.35 s (while it still moves): over ROS at a load of 9-12
+# it was still at 56-87 % after 0.35 s of sim time ('grasp failed' in make demo's stage 6)
+GRASP_WAITS = 10
 
 
 class MicrowaveGeometry:
@@ -232,14 +235,24 @@ def plan_insert(runner, geo, theta, g3, q_seed):
 
 
 def close_on_handle(runner):
-    """Close the gripper on the handle once the arm has settled; PrimitiveOutcome (fails if the handle is
-    not held)."""
+    """Close the gripper on the handle once the arm has settled, waiting (up to GRASP_WAITS x 0.1 s) while it
+    still closes; PrimitiveOutcome (fails if the handle is not held)."""
     settle(runner)
     runner.sim.command_gripper(LIMB, 0.0)
     hold = runner.wait(0.35, ('handle',), 'grasp')
     if not hold.success:
         return hold
     st = runner.sim.gripper_state(LIMB)
+    for _ in range(GRASP_WAITS):  # still closing (over ROS the command arrives late on a loaded machine)
+        if st['attached'] or st['position'] < 2.0:
+            break
+        before = st['position']
+        hold = runner.wait(0.1, ('handle',), 'grasp')
+        st = runner.sim.gripper_state(LIMB)
+        if not hold.success or abs(st['position'] - before) < 0.5:  # stopped (blocked) or a collision
+            break
+    if not hold.success:
+        return hold
     if not (st['attached'] and st['object'] == runner.task.object):
         return PrimitiveOutcome(False, 0.0, f'grasp failed (gripper {st["position"]:.0f} %, object {st["object"]})')
     return PrimitiveOutcome(True, 0.0)

@@ -7,7 +7,7 @@
 # one; in the robot's frame the best g2 moves with the yaw, so it has to be learned per state. mu0 of g2 is the
 # thesis' 0.8 as a door angle at the training range's central yaw (-0.25): 0.8 + 0.25 = 1.05.
 # The yaw range is the thesis' width and step (1 rad, 0.25) turned by -0.25 rad: one-episode sweeps of g2 at
-# [0.8, 0.2, 0] (g1 -0.06, g3 0) succeeded for g2 1.2-1.4 at yaw -0.75, 0.9-1.2 at -0.5, 0.7-1.2 at -0.25 and
+# [0.8, 0.2, 0] (g1 -0.06, g3 0) succeeded for g2 1.2-1.4 at yaw -0.75, 0.9-1.4 at -0.5, 0.7-1.2 at -0.25 and
 # 0.4-1.0 at 0, so in the thesis' [-0.5, 0.5] one constant near 0.95 sat in every window (the constant
 # mean of the tuned subgoals did as well as the learned policy); with -0.75 no constant does. The arm reaches
 # the turned range better: feasible stride-2 states 18/27/27/21/12 of 27 at yaw -0.75/-0.5/-0.25/0/0.25, 7 at

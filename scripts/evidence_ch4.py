@@ -117,7 +117,8 @@ def evaluate_pose(task, state, learned, constant, episodes, seed, planner=True):
 
 def noisy_run(task, state, learned, seed, change_estimate):
     """The closed loop with the task's perception error; change_estimate: a new estimate 0.8 s into the reach.
-    grasp_error_mm: the distance of the grasp link (handle) estimate the last plan was made on from the truth."""
+    grasp_error_mm: the distance of the grasp link (handle; an object without one: its base) estimate the last plan
+    was made on from the truth."""
     r = runner(task, True)
     r.estimator.rng = np.random.default_rng(seed)
     changed = []
@@ -128,7 +129,8 @@ def noisy_run(task, state, learned, seed, change_estimate):
             changed.append(sim.sim_time)
     r.set_state(np.asarray(state))
     r.sim.reset()
-    handle = np.asarray(r.sim.task_context()['objects'][r.task.object]['grasp_link']['position'])  # the truth
+    true = r.sim.task_context()['objects'][r.task.object]
+    handle = np.asarray(true.get('grasp_link', true)['position'])  # the truth: grasp link, or the object's base
     info = run_closed_loop(r, SubgoalPolicy.from_dict(learned), np.asarray(state), perturb=perturb, seed=seed)
     error = np.array(info['grasp_links'][-1]) - handle if info['grasp_links'] else np.full(3, np.nan)
     return {'state': list(state), 'success': bool(info['success']), 'reason': info['reason'][:120],
@@ -353,9 +355,10 @@ def main():
     ap.add_argument('--curves-from', default=None,
                     help='Figs 4.4-4.5 from the states of this learning run (<policy>.states.json: its lambda, the '
                          'states where an episode succeeded) instead of new runs')
-    ap.add_argument('--policy', default=share_path('data', 'subgoal_policies', 'microwave.json'))
+    ap.add_argument('--policy', default=None, help='learned policy (default: the shipped one of --task)')
     ap.add_argument('--out', default='report/ch4')
     args = ap.parse_args()
+    args.policy = args.policy or share_path('data', 'subgoal_policies', f'{args.task}.json')
     os.makedirs(args.out, exist_ok=True)
     task = load_task(args.task)
     learned = SubgoalPolicy.load(args.policy).to_dict()

@@ -38,7 +38,6 @@ from manip_learning_ros.robot.trajectories import Tracking, TrajectoryStatus, pl
 HOME = np.array([0.0, -0.55, 0.0, 0.75, 0.0, 1.26, 0.0])  # rad, both arms' posture after reset
 
 
-
 class BaxterSimulation:
     """Baxter in pybullet: joint states, JointCommand, trajectories, grippers, contacts and scenes.
 

@@ -25,7 +25,6 @@ gamma_i in C (joint limits, eq. 4.4) and h(gamma_i) = 0 (collision free, eq. 4.5
   solution (`cartesian_path`), each joint step then bounded by delta and collision checked.
 """
 import dataclasses
-
 import time
 
 import numpy as np
@@ -209,8 +208,9 @@ class PrimitivePlanner:
     dropped for this query and the search repeats; when start and goal are not connected, BATCH uniform
     samples join the roadmap, each connected to its k_PRM* = ceil(e (1 + 1/d) log n) nearest vertices, at most
     `samples` per query. The found path is shortened (_shorten: from each waypoint the farthest free straight
-    segment, then SHORTCUTS seeded partial shortcuts). The roadmap (vertices and edges, not their validity) is kept between queries: the scene, the
-    allowed contacts and the relaxed ends change between them, so validity is only known for one query.
+    segment, then SHORTCUTS seeded partial shortcuts). The roadmap (vertices and edges, not their validity) is
+    kept between queries: the scene, the allowed contacts and the relaxed ends change between them, so
+    validity is only known for one query.
 
     Seeded (numpy Generator from `seed`) and bounded by samples, not wall time: the same queries on planners
     of the same seed give the same paths on any machine load. `time_limit` (plan, grow) adds a wall-time

@@ -426,17 +426,13 @@ class MPCAdapter:
 
     def _generate_code(self, source):
         """Write the C code of what ipopt evaluates and of the RTI's QP data to the file source (before
-        _build loads the compiled library)."""
-        cwd = os.getcwd()
-        try:
-            os.chdir(os.path.dirname(os.path.abspath(source)))
-            gen = ca.CodeGenerator(os.path.basename(source))
-            for function in [self.solver.oracle(), self._rti_function] + [self.solver.get_function(name) for name
-                                                                          in self.solver.get_function()]:
-                gen.add(function)
-            gen.generate()
-        finally:
-            os.chdir(cwd)
+        _build loads the compiled library). The folder is casadi's prefix, not the working directory: the
+        node compiles in a thread of its own, and a chdir would move the whole process."""
+        gen = ca.CodeGenerator(os.path.basename(source))
+        for function in [self.solver.oracle(), self._rti_function] + [self.solver.get_function(name) for name
+                                                                      in self.solver.get_function()]:
+            gen.add(function)
+        gen.generate(os.path.dirname(os.path.abspath(source)) + os.sep)
 
     def _compiled_library(self, cache_dir):
         """C code of the NLP functions compiled once (gcc -O1) and cached by content hash.

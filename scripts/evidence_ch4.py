@@ -13,12 +13,18 @@ approach on the true pose) and feasible if EpisodeRunner.feasible (some subgoal 
 primitive's entry and motion: the planner could find a plan); the unreachable and the reachable-but-infeasible
 fractions are reported apart and the first --poses feasible poses are evaluated. Three subgoal distributions
 N(mu_g(s), Sigma_g): the fixed initial mu0, the constant mean of the tuned subgoals (the mean over the
-training states of the shipped run's tuned means: learning without a state dependence) and the learned policy; each alone (one episode with its mean subgoals) and
-inside the planner (Algorithm 4 closed loop, 10 samples per primitive), --episodes times per pose (the PRM*
-roadmaps keep growing and the planner's seed changes, so repeated episodes are not copies; the order of
-the three rotates). Success rates per pose, 95 % intervals by a bootstrap over poses; paired comparisons
-over the same poses: the mean per-pose difference of success rates with its bootstrap interval and a
-sign-flip permutation test of it (accounts for the repeated stochastic outcomes of one pose). The planner
+training states of the shipped run's tuned means: learning without a state dependence) and the learned
+policy; each alone (one episode with its mean subgoals at the perceived state) and inside the planner
+(Algorithm 4 closed loop, 10 samples per primitive), --episodes times per pose, under --perception (default
+the task's perception error, about 1 cm and 2 degrees; 'truth': the simulator's truth, with which every
+episode of a pose alone is the same). Each episode k of pose j is an independent draw: its perception error,
+PRM* roadmaps and the planner's subgoal samples are seeded from (--seed, j, k) (EpisodeRunner.set_state), the
+same draw for the three distributions (common random numbers), so a run is reproducible from --seed
+whatever worker runs a pose. Success rates per pose, 95 % intervals by a bootstrap over poses (a cluster
+bootstrap: a pose's episodes stay together); paired comparisons over the same poses: the mean per-pose
+difference of success rates with its cluster-bootstrap interval, a sign-flip permutation test of it and a
+Wilcoxon signed-rank test of the per-pose differences (the poses are the independent units, their repeated
+stochastic outcomes are averaged within them). The planner
 also reports planning time (perception updates plus searches), edge evaluations and the subgoal samples drawn
 (the first set and every resample of run_closed_loop) per run.
 
@@ -91,22 +97,31 @@ def policies(task, learned, constant):
             'learned': SubgoalPolicy.from_dict(learned)}
 
 
-def evaluate_pose(task, state, learned, constant, episodes, seed, planner=True):
-    """--episodes rounds at one pose; in each, every distribution alone and (planner) inside the planner."""
-    r = runner(task, False)
+def episode_seed(seed, pose, episode):
+    """The seed of episode `episode` of pose `pose` in the run of --seed `seed`."""
+    return int(np.random.SeedSequence([int(seed), int(pose), int(episode)]).generate_state(1)[0])
+
+
+def evaluate_pose(task, state, learned, constant, episodes, seed, pose, planner=True, noisy=True):
+    """--episodes rounds at one pose (index `pose`); in each, every distribution alone and (planner) inside the
+    planner, on the draw of episode_seed(seed, pose, k): perception error (noisy) and roadmaps."""
+    r = runner(task, noisy)
     pols = policies(task, learned, constant)
     out = {'state': list(state), 'alone': {b: [] for b in BASELINES}, 'planner': {b: [] for b in BASELINES}}
     for k in range(int(episodes)):
         order = BASELINES[k % 3:] + BASELINES[:k % 3]
+        draw = episode_seed(seed, pose, k)
         for b in order:
-            r.set_state(np.asarray(state))
+            r.set_state(np.asarray(state), seed=draw)
             r.sim.reset()
-            g = pols[b].mean(r.task.features(r.sim.task_context()))
+            r.estimator.redraw()
+            g = pols[b].mean(r.task.features(r.perceive()))
             res = r.run(g)
             out['alone'][b].append({'success': bool(res.success), 'subgoals': g.tolist(), 'reason': res.reason[:120]})
         for b in order if planner else ():
             t0 = time.time()
-            info = run_closed_loop(r, pols[b], np.asarray(state), seed=seed + 1000 * k)
+            r.set_state(np.asarray(state), seed=draw)
+            info = run_closed_loop(r, pols[b], np.asarray(state), seed=draw)
             out['planner'][b].append({'success': bool(info['success']), 'reason': info['reason'][:120],
                                       'planning_s': float(sum(info['plan_times']) + sum(info['update_times'])),
                                       'evaluations': info.get('stats', {}).get('evaluations'),
@@ -120,14 +135,13 @@ def noisy_run(task, state, learned, seed, change_estimate):
     grasp_error_mm: the distance of the grasp link (handle; an object without one: its base) estimate the last plan
     was made on from the truth."""
     r = runner(task, True)
-    r.estimator.rng = np.random.default_rng(seed)
     changed = []
 
     def perturb(sim):
         if change_estimate and sim.sim_time > 0.8 and not changed:
             r.estimator.redraw()
             changed.append(sim.sim_time)
-    r.set_state(np.asarray(state))
+    r.set_state(np.asarray(state), seed=seed)
     r.sim.reset()
     true = r.sim.task_context()['objects'][r.task.object]
     handle = np.asarray(true.get('grasp_link', true)['position'])  # the truth: grasp link, or the object's base
@@ -215,13 +229,20 @@ def sign_flip_p(d, rng, n=20000):
     return float(np.mean(np.abs((signs * d).mean(axis=1)) >= obs - 1e-12))
 
 
+def wilcoxon_p(d):
+    """Two-sided Wilcoxon signed-rank p-value of per-pose differences d (zeros dropped); 1 if all are 0."""
+    from scipy.stats import wilcoxon
+    d = np.asarray(d, float)
+    return float(wilcoxon(d[d != 0]).pvalue) if np.any(d != 0) else 1.0
+
+
 def summarise(rows, part, rng):
     rates = {b: np.array([np.mean([e['success'] for e in r[part][b]]) for r in rows]) for b in BASELINES}
     out = {b: {'success': float(v.mean()), 'ci95': bootstrap_ci(v, rng)} for b, v in rates.items()}
     for other in ('mu0', 'constant'):
         d = rates['learned'] - rates[other]
         out[f'learned_minus_{other}'] = {'mean': float(d.mean()), 'ci95': bootstrap_ci(d, rng),
-                                         'p_sign_flip': sign_flip_p(d, rng),
+                                         'p_sign_flip': sign_flip_p(d, rng), 'p_wilcoxon': wilcoxon_p(d),
                                          'poses_better': int(np.sum(d > 0)), 'poses_worse': int(np.sum(d < 0))}
     if part == 'planner':
         for b in BASELINES:
@@ -339,6 +360,8 @@ def main():
     ap.add_argument('--candidates', type=int, default=100, help='candidate poses drawn (reachability reported)')
     ap.add_argument('--seed', type=int, default=123, help='seed of the candidate poses')
     ap.add_argument('--episodes', type=int, default=3, help='episodes per pose and distribution')
+    ap.add_argument('--perception', default='task', choices=('task', 'truth'),
+                    help="held-out episodes perceive with the task's perception error (task) or the truth")
     ap.add_argument('--workers', type=int, default=2)
     ap.add_argument('--iterations', type=int, default=4)
     ap.add_argument('--curve-states', type=int, default=8)
@@ -408,13 +431,14 @@ def main():
             curve_jobs = [ex.submit(curve, task.name, s.tolist(), lam, args.iterations, 7 + j)
                           for j, s in enumerate(curve_states) for lam in args.lambdas]
         if 'held_out' in parts:
-            pose_jobs = [ex.submit(evaluate_pose, task.name, s.tolist(), learned, constant, args.episodes, j,
-                                   j < args.planner_poses) for j, s in enumerate(poses)]
+            pose_jobs = [ex.submit(evaluate_pose, task.name, s.tolist(), learned, constant, args.episodes,
+                                   args.seed, j, j < args.planner_poses, args.perception == 'task')
+                         for j, s in enumerate(poses)]
         if 'perception' in parts:
             noise_poses = poses[:args.noise_poses]
-            noise_jobs = [ex.submit(noisy_run, task.name, s.tolist(), learned, 100 + j, False)
+            noise_jobs = [ex.submit(noisy_run, task.name, s.tolist(), learned, episode_seed(args.seed, j, 100), False)
                           for j, s in enumerate(noise_poses)]
-            change_jobs = [ex.submit(noisy_run, task.name, s.tolist(), learned, 200 + j, True)
+            change_jobs = [ex.submit(noisy_run, task.name, s.tolist(), learned, episode_seed(args.seed, j, 200), True)
                            for j, s in enumerate(noise_poses[:5])]
         sweeps = [f.result() for f in sweep_jobs]
         rows = [f.result() for f in pose_jobs]
@@ -429,7 +453,8 @@ def main():
     if 'sweep' in results:  # where this policy's and this constant's subgoals fall in the sweeps
         results['sweep']['summary'] = summarise_sweeps(task, results['sweep']['sweeps'], learned, constant)
     if 'held_out' in parts:
-        results['held_out'] = {'poses': len(rows), 'episodes_per_pose': args.episodes,
+        results['held_out'] = {'poses': len(rows), 'episodes_per_pose': args.episodes, 'seed': args.seed,
+                               'perception': task.perception if args.perception == 'task' else 'truth',
                                'planner_poses': sum(bool(r['planner']['mu0']) for r in rows),
                                'alone': summarise(rows, 'alone', rng),
                                'planner': summarise([r for r in rows if r['planner']['mu0']], 'planner', rng),
@@ -470,7 +495,7 @@ def held_out_report(results):
     lines = [f"reachable: {r['reachable']} of {r['candidates']} candidate poses (unreachable fraction "
              f"{r['unreachable_fraction']:.2f}), feasible {r['feasible']} (reachable but infeasible fraction "
              f"{r['reachable_infeasible_fraction']:.2f}); {h['poses']} feasible poses ({h['planner_poses']} in the "
-             f"planner) x {h['episodes_per_pose']} episodes"]
+             f"planner) x {h['episodes_per_pose']} episodes, perception {json.dumps(h.get('perception'))}"]
     for part in ('alone', 'planner'):
         s = h[part]
         cells = [f"{b} {s[b]['success']:.2f} [{s[b]['ci95'][0]:.2f}, {s[b]['ci95'][1]:.2f}]" for b in BASELINES]
@@ -478,7 +503,8 @@ def held_out_report(results):
         for other in ('mu0', 'constant'):
             d = s[f'learned_minus_{other}']
             lines.append(f"          learned - {other}: {d['mean']:+.2f} [{d['ci95'][0]:+.2f}, {d['ci95'][1]:+.2f}], "
-                         f"p = {d['p_sign_flip']:.3f} (poses better {d['poses_better']}, worse {d['poses_worse']})")
+                         f"p = {d['p_sign_flip']:.3f} (sign flip), {d.get('p_wilcoxon', float('nan')):.3f} "
+                         f"(Wilcoxon) (poses better {d['poses_better']}, worse {d['poses_worse']})")
     p = h['planner']
     lines.append('planner planning time median ' + ', '.join(f"{b} {p[b]['planning_s_median']:.2f} s" for b in BASELINES)
                  + f"; learned/mu0 {p['planning_time_ratio_learned_to_mu0']:.2f}; edge evaluations median "

@@ -254,6 +254,39 @@ def test_the_pose_estimate_filters_fresh_measurements_improves_nearer_and_restar
         PoseEstimator('microwave', position_std=0.01, reference_distance=0.05)
 
 
+def test_a_seeded_state_draws_its_own_perception_error():
+    """set_state(state, seed) seeds the perception error with the roadmaps: the held-out evaluation's episodes
+    of one pose are independent draws (one seed each) and reproducible in any process, whatever it ran before
+    (unseeded, the estimator's draws followed the process's history)."""
+    r = EpisodeRunner('microwave', perception='task')
+    try:
+        def look(seed, before=0):
+            for _ in range(before):
+                r.perceive()  # another episode's measurements
+            r.set_state(GOOD_STATE, seed=seed)
+            r.estimator.redraw()
+            return np.asarray(r.perceive()['objects']['microwave']['position'])
+        first = look(5)
+        assert np.array_equal(look(5, before=3), first)
+        assert not np.allclose(look(6), first)
+    finally:
+        r.close()
+
+
+def test_with_perception_error_an_episode_looks_again_at_the_pre_grasp():
+    """With the task's perception error (1 cm at home) the grasp planned from the first look closed on nothing
+    in 6 of 8 seeded episodes at GOOD_STATE (seeds 2-7); looking again at the pre-grasp, 10 cm from the handle,
+    all 8 succeeded."""
+    r = EpisodeRunner('microwave', perception='task')
+    try:
+        for seed in (2, 3, 4, 5):
+            r.set_state(GOOD_STATE, seed=seed)
+            res = r.run(np.array([0.0, 1.3, 0.0]))
+            assert res.success, (seed, res.reason)
+    finally:
+        r.close()
+
+
 def test_a_grasp_waits_for_a_gripper_that_is_still_closing():
     """Over ROS on a loaded machine the gripper command arrives late: 0.35 s of sim time after it the gripper
     was still at 56-87 % (make demo's stage 6 'grasp failed'). close_on_handle waits while it still moves; a

@@ -92,11 +92,13 @@ class EpisodeRunner:
 
     def set_state(self, state, seed=None):
         """Load the scene with the object at `state`; the collision checker is built once and re-posed.
-        seed: the state's PRM* roadmaps start anew, seeded from it (the same state and seed give the same
-        episodes in any process, whatever it ran before)."""
+        seed: the state's PRM* roadmaps start anew and the perception error is drawn afresh, both seeded from
+        it (the same state and seed give the same episodes in any process, whatever it ran before; another
+        seed, another draw of the error and of the roadmaps)."""
         state = check_state(state)
         if seed is not None:
             self.planner_seed, self.planners = int(seed), {}
+            self.estimator.rng = np.random.default_rng(int(seed))
         if self.state is not None and np.array_equal(state, self.state):
             return
         overrides = scene_overrides(self.task, state)

@@ -271,7 +271,12 @@ def check_pulled(runner, g2):
 
 
 def reach_grasp(runner, g1):
-    """p1: PRM* to the pre-grasp, approach the handle at height offset g1, close the gripper."""
+    """p1: PRM* to the pre-grasp, approach the handle at height offset g1, close the gripper. With perception
+    error (runner.estimator.noisy) the arm stops at the pre-grasp and looks again, as the closed loop does at
+    its entry (spatiotemporal_roadmap._reach_entry): the hand camera 10 cm from the handle sees it with a
+    seventh of the error (task_model.PoseEstimator), and the approach is planned again from that estimate
+    (from the first look at home alone, 1 cm of error, the fingers closed on nothing in 16-17 of 24
+    held-out episodes of each policy, at 8 poses); with the truth there is nothing new to see and it approaches without stopping."""
     geo, _ = _microwave(runner)
     grasp, why = plan_grasp(runner, geo, g1)
     if grasp is None:
@@ -279,10 +284,24 @@ def reach_grasp(runner, g1):
     plan = runner.plan_to('reach', grasp['q_pre'])
     if not plan.success:
         return PrimitiveOutcome(False, 0.0, f'reach: {plan.reason}')
-    out = runner.execute(np.vstack([plan.path, grasp['approach'][1:]]), ('handle',), 'reach',
-                         transit=len(plan.path) - 1)
+    length = 0.0
+    if runner.estimator.noisy:
+        out = runner.execute(plan.path, (), 'reach', transit=len(plan.path) - 1)
+        if not out.success:
+            return out
+        settle(runner)
+        length = out.cost_path
+        geo, _ = _microwave(runner)
+        grasp, why = plan_grasp(runner, geo, g1, seed=runner.sim.joint_positions(LIMB))
+        if grasp is None:
+            return PrimitiveOutcome(False, 0.0, f'at the pre-grasp: {why}')
+        out = runner.execute(grasp['approach'], ('handle',), 'reach approach')
+    else:
+        out = runner.execute(np.vstack([plan.path, grasp['approach'][1:]]), ('handle',), 'reach',
+                             transit=len(plan.path) - 1)
     if not out.success:
         return out
+    out.cost_path += length
     hold = close_on_handle(runner)
     if not hold.success:
         return hold

@@ -300,6 +300,11 @@ class PoseEstimator:
         self.rng = np.random.default_rng(seed)
         self.redraw()
 
+    @property
+    def noisy(self):
+        """Whether the estimate has an error (any deviation > 0); without one it is the truth."""
+        return bool(np.any(self.std > 0))
+
     def redraw(self):
         """Forget the measurements: the next call starts the estimate anew."""
         self.pose_at, self.pose_sum, self.pose_weight = None, np.zeros(4), np.zeros(4)
@@ -324,7 +329,7 @@ class PoseEstimator:
     def __call__(self, context, camera=None):
         """The context with the object's estimate in place of its true pose and joints (a copy); camera: the
         camera's position (3,) m in the base frame (None: the configured deviations)."""
-        if not np.any(self.std > 0) or self.object not in context['objects']:
+        if not self.noisy or self.object not in context['objects']:
             return context
         true = context['objects'][self.object]
         pivot = np.asarray(true.get('grasp_link', true)['position'], float)

@@ -48,8 +48,9 @@ def left_positions(state):
     return np.array([state.position[index[n]] for n in LEFT_ARM_JOINTS])
 
 
-def send(sim, names, times, positions, timeout=60.0, feedback=None):
-    goal = ExecuteJointTrajectory.Goal(trajectory=cv.arrays_to_joint_trajectory(names, times, positions))
+def send(sim, names, times, positions, timeout=60.0, feedback=None, gripper=((), ())):
+    goal = ExecuteJointTrajectory.Goal(trajectory=cv.arrays_to_joint_trajectory(names, times, positions),
+                                       gripper_times=list(gripper[0]), gripper_positions=list(gripper[1]))
     future = sim.action.send_goal_async(goal, feedback_callback=feedback)
     wait_until(future.done, timeout, 'goal not answered')
     handle = future.result()
@@ -117,6 +118,12 @@ def test_invalid_trajectories_are_rejected_with_reasons(sim):
     _, future = send(sim, LEFT_ARM_JOINTS, [0.1], [too_fast])  # 10 rad/s > 1.5 rad/s
     result = result_of(future)
     assert result.error_code == Result.INVALID_GOAL and 'velocity' in result.error_string
+    _, future = send(sim, LEFT_ARM_JOINTS, [2.0], [start], gripper=([0.5, 1.0], [0.0]))
+    result = result_of(future)
+    assert result.error_code == Result.INVALID_GOAL and 'one per gripper time' in result.error_string
+    _, future = send(sim, LEFT_ARM_JOINTS, [2.0], [start], gripper=([2.5], [0.0]))
+    result = result_of(future)
+    assert result.error_code == Result.INVALID_GOAL and 'gripper times' in result.error_string
     assert np.allclose(left_positions(sim.states[-1]), start, atol=0.01)
 
 

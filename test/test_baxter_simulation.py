@@ -289,6 +289,48 @@ def test_cancel_trajectory_holds(sim):
     assert not sim.cancel_trajectory('left')
 
 
+def test_gripper_schedule_runs_in_the_goals_time(sim):
+    sim.reset()
+    q0 = sim.joint_positions('left')
+    times, pos = _smooth(q0, q0 + np.array([0.3, 0, 0, 0, 0, 0, 0]), 2.0)
+    sim.start_trajectory('left', sim.joint_names['left'], times, pos, gripper=([0.0, 0.5, 1.5], [100.0, 0.0, 60.0]))
+    commands = []
+    while not sim.trajectory_status('left').done:
+        sim.step(1)
+        commands.append((sim.sim_time, sim.gripper_state('left')['command']))
+    t, command = np.array(commands).T
+    # each opening is commanded in the step that reaches its time, whatever the wall clock did
+    assert np.all(command[t <= 0.5] == 100.0) and np.all(command[(t > 0.5 + sim.time_step) & (t <= 1.5)] == 0.0)
+    assert np.all(command[t > 1.5 + sim.time_step] == 60.0)
+
+
+def test_gripper_schedule_of_a_canceled_goal_stops(sim):
+    sim.reset()
+    q0 = sim.joint_positions('left')
+    times, pos = _smooth(q0, q0 + np.array([0.3, 0, 0, 0, 0, 0, 0]), 2.0)
+    sim.start_trajectory('left', sim.joint_names['left'], times, pos, gripper=([0.2, 1.0], [0.0, 100.0]))
+    sim.run(0.5)
+    sim.cancel_trajectory('left')
+    sim.run(1.0)
+    assert sim.gripper_state('left')['command'] == 0.0
+
+
+@pytest.mark.parametrize('gripper,match', [
+    (([0.5, 0.2], [0.0, 100.0]), 'non-decreasing'),
+    (([0.5, 3.0], [0.0, 100.0]), r'within \[0, 2.000\]'),
+    (([-0.1], [0.0]), 'within'),
+    (([0.5], [120.0]), r'\[0, 100\]'),
+    (([0.5], [float('nan')]), 'NaN'),
+    (([0.5, 1.0], [0.0]), 'one per gripper time'),
+])
+def test_invalid_gripper_schedules_rejected(sim, gripper, match):
+    sim.reset()
+    q0 = sim.joint_positions('left')
+    with pytest.raises(TrajectoryRejected, match=match) as info:
+        sim.start_trajectory('left', ['left_s0'], [1.0, 2.0], [[q0[0]], [q0[0] + 0.1]], gripper=gripper)
+    assert info.value.error_code == ji.INVALID_GOAL and sim.trajectory_status('left') is None
+
+
 def test_joint_command_preempts_a_goal_with_a_code_and_reason(sim):
     sim.reset()
     q0 = sim.joint_positions('left')

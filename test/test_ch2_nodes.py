@@ -1,6 +1,5 @@
 """Chapter 2 over DDS: ingest replays a tracker session, the learner learns and stores the skill, a new
 movement is generated for new object locations and executed on the simulated Baxter."""
-import contextlib
 import json
 import math
 import os
@@ -21,7 +20,6 @@ from manip_learning_ros.demonstration.tracker_sessions import SETUP_FILE, read_s
 from manip_learning_ros.robot.grasping import FINGER_SPEED
 from manip_learning_ros.robot.joint_interface import GRIPPER_STROKE
 from ros_harness import Client, NodeProcess, stop_all, wait_until
-from test_ros_usage import set_parameter
 
 pytestmark = pytest.mark.integration
 DATA = share_path('data', 'demonstrations')
@@ -121,26 +119,13 @@ def test_real_recording_with_occluded_finger_gives_one_skill_per_repetition(grap
 
 
 # the sim's fingers follow their set-point at FINGER_SPEED: a full stroke (open -> closed) takes
-# GRIPPER_STROKE / FINGER_SPEED = 0.21 s, the opening crosses 50 % half-way; the learner switches the gripper
-# from the trajectory action's feedback (every 10 ms of wall time) over two DDS hops, a latency in wall time
-# that depends on the machine: at the fixture's real_time_factor 3 it was 0.16-0.31 s of sim time on a busy
-# machine (load 10), 0.64 s with a second test process beside it. So this test runs the sim in real time, as
-# the robot: 0.13-0.27 s in 42 of 44 switches (22 executions), 0.52 s (closing) and 0.34 s (opening) in one
-# with a second test process (the nodes run at nice 10 on 2 cores at a load of 10). Allowed: one full stroke
-# plus 0.5 s of latency
-GRIPPER_TOLERANCE = GRIPPER_STROKE / FINGER_SPEED + 0.5
+# GRIPPER_STROKE / FINGER_SPEED = 0.21 s, the opening crosses 50 % half-way. The learner sends the opening's
+# changes with the goal (its gripper schedule), which the sim runs in sim time, so the gripper is on time at
+# any real_time_factor and load (the fixture's 3). Allowed: one full stroke plus 0.1 s for finding the
+# trajectory's start in the joint states (before, the learner switched the gripper from the action feedback
+# and was 0.45-0.91 s late on a loaded machine even in real time)
+GRIPPER_TOLERANCE = GRIPPER_STROKE / FINGER_SPEED + 0.1
 PATH_TOLERANCE = 0.015   # m, executed gripper vs generated path at every generated sample (measured 6.6 mm)
-
-
-@contextlib.contextmanager
-def real_time(graph):
-    """The sim in real time, as the robot, while a test times the gripper: the learner commands it from the
-    action feedback with a latency in wall time, which the fixture's real_time_factor 3 triples in sim time."""
-    assert set_parameter(graph, 'ch2_sim', 'real_time_factor', 1.0).successful
-    try:
-        yield
-    finally:
-        set_parameter(graph, 'ch2_sim', 'real_time_factor', 3.0)
 
 
 def _stamp(msg):
@@ -171,10 +156,11 @@ def test_real_recording_executes_with_the_gripper_closed_over_the_learned_hold(g
     keys = np.array([[p.x, p.y, p.z] for p in skill.key_points])
     start = demo.palm[0]
     arm = BaxterArm('left')
-    joints = graph.collect(JointState, '/robot/joint_states')
-    states = graph.collect(GripperState, '/robot/end_effector/left_gripper/state')
-    with real_time(graph):
-        _execute_real_pnp(graph, arm, offline, start, keys, joints, states)
+    # deep queues: with the default 10 the test's executor, starved at a load of 7, lost 0.5-0.7 s of joint
+    # states (sim time) in the first execution, and the path error interpolated across the gap reached 13.7 mm
+    joints = graph.collect(JointState, '/robot/joint_states', 1000)
+    states = graph.collect(GripperState, '/robot/end_effector/left_gripper/state', 1000)
+    _execute_real_pnp(graph, arm, offline, start, keys, joints, states)
 
 
 def _execute_real_pnp(graph, arm, offline, start, keys, joints, states):
@@ -234,14 +220,13 @@ def test_one_dwell_recording_executes_with_the_gripper_closing_and_opening_at_th
     skill = next(s for s in graph.skills if s.name == 'press')
     assert abs(skill.key_times[0] - truth['grasp_time']) < 3 / 30.0
     assert abs(skill.key_times[-1] - truth['release_time']) < 3 / 30.0
-    states = graph.collect(GripperState, '/robot/end_effector/left_gripper/state')
+    states = graph.collect(GripperState, '/robot/end_effector/left_gripper/state', 1000)
     grasp, release = np.array(truth['grasp_position']), np.array(truth['release_position'])
     request = GenerateMovement.Request(skill_name='press', start=Point(x=0.55, y=0.35, z=0.25),
                                        grasp=Point(x=grasp[0], y=grasp[1], z=grasp[2]),
                                        release=Point(x=release[0], y=release[1], z=release[2]),
                                        duration=float(truth['duration']) * 2.5, execute=True)
-    with real_time(graph):    # at 3 x real time one of three runs at a load average of 15 measured 1.61 s
-        reply = graph.call(GenerateMovement, '/ch2_learner/generate', request, timeout=180.0)
+    reply = graph.call(GenerateMovement, '/ch2_learner/generate', request, timeout=180.0)
     assert reply.success, reply.message
     phases = np.array(reply.phases)
     times = np.array(reply.times)
@@ -254,7 +239,7 @@ def test_one_dwell_recording_executes_with_the_gripper_closing_and_opening_at_th
     assert closed.size, 'the gripper never closed'
     t_close, t_open = t[closed[0]], t[closed[-1] + 1] if closed[-1] + 1 < len(t) else t[-1]
     print(f'press executed: gripper closed {t_open - t_close:.2f} s (sim), learned hold {held[-1] - held[0]:.2f} s')
-    assert abs((t_open - t_close) - (held[-1] - held[0])) < 0.3
+    assert abs((t_open - t_close) - (held[-1] - held[0])) < 0.05     # both crossings lag by half a stroke
 
 
 def test_generate_reports_a_preempted_execution_as_failed(graph):

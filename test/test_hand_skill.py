@@ -87,6 +87,20 @@ def test_gripper_follows_the_demonstrations_own_gap_range(chop):
         gap_to_gripper_percent(human, (0.05, 0.1), object_width=0.2)
 
 
+def test_gripper_schedule_keeps_the_openings_changes(chop):
+    from manip_learning_ros.robot.arm_motion import gap_to_gripper_percent, gripper_changes
+    skill, palm, gap, truth = chop
+    m = generate(skill, palm[0], skill.key_positions[0], skill.key_positions[-1], skill.duration)
+    opening, _ = gap_to_gripper_percent(m.gripper, (skill.grasp_gap, skill.open_gap))
+    times, openings = gripper_changes(m.times, opening)
+    held = m.times[np.array(m.phases) == 'manipulation']
+    assert times.tolist() == [m.times[0], held[0], m.times[np.searchsorted(m.times, held[-1]) + 1]]
+    assert openings.tolist() == [100.0, 0.0, 100.0]
+    # a slow ramp is followed in steps of the resolution, not lost between samples 0.5 % apart
+    times, openings = gripper_changes(np.arange(11.0), np.linspace(0.0, 5.0, 11))
+    assert times.tolist() == [0.0, 3.0, 6.0, 9.0] and openings.tolist() == [0.0, 1.5, 3.0, 4.5]
+
+
 def test_phase_durations_and_gripper(chop):
     skill, palm, gap, truth = chop
     m = generate(skill, palm[0], skill.key_positions[0], skill.key_positions[-1], (2.0, 3.0, 1.5))

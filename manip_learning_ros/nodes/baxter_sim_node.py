@@ -235,7 +235,8 @@ class BaxterSimNode(Node):
                 self.sim.start_trajectory(
                     limb, names, times, positions, velocities,
                     goal_tolerance=goal.goal_tolerance if goal.goal_tolerance > 0 else 0.02,
-                    goal_time_tolerance=goal.goal_time_tolerance if goal.goal_time_tolerance > 0 else 1.0)
+                    goal_time_tolerance=goal.goal_time_tolerance if goal.goal_time_tolerance > 0 else 1.0,
+                    gripper=(goal.gripper_times, goal.gripper_positions))
                 st = self.sim.trajectory_status(limb)  # updated in place until the goal ends, however it ends
         except TrajectoryRejected as exc:
             return self.abort(handle, result, exc.error_code, str(exc))

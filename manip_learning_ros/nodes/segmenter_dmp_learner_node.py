@@ -10,7 +10,8 @@ split_repetitions) are declared parameters. The ~/generate service produces the 
 opening for new start, grasp and release locations, converts it to a left-arm joint trajectory by IK
 (gripper pointing down) and, when asked, executes it on the arm's trajectory action with the gripper
 following the learned finger gap, mapped from the demonstration's own closed/open gap range (or
-`hand_gap_range`) onto the gripper and `object_width`; saturation is reported.
+`hand_gap_range`) onto the gripper and `object_width` (saturation is reported): the opening's changes go
+with the goal as its gripper schedule, which the robot runs in the trajectory's own time.
 """
 import os
 import time
@@ -22,11 +23,11 @@ from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
 
 from manip_learning_msgs.action import ExecuteJointTrajectory
-from manip_learning_msgs.msg import Demonstration, GripperCommand, SkillModel
+from manip_learning_msgs.msg import Demonstration, SkillModel
 from manip_learning_msgs.srv import GenerateMovement
 from manip_learning_ros.ros import conversions as cv
 from manip_learning_ros.robot.arm_motion import GRIPPER_MAX_OPENING, PathNotExecutable, cartesian_to_joint_path, \
-    check_joint_velocities, gap_to_gripper_percent, lead_in_time
+    check_joint_velocities, gap_to_gripper_percent, gripper_changes, lead_in_time
 from manip_learning_ros.demonstration import segmentation as sg
 from manip_learning_ros.demonstration.hand_skill import SkillLibrary, generate, learn_skill, learn_skills
 from manip_learning_ros.robot.kinematics import BaxterArm
@@ -86,7 +87,6 @@ class SegmenterDmpLearnerNode(Node):
         self.arm = BaxterArm('left')
         self.skill_pub = self.create_publisher(SkillModel, '/skills', SKILLS_QOS)
         self.marker_pub = self.create_publisher(MarkerArray, '/visualization/hand_paths', LATCHED)
-        self.gripper_pub = self.create_publisher(GripperCommand, '/robot/end_effector/left_gripper/command', 10)
         self.learned = self.library.learned_ids() | self.legacy_learned_ids()
         subscribe(self, Demonstration, '/demonstrations', self.on_demonstration, DEMONSTRATIONS_QOS)
         subscribe(self, JointState, '/robot/joint_states', self.on_joint_state, 10)
@@ -188,34 +188,26 @@ class SegmenterDmpLearnerNode(Node):
         response.joint_trajectory = cv.arrays_to_joint_trajectory(self.arm.joint_names, times, joint_path)
         response.success, response.message = True, f'{len(motion.times)} samples generated'
         if request.execute:
-            gripper_plan = [(lead + t, g) for t, g in zip(motion.times, response.gripper_opening)]
+            schedule = gripper_changes(lead + motion.times, opening)
+            schedule[0][0] = 0.0    # the first opening from the lead-in move on
             response.success, response.message, response.execution_rms_error = self.execute(
-                response.joint_trajectory, gripper_plan)
+                response.joint_trajectory, schedule)
         self.status.report('ok' if response.success else 'warn', f'generate {request.skill_name}: '
                            f'{response.message}')
         return response
 
-    def execute(self, trajectory, gripper_plan):
-        """Run the trajectory on the arm's action; switch the gripper when the learned opening changes.
+    def execute(self, trajectory, gripper_schedule):
+        """Run the trajectory on the arm's action with the learned opening's changes as its gripper schedule
+        (times (g,) s from the trajectory's start, openings (g,) %), which the robot runs in the trajectory's
+        time (so it is not late by the feedback's latency).
         Reports success only for a goal the robot reports succeeded with code 0; the goal is cancelled at its
         deadline (duration + goal time tolerance + trajectory_client.DEADLINE_MARGIN of robot time)."""
         if not self.trajectories.wait_for_server(SERVER_TIMEOUT):
             return False, 'no trajectory action server (is baxter_sim or the robot running?)', 0.0
-        self.gripper_pub.publish(GripperCommand(position=float(gripper_plan[0][1])))
-        state = {'start': None, 'sent': gripper_plan[0][1]}
-        on_clock, progress = feedback_clock()
-
-        def on_feedback(fb):
-            on_clock(fb)
-            now = cv.time_to_sec(fb.feedback.header.stamp)
-            state['start'] = now if state['start'] is None else state['start']
-            elapsed = now - state['start']
-            due = [g for t, g in gripper_plan if t <= elapsed]
-            if due and abs(due[-1] - state['sent']) > 1.0:
-                state['sent'] = due[-1]
-                self.gripper_pub.publish(GripperCommand(position=float(due[-1])))
-
-        goal = ExecuteJointTrajectory.Goal(trajectory=trajectory)
+        on_feedback, progress = feedback_clock()
+        times, openings = gripper_schedule
+        goal = ExecuteJointTrajectory.Goal(trajectory=trajectory, gripper_times=times.tolist(),
+                                           gripper_positions=openings.tolist())
         handle, future = self.trajectories.send(goal, on_feedback)
         if handle is None:
             return False, future, 0.0

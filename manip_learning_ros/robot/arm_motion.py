@@ -103,6 +103,17 @@ def execution_timing(arm, y, nominal=6.0, safety=0.5):
     return times, velocities
 
 
+def gripper_changes(times, openings, resolution=1.0):
+    """The gripper schedule of a generated movement: (times (g,) s, openings (g,) %) of its first sample and of
+    every sample whose opening differs by more than `resolution` % from the last one kept (the goal's
+    gripper_times / gripper_positions)."""
+    kept = [0]
+    for k in range(1, len(openings)):
+        if abs(openings[k] - openings[kept[-1]]) > resolution:
+            kept.append(k)
+    return np.asarray(times, dtype=float)[kept], np.asarray(openings, dtype=float)[kept]
+
+
 def lead_in_time(arm, q_now, q_start, speed_fraction=0.3, minimum=2.0):
     """Time (s) to move from the current configuration to a trajectory's first point at speed_fraction of
     the velocity limits, so a trajectory can start wherever the arm is."""

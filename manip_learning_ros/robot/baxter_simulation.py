@@ -239,12 +239,14 @@ class BaxterSimulation:
 
     # ------------------------------------------------------------------ trajectories
     def start_trajectory(self, limb, names, times, positions, velocities=None, start_time=None,
-                         path_tolerance=None, goal_tolerance=0.02, goal_time_tolerance=1.0):
+                         path_tolerance=None, goal_tolerance=0.02, goal_time_tolerance=1.0, gripper=None):
         """Accept a FollowJointTrajectory goal for a limb and return its goal id.
 
         names (k,), times (n,) time_from_start in s (strictly increasing, > 0 at the end), positions (n, k) rad,
         optional velocities (n, k) rad/s. start_time: sim time (s) at which t=0 is (default now). Tolerances in
-        rad (scalar or (k,)), goal_time_tolerance in s; path_tolerance None = unchecked. Joints of the limb not
+        rad (scalar or (k,)), goal_time_tolerance in s; path_tolerance None = unchecked. gripper: None or
+        (times (g,) s from t=0, openings (g,) %): the limb's gripper is commanded to each opening at its time,
+        in sim time, while the goal runs (command_gripper's default force). Joints of the limb not
         named hold their position. Raises TrajectoryRejected (a ValueError with error_code) with the reason.
         Preempts an active goal (it ends aborted, PREEMPTED). The check of the interpolant is exact and O(number
         of points), so any duration is accepted quickly (a 1e5 s goal as fast as a 1 s one).
@@ -253,7 +255,7 @@ class BaxterSimulation:
         q_now, dq_now, _ = self._arms[limb].measured()
         traj = plan_trajectory(self._goal_counter + 1, self.limits[limb], names, times, positions, velocities,
                                self.sim_time, q_now, dq_now, start_time, path_tolerance, goal_tolerance,
-                               goal_time_tolerance)
+                               goal_time_tolerance, gripper)
         if self._traj[limb] is not None:
             self._finish(limb, 'aborted', PREEMPTED, 'preempted by a new goal')
         self._goal_counter += 1
@@ -300,6 +302,8 @@ class BaxterSimulation:
             dq_des = np.zeros(7)
         self._arms[limb].track(q_des, dq_des)
         self._arms[limb].setpoint = q_des
+        for opening in traj.gripper_due(t_rel):
+            self._grippers[limb].set_command(opening)
         st.state = 'active' if t_rel >= 0 else 'pending'
         st.time, st.desired = t_rel, q_des
 

@@ -5,7 +5,9 @@ velocities within the URDF limits on the points, on consecutive-point mean veloc
 interpolant) and rejected with a control_msgs error code and a reason (TrajectoryRejected). The current
 state is prepended at t=0; with velocities the segments are cubic Hermite polynomials, without them a C2
 cubic spline with zero velocity at both ends. While it runs, `Trajectory.verdict` applies the path and goal
-tolerances.
+tolerances. A goal may carry a gripper schedule (openings at times from its start) that runs in the same time
+base as the arm (`Trajectory.gripper_due`): a client that commanded the gripper from the action feedback
+was as late as the feedback's latency (0.4-0.9 s on this loaded 2-core machine).
 """
 import dataclasses
 import math
@@ -71,8 +73,10 @@ class Trajectory:
     `goal_time_tolerance` s. `joint_names` (7,) name the limb's joints in error messages."""
 
     def __init__(self, goal_id, joint_names, times, positions, velocities, start_time,
-                 path_tolerance, goal_tolerance, goal_time_tolerance):
+                 path_tolerance, goal_tolerance, goal_time_tolerance, gripper=((), ())):
         self.goal_id, self.joint_names = goal_id, joint_names
+        self.gripper_times, self.gripper_openings = gripper
+        self._gripper_next = 0
         self.start_time, self.duration = start_time, float(times[-1])
         self.path_tolerance, self.goal_tolerance = path_tolerance, goal_tolerance
         self.goal_time_tolerance = goal_time_tolerance
@@ -90,6 +94,14 @@ class Trajectory:
             t = np.clip(np.arange(step, step + SAMPLE_CHUNK) * time_step - self.start_time, 0.0, self.duration)
             self._table = (self.spline(t), self.dspline(t))
         return self._table[0][k].copy(), self._table[1][k].copy()
+
+    def gripper_due(self, t_rel):
+        """The gripper openings (%) of the schedule that fall due by `t_rel` s since the start and were not yet
+        returned, in order (each is returned once)."""
+        first = self._gripper_next
+        while self._gripper_next < len(self.gripper_times) and self.gripper_times[self._gripper_next] <= t_rel:
+            self._gripper_next += 1
+        return self.gripper_openings[first:self._gripper_next]
 
     def verdict(self, t_rel, q, err):
         """Outcome after a physics step at `t_rel` s since the start with measured joints q (7,) rad and
@@ -119,13 +131,14 @@ def interpolant(times, positions, velocities=None):
 
 
 def plan_trajectory(goal_id, limits, names, times, positions, velocities, now, q_now, dq_now, start_time=None,
-                    path_tolerance=None, goal_tolerance=0.02, goal_time_tolerance=1.0):
+                    path_tolerance=None, goal_tolerance=0.02, goal_time_tolerance=1.0, gripper=None):
     """Validate a goal for the limb of `limits` (JointLimits) and return its Trajectory.
 
     names (k,) joint names, times (n,) time_from_start in s, positions (n, k) rad, velocities (n, k) rad/s
     or None; `now` sim time (s), q_now / dq_now the measured state (7,) rad, rad/s; start_time sim time of
-    t=0 (None: now); tolerances in rad (scalar or (k,)) and s. Joints the goal does not name hold q_now.
-    Raises TrajectoryRejected with the control_msgs code and the reason.
+    t=0 (None: now); tolerances in rad (scalar or (k,)) and s; gripper None or (times (g,) s from the start,
+    non-decreasing within [0, the last point's time], openings (g,) % in [0, 100]). Joints the goal does not
+    name hold q_now. Raises TrajectoryRejected with the control_msgs code and the reason.
     """
     sel = limits.select(names, TrajectoryRejected)
     names = list(names)
@@ -141,6 +154,7 @@ def plan_trajectory(goal_id, limits, names, times, positions, velocities, now, q
         goal_time_tol = float(goal_time_tolerance)
         if not (math.isfinite(goal_time_tol) and goal_time_tol >= 0):
             raise ValueError('goal_time_tolerance must be finite and >= 0')
+        schedule = gripper_schedule(gripper, t[-1])
     except ValueError as exc:
         raise TrajectoryRejected(INVALID_GOAL, str(exc)) from exc
     if t[0] < 0 or np.any(np.diff(t) <= 0) or t[-1] <= 0:
@@ -174,7 +188,23 @@ def plan_trajectory(goal_id, limits, names, times, positions, velocities, now, q
     check_interpolant(limits, knots_t, knots_q, knots_v)
     ptol = None if path_tol is None else _expand(path_tol, sel, np.inf)
     return Trajectory(goal_id, limits.names, knots_t, knots_q, knots_v, start, ptol, _expand(goal_tol, sel, np.inf),
-                      goal_time_tol)
+                      goal_time_tol, schedule)
+
+
+def gripper_schedule(gripper, duration):
+    """(times (g,) s, openings (g,) %) of a goal's gripper schedule (None: empty) checked against the goal's
+    `duration` s; ValueError with the reason."""
+    if gripper is None:
+        return np.zeros(0), np.zeros(0)
+    times, openings = gripper
+    g = np.size(times)
+    times = finite(times, (g,), 'gripper times').reshape(-1)
+    openings = finite(openings, (g,), 'gripper openings (one per gripper time)').reshape(-1)
+    if np.any(np.diff(times) < 0) or (g and not 0 <= times[0] <= times[-1] <= duration):
+        raise ValueError(f'gripper times must be non-decreasing within [0, {duration:.3f}] s, got {times.tolist()}')
+    if np.any((openings < 0) | (openings > 100)):
+        raise ValueError(f'gripper openings must be in [0, 100] %, got {openings.tolist()}')
+    return times, openings
 
 
 def _check_points(limits, sel, names, pos, vel):

@@ -7,13 +7,17 @@ Writes report/ch2/: table_2_1.md/.csv (whole-trajectory error per task and lambd
 keypoint_vs_single_dmp.md, fig_2_5_<task>.png (generated vs held-out test sequence), fig_2_6.png and
 fig_2_6.md (object shifted), grammar.md and fig_2_8.png (DMP clusters, induced grammar), real_data.md
 (ingest and segmentation of the vMCI pick-and-place motion capture, scripts/import_vmci_pnp.py, against
-the box-marker ground truth; see real_data_report).  Prints every table and exits non-zero if a check fails.
+the box-marker ground truth; see real_data_report), real_data_grasp_surface.md (the clean hold-out of
+scripts/import_grasp_surface.py, when $GRASP_SURFACE_REPO names a clone; see grasp_surface_report).  Prints
+every table and exits non-zero if a check fails.
 
-Usage: .venv/bin/python scripts/evidence_ch2.py [--out report/ch2]
+Usage: [GRASP_SURFACE_REPO=CLONE] .venv/bin/python scripts/evidence_ch2.py [--out report/ch2]
 """
 import argparse
+import glob
 import os
 import sys
+import tempfile
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
@@ -33,6 +37,8 @@ from manip_learning_ros.storage import atomic_write_bytes, read_json  # noqa: E4
 from manip_learning_ros.demonstration.tracker_processing import accepted, process_session  # noqa: E402
 from manip_learning_ros.demonstration.tracker_sessions import load_demonstrations, read_session, \
     read_session_csv, read_setup_yaml, resolve_setup  # noqa: E402
+
+import import_grasp_surface  # noqa: E402  (scripts/, beside this file)
 
 TASKS = ('place', 'chop', 'saw')
 LAMBDAS = np.round(np.arange(0.0, 1.01, 0.1), 1)
@@ -287,9 +293,9 @@ def outside_window(t, window):
     return 0.0 if a is None or b is None or a <= t <= b else 30.0 * min(abs(t - a), abs(t - b))
 
 
-def real_recording(subject):
-    """Clean and noisy evaluation of one subject's session. Returns (rows per run, summary dict)."""
-    path = os.path.join(REAL, f'vmci_pnp_subject{subject}.csv')
+def real_recording(path, seed_base):
+    """Clean and noisy evaluation of one imported session (CSV + <name>.groundtruth.json beside it; noise
+    seeds seed_base + 0..4). Returns (rows per run, summary dict)."""
     truth = read_json(path[:-4] + '.groundtruth.json')
     results = load_demonstrations(path)
     runs, summary = [], {'runs': len(results), 'accepted': 0, 'cycles': 0, 'found': 0, 'grasp': [], 'release': [],
@@ -334,7 +340,7 @@ def real_recording(subject):
         same_reps = dict(same)
         for seed in range(NOISE_SEEDS):
             noisy = session.subset(np.arange(len(session)))
-            rng = np.random.default_rng(1000 * subject + seed)
+            rng = np.random.default_rng(seed_base + seed)
             for p in (noisy.palm, noisy.thumb, noisy.index):
                 p += rng.normal(0.0, level, p.shape)
             for res in process_session(noisy, *resolve_setup(path)[:2]):
@@ -362,26 +368,35 @@ def real_data_report(out, check):
         print(f'\n== real_data.md skipped: no imported recordings in {REAL} '
               '(run scripts/import_vmci_pnp.py with the raw files in place)')
         return
-    header = ['recording', 'demos accepted', 'cycles found', 'grasp <= 3 fr', 'release <= 3 fr', 'both',
-              'median grasp / release err (fr)', 'within manual window +-3 fr', 'segments (mean)',
-              'J_whole (mean, m^2)',
-              'bridged finger gaps', 'workspace warnings', 'same structure 3 mm', 'same structure 5 mm',
-              'same repetitions 3 mm', 'same repetitions 5 mm']
+    sessions = [(f'subject{subject}' + (' (held out, ninth look)' if subject == HELD_OUT else ''),
+                 os.path.join(REAL, f'vmci_pnp_subject{subject}.csv'), 1000 * subject) for subject in REAL_SUBJECTS]
+    write(out, 'real_data.md', real_sessions_report(real_data_report.__doc__, sessions, check, 'real data'))
+
+
+REAL_HEADER = ['recording', 'demos accepted', 'cycles found', 'grasp <= 3 fr', 'release <= 3 fr', 'both',
+               'median grasp / release err (fr)', 'within manual window +-3 fr', 'segments (mean)',
+               'J_whole (mean, m^2)', 'bridged finger gaps', 'workspace warnings', 'same structure 3 mm',
+               'same structure 5 mm', 'same repetitions 3 mm', 'same repetitions 5 mm']
+
+
+def real_sessions_report(doc, sessions, check, what):
+    """The real-data table of sessions [(row name, session CSV, noise seed base)]: one row each, the goals
+    of issue 17 over all of them, and the per-run details. doc's first paragraph heads it."""
     rows, details, total = [], [], {'runs': 0, 'accepted': 0, 'both': []}
-    for subject in REAL_SUBJECTS:
-        runs, s = real_recording(subject)
+    for name, path, seed_base in sessions:
+        runs, s = real_recording(path, seed_base)
         g, r = np.asarray(s['grasp']), np.asarray(s['release'])
         both = (np.abs(g) <= FRAME_TOLERANCE) & (np.abs(r) <= FRAME_TOLERANCE)
         total['runs'] += s['runs']
         total['accepted'] += s['accepted']
         total['both'] += both.tolist()
-        name = f'subject{subject}' + (' (held out, ninth look)' if subject == HELD_OUT else '')
         rows.append([name, f"{s['accepted']}/{s['runs']}", f"{s['found']}/{s['cycles']}",
                      pct(g, lambda v: np.abs(v) <= FRAME_TOLERANCE), pct(r, lambda v: np.abs(v) <= FRAME_TOLERANCE),
                      f'{both.mean():.0%}' if both.size else '-',
                      f'{np.median(g):+.1f} / {np.median(r):+.1f}' if g.size else '-',
                      pct(s['manual'], lambda v: v <= FRAME_TOLERANCE),
-                     f"{np.mean(s['segments']):.1f}", f"{np.mean(s['j_whole']):.2e}", s['bridged'],
+                     f"{np.mean(s['segments']):.1f}" if s['segments'] else '-',
+                     f"{np.mean(s['j_whole']):.2e}" if s['j_whole'] else '-', s['bridged'],
                      f"{s['warned']}/{s['accepted']}"] +
                     [f"{s['stable'][n][0]}/{s['stable'][n][1]}" for n in NOISE_LEVELS] +
                     [f"{s['stable_reps'][n]}/{s['stable'][n][1]}" for n in NOISE_LEVELS])
@@ -390,19 +405,40 @@ def real_data_report(out, check):
              'bridged', 'workspace warning'], runs))
     accepted = total['accepted'] / total['runs']
     both = np.mean(total['both']) if total['both'] else 0.0
-    check(accepted >= 0.9, 'real data: >= 90 % of the demonstrations accepted')
+    check(accepted >= 0.9, f'{what}: >= 90 % of the demonstrations accepted')
     goals = (f'Goals (issue 17): >= 90 % accepted: {accepted:.0%} ({"met" if accepted >= 0.9 else "MISSED"}); '
              f'grasp and release within {FRAME_TOLERANCE} frames in >= 90 % of the cycles: {both:.0%} '
              f'({"met" if both >= 0.9 else "MISSED"}); same structure in >= 4 of 5 noise seeds: see the columns '
              '"same structure" (demonstrations with the same number of repetitions and of manipulation segments '
              'per repetition as without noise, in >= 4 of 5 seeds) and "same repetitions" (the number of '
              'repetitions only).\n\n')
-    text = (real_data_report.__doc__.split('\n\n')[0].replace('\n    ', ' ') + '\n\n'
+    return (doc.split('\n\n')[0].replace('\n    ', ' ') + '\n\n'
             'Errors are detected minus truth, frames at 30 Hz (negative = early). A cycle counts once per '
             'grasp/release pair of the truth; cycles found = repetitions the split produced for it. Noise: '
             f'Gaussian, per coordinate, on the camera-frame palm and fingertips, {NOISE_SEEDS} seeds.\n\n'
-            + goals + md_table(header, rows) + '\n' + '\n'.join(details))
-    write(out, 'real_data.md', text)
+            + goals + md_table(REAL_HEADER, rows) + '\n' + '\n'.join(details))
+
+
+def grasp_surface_report(out, check):
+    """Clean hold-out (issue 17), first look: the TUM grasp-surface VICON recordings (7 people, one grasp -
+    lift - put back per trial, 15 trials; scripts/import_grasp_surface.py: 100 Hz assumed, resampled to
+    30 Hz, placed in the camera frame) against the object-marker ground truth written down before any run
+    (grasp = the object starts moving, release = it is back on the table and at rest). Nothing of the
+    segmentation or of its thresholds was chosen or changed on it. Not shipped (no open licence): read from
+    the clone named by $GRASP_SURFACE_REPO, imported into a temporary folder."""
+    repo = os.environ.get(import_grasp_surface.ENV_REPO)
+    if not repo or not glob.glob(os.path.join(repo, 'Trials', 'MT_*.mat')):
+        print(f'\n== real_data_grasp_surface.md skipped: set {import_grasp_surface.ENV_REPO} to a clone of '
+              f'{import_grasp_surface.SOURCE["repository"]} (not shipped: no open licence)')
+        return
+    with tempfile.TemporaryDirectory() as folder:
+        if import_grasp_surface.main(['--repo', repo, '--out', folder]) != 0:
+            check(False, 'grasp-surface import')
+            return
+        paths = sorted(glob.glob(os.path.join(folder, 'grasp_surface_*.csv')))
+        sessions = [(os.path.basename(p)[len('grasp_surface_'):-4], p, 7000 + 100 * k) for k, p in enumerate(paths)]
+        write(out, 'real_data_grasp_surface.md',
+              real_sessions_report(grasp_surface_report.__doc__, sessions, check, 'grasp-surface hold-out'))
 
 
 def main(argv=None):
@@ -421,6 +457,7 @@ def main(argv=None):
     fig_2_6(demos, skills, args.out, check)
     grammar_report(demos, seg, args.out, check)
     real_data_report(args.out, check)
+    grasp_surface_report(args.out, check)
     if check.failed:
         print('\nFAILED checks: ' + '; '.join(check.failed))
         return 1

@@ -214,6 +214,17 @@ def manual_windows(segments, frame_to_time):
     return out
 
 
+def facing_rotation(forwards):
+    """(f, R) for a Z-up lab frame: f = the mean of the horizontal unit directions `forwards` the person
+    faces, R (p_base = R @ p_lab, directions) maps f -> base -x (facing the robot), the person's left ->
+    base -y, up -> base +z."""
+    f = np.mean(forwards, axis=0)
+    f[2] = 0.0
+    f /= np.linalg.norm(f)
+    up = np.array([0.0, 0.0, 1.0])
+    return f, np.vstack([-f, -np.cross(up, f), up])
+
+
 def subject_transform(runs, body):
     """Rigid lab(mm) -> base(m) transform for one subject (see module docstring)."""
     fwd, torso, table_z = [], [], []
@@ -234,13 +245,7 @@ def subject_transform(runs, body):
         ev = r['events']
         rests = [box0] + [np.nanmedian(r['box'][e + 1:e + 13], axis=0) for (_, e, *_) in ev]
         table_z.append(min(p[2] for p in rests))       # the lower of the box's rest places: the table
-    f = np.mean(fwd, axis=0)
-    f[2] = 0.0
-    f /= np.linalg.norm(f)
-    up = np.array([0.0, 0.0, 1.0])
-    left = np.cross(up, f)
-    # columns: images of the lab axes; rows: base axes. base -x = f, base -y = left, base z = up
-    R = np.vstack([-f, -left, up])            # p_base = R @ p_lab (directions)
+    f, R = facing_rotation(fwd)
     body_lab = np.mean(torso, axis=0) + BODY_DEPTH * 1000.0 * f
     c_d = body.demonstrator_centre
     t_xy = c_d[:2] - (R @ body_lab / 1000.0)[:2]

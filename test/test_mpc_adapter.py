@@ -91,7 +91,11 @@ def test_learned_side_weights_choose_how_the_obstacle_is_passed(arm, adapter, im
         sides[name] = path_quality.passage_side(P, obstacle[0])
         quality = path_quality.summary(P, P_D, obstacle)
         assert quality['length_ratio'] <= 1.3 and quality['backtracks'] == 0, quality
-        assert quality['excess_deviation_m'] <= 0.03, quality                  # back on the imitation after it
+        if name == 'above':
+            assert quality['excess_deviation_m'] <= 0.03, quality              # back on the imitation after it
+        else:   # beside it the hand and fingers keep its 'around' passage 4.1 cm out where the gripper point is 5
+            free = np.array([np.min(arm.body_clearance(q, obstacle)) >= 0.05 for q in y_D])   # cm clear
+            assert path_quality.deviation_where_free(P, P_D, free) <= 0.03, quality
     assert sides == {'above': 'above', 'around': 'around'}
 
 
@@ -323,4 +327,27 @@ def test_over_a_tall_obstacle_the_path_is_the_taut_passage(arm, adapter, imitati
     ratio = path_quality.length_ratio(P, P_D)
     assert ratio <= 1.01 * path_quality.length_ratio(arm.fk_positions(guide), P_D)
     assert ratio <= 1.06 * path_quality.taut_length_ratio(P_D, gripper_lift(arm, y_D, P_D, P_D, spheres, 1e-3))
+    assert np.min(res.step_clearance) >= -1e-6
+
+
+def test_around_a_tall_object_the_path_follows_the_guide_without_a_jump(arm, adapter, imitation):
+    """Around an object the imitation passes through (a stack of spheres, a bottle), the MPC follows the
+    'around' passage (passages.around_guide: the shortest way beside it for the hand and fingers) as its
+    imitation terms' reference: progress along the imitation monotone, no step much longer than the
+    imitation's, back within 3 cm of it where its whole arm is clear.  Tracking the imitation at its own
+    time the path stalled in front of the object and jumped past it (evidence_ch3 bottle, 23-25 cm steps)."""
+    y_D, sigma_D, P_D = imitation
+    spheres = np.array([[*(P_D[T // 2, :2]), P_D[T // 2, 2] + dz, 0.05] for dz in (-0.12, -0.06, 0.0)])
+    w = adapter.layout.initial()
+    w[adapter.layout.obstacle(0, 'beside')], w[adapter.layout.obstacle(0, 'side')] = 60.0, 100.0
+    res = adapter.adapt(y_D, sigma_D, adapter.make_context(y_D, sigma_D, spheres, np.zeros(3, int)), w)
+    assert res.success and res.passage == 'around left', (res.passage, res.reason)
+    P = arm.fk_positions(res.y)
+    assert path_quality.passage_side(P, spheres) == 'around'
+    steps, imitation_steps = (np.linalg.norm(np.diff(Q, axis=0), axis=1) for Q in (P, P_D))
+    assert np.max(steps) <= 1.5 * np.max(imitation_steps), (np.max(steps), np.max(imitation_steps))
+    assert path_quality.backtracks(P, P_D) == 0
+    free = np.array([np.min(arm.body_clearance(q, spheres)) >= 0.05 for q in y_D])
+    assert path_quality.deviation_where_free(P, P_D, free) <= 0.03
+    assert path_quality.length_ratio(P, P_D) <= 1.3
     assert np.min(res.step_clearance) >= -1e-6

@@ -94,7 +94,7 @@ def nearest_approach(positions, obstacles):
     return int(t_star), int(k), obstacles
 
 
-def _direction(positions, t_star, obstacle, prefer, side=None):
+def preferred_direction(positions, t_star, obstacle, prefer, side=None):
     """Unit direction of the preferred side: +z ('above') or, for 'around', horizontal and across the
     motion at the closest approach, toward the side where y passes the obstacle (side +1: to the left of
     the motion, -1: to the right, None: where y passes it)."""
@@ -108,7 +108,7 @@ def _direction(positions, t_star, obstacle, prefer, side=None):
     return np.r_[left if side >= 0 else -left, 0.0]   # straight over the centre: to the left
 
 
-def _clearing_step(p, u, obstacle, margin, prefer='above'):
+def clearing_step(p, u, obstacle, margin, prefer='above'):
     """Smallest s >= 0 with ||p + s u - O|| >= d + margin (u unit vector; 'above': u = +z).  'around':
     beside the obstacle, i.e. the horizontal distance >= d + margin wherever p is within the
     obstacle's height band |p_z - O_z| < d + margin (a vertical cylinder), at an unchanged height."""
@@ -141,18 +141,20 @@ def gripper_lift(arm, y, positions, moved, obstacles, margin):
     return lift
 
 
-def nudge(arm, y, obstacles, prefer, margin=0.05, width_fraction=0.12, side=None, positions=None, body_margin=None):
+def nudge(arm, y, obstacles, prefer, margin=0.05, width_fraction=0.12, side=None, positions=None, body_margin=None,
+          ceiling=None):
     """Feedback "pass <prefer> the nearest obstacle" for the adapted trajectory y (T+1, d): the smallest
     smooth displacement along the preferred direction that clears the obstacles by `margin`.  side: for
     'around', +1 / -1 passes it on the left / right of the motion (default: the side where y passes it);
     positions: E(y) if already computed; body_margin: for 'above', also lift the gripper's rigid body spheres
-    (its fingers, hand) that much over the obstacles (gripper_lift)."""
+    (its fingers, hand) that much over the obstacles (gripper_lift); ceiling (T+1,): the largest displacement
+    at each step where the obstacles need less (taut_lift, also for 'around'; passages' candidates)."""
     y = np.asarray(y, dtype=float)
     positions = arm.fk_positions(y) if positions is None else positions
     original, y, positions = y, *smooth_timing(arm, y, positions, width_fraction)
     t_star, k, obs = nearest_approach(positions, obstacles)
     obstacle = obs[k]
-    u = _direction(positions, t_star, obstacle, prefer, side)
+    u = preferred_direction(positions, t_star, obstacle, prefer, side)
     # first undo the other side's deviation: "around" lowers waypoints that pass over the obstacle to at most
     # half a radius above its centre, "above" moves waypoints that pass beside it over its centre line
     if prefer == 'around':
@@ -181,13 +183,13 @@ def nudge(arm, y, obstacles, prefer, margin=0.05, width_fraction=0.12, side=None
     if prefer == 'above':   # never past the centre line: the envelope alone moved neighbours 7 cm beyond it
         undo = np.minimum(undo, np.clip(np.min([(positions - o[:3]) @ back for o in obs], axis=0), 0.0, None))
     moved = positions - undo[:, None] * back[None, :]
-    need = np.array([max(_clearing_step(p, u, o, margin, prefer) for o in obs) for p in moved])
+    need = np.array([max(clearing_step(p, u, o, margin, prefer) for o in obs) for p in moved])
     if prefer == 'above' and body_margin is not None:
         need = np.maximum(need, gripper_lift(arm, y, positions, moved, obs, body_margin))
     if not np.any(need > 0) and not np.any(undo > 0):
         return original.copy()
-    if prefer == 'above':
-        amount = taut_lift(moved, need, u)
+    if prefer == 'above' or ceiling is not None:
+        amount = taut_lift(moved, need, u, ceiling)
     else:
         amount = np.max(kernel * need[None, :], axis=1) * taper            # smooth envelope >= need
     return displace(arm, y, amount[:, None] * u[None, :] - undo[:, None] * back[None, :])
@@ -214,12 +216,13 @@ def smooth_timing(arm, y, positions, width_fraction=0.12):
     return timed, arm.fk_positions(timed)
 
 
-def taut_lift(positions, need, u):
+def taut_lift(positions, need, u, ceiling=None):
     """Displacement (N,) along the unit direction u (3,) of the path positions (N, 3) that moves every point at
     least need (N,) along u on the shortest way (path_quality.taut_heights over the horizontal arc length: a
-    taut string from the start past the obstacle to the goal), never moving a point back (module docstring)."""
+    taut string from the start past the obstacle to the goal), never moving a point back, and at most ceiling
+    (N,, default no bound) where the need is less (module docstring)."""
     height = positions @ u
-    return path_quality.taut_heights(path_quality.horizontal_arc_length(positions), height, need) - height
+    return path_quality.taut_heights(path_quality.horizontal_arc_length(positions), height, need, ceiling) - height
 
 
 def resample(times, positions, n_steps):

@@ -80,16 +80,14 @@ Implementation choices:
   whole movement with the weights in use (passages.best_passage, f = w^T phi of Eq. 3.21); while the
   window covers steps where this best candidate, the guide, leaves the imitation, ipopt from the guide
   (its first node halfway from y(t)) comes right after the RTI, and elsewhere the warm start's new nodes
-  start on it; and around it the chosen side's obstacle weight is at least passages.W_COMMIT while
-  adapting, so that this side is also the window's local optimum.  Over it the guide (the imitation lifted
-  along the shortest way over the object, feedback_trajectories.taut_lift) is the reference of the imitation
-  terms phi_D and phi_P and of the obstacle features' window (AdaptationContext.y_ref, p_ref: the NLP's
-  imitation parameters) and the object's w_above is 0 while adapting:
-  tracking the imitation at its own time, the path stayed on it until the object's surface pushed it up
-  and came down only after it, climbing in walls (evidence_ch3 knife at b8057eb: length ratio median 1.50;
-  tracking the guide, each path is 0.01-0.02 over its situation's bound, path_quality.taut_length_ratio,
-  evidence_ch3 at 77e735b), and a learned w_above raised it 2-3 cm above the guide through the feature's
-  soft rounding (3 situations: 1.41-1.53 against the guide's 1.29-1.36).
+  start on it.  The guide (the imitation moved over or around the object along the shortest way,
+  passages.passage_candidates) is the reference of the imitation terms phi_D and phi_P and of the obstacle
+  features' window (AdaptationContext.y_ref, p_ref: the NLP's imitation parameters), and the chosen side's
+  own obstacle weights are 0 while adapting (passages.committed_weights): tracking the imitation at its own
+  time, the path stayed on it until the object's surface pushed it up and came down only after it,
+  climbing in walls (evidence_ch3 knife at b8057eb: length ratio median 1.50), and around an object it
+  stalled in front of it while the imitation passed through it, then jumped past it in one step (23-25 cm
+  in 8 of 10 learned bottle paths at 7e2b01b, 3 of them backtracking).
 * Perception uncertainty: the obstacles come from perception, off by its error (evidence_ch3: 1 cm per axis,
   one displacement per object).  Kept the 1 mm margin out of the perceived spheres, the arm was up to 2.0 cm
   inside the true ones (evidence_ch3 at e6ea72a, 20 situations).  A context therefore carries perception_std
@@ -644,7 +642,7 @@ class MPCAdapter:
                                                    ctx.p_D, ctx.groups)
         ctx.guide = ctx.y_D if guide is None else guide
         ctx.guided = np.max(np.abs(ctx.guide - ctx.y_D), axis=1) > 1e-3
-        if ctx.passage == 'above':   # the guide is the imitation terms' reference (module docstring)
+        if ctx.passage is not None:   # the guide is the imitation terms' reference (module docstring)
             ctx.y_ref, ctx.p_ref = ctx.guide, self.arm.fk_positions(ctx.guide)
         nearest = ctx.groups[nearest_approach(ctx.p_D, ctx.obstacles)[1]] if ctx.passage is not None else 0
         learned, w = w, committed_weights(w, self.layout, ctx.passage, nearest)

@@ -9,51 +9,48 @@ the beside reward's gradient at the window's end points back along the motion (a
 centre), not across it.
 
 So before the first step the adapter compares candidate passages on the whole movement, with the
-weights in use: for the obstacle nearest to the imitation, the imitation nudged over it and around it on
-either side (feedback_trajectories.nudge: the smallest smooth displacement of the gripper path that puts
-it `margin` outside the obstacle, IK keeping the imitation's posture), each scored by f(y_c; w) = w^T
-phi(y_c) (reward_features.trajectory_features, Eq. 3.21).  Candidates in which a body sphere of the arm
-(kinematics.BODY_SPHERES) is inside an obstacle, or whose waypoints IK cannot reach, are left out.  The
-best one is the passage the MPC then follows: started on it alone (mpc_adapter), the window slid off the
-obstacle on whichever side the sphere's surface led it where the window first met it (measured: 2 of 3
-knife paths with the initial weights went around when the best candidate went above), so while it adapts
-around an obstacle the MPC also uses at least W_COMMIT = 20 for w_beside (committed_weights: never above
-a learned weight), which makes that side the local optimum too; over it the candidate itself is the
-reference of the MPC's imitation terms (mpc_adapter) and w_above is 0.  The 'above' candidate lifts the
-imitation along the shortest way over the object (feedback_trajectories.taut_lift) until the gripper's
-rigid body spheres (hand, fingers) are BODY_MARGIN over it; a candidate whose arm still enters an obstacle
-is nudged again with MARGIN_RETRIES more margin.  The
-signed w_side (reward_features: the left / right of the imitation's motion where it passes the obstacle,
-the direction the candidates 'around left / right' are nudged in) is not raised so: with w_beside 30 and
-w_side committed to -20 on 'around right' the path stayed out longer, 3.3 cm off the imitation 5 cm past
-the obstacle against 1.1 cm (test_mpc_adapter's imitation).  Over the obstacle w_side is 0 while the MPC
-adapts: it only says which side around it, and an "above" correction of a path that went around on the
-right raises it toward the left (the feedback's side feature, 0, exceeds the path's), which pulled the knife's
-MPC around the left of a 32 cm box although the passage chosen was over it (evidence_ch3; 1.58x long);
-and a negative w_beside (an "above" correction's "not beside it") is raised to 0 there: pulling the path
-toward the obstacle's axis below its top, with w_above 84, it made ipopt fail (maximum iterations) at
-steps 59-78 in 9 of 10 knife situations over boxes (evidence_ch3).  Both still count in the choice of
-the passage.  With the initial weights (w_E = 0) the
+weights in use: for the obstacle nearest to the imitation, the imitation moved over it and around it on
+either side along the shortest way (a taut string, feedback_trajectories.taut_lift: vertical over it until
+the gripper's rigid body spheres, hand and fingers, are BODY_MARGIN over the object, nudge; across the motion
+around it until they are BODY_MARGIN beside its spheres, around_guide), IK keeping the imitation's posture,
+and at most GUIDE_BACK = 1.5 cm off the imitation where the imitation's whole arm is FREE_REACH = 2 cm clear
+of the (grown) spheres; each is scored by f(y_c; w) = w^T phi(y_c) (reward_features.trajectory_features,
+Eq. 3.21).  Candidates in which a body sphere of the arm (kinematics.BODY_SPHERES) is inside an obstacle,
+or whose waypoints IK cannot reach, are nudged again with MARGIN_RETRIES more margin or left out.  The best
+one is the passage the MPC follows: it is the reference of the MPC's imitation terms (mpc_adapter) and the
+chosen side's own obstacle weights are 0 while the MPC adapts (committed_weights): over it w_above and
+w_side, around it w_beside and w_side.  Tracking the imitation at its own time instead, the MPC stalled in
+front of the object while the imitation went through it and then jumped past it (evidence_ch3 bottle at
+7e2b01b: 8 of 10 learned paths with a 23-25 cm step, 3 of 10 backtracking); around it the former guide (the
+imitation nudged 5 cm outside the objects' cylinders, smoothed) made the paths 1.17-1.48x long; over it
+the paths climbed in walls, and a learned w_above raised them 2-3 cm above the guide.  A negative w_beside
+(an "above" correction's "not beside it") is raised to 0 over the object: pulling the path toward the
+obstacle's axis below its top, with w_above 84, it made ipopt fail (maximum iterations) at steps 59-78 in
+9 of 10 knife situations over boxes (evidence_ch3).  All the weights still count in the choice of the
+passage.  With the initial weights (w_E = 0) the
 shorter detour wins, as in thesis Fig. 3.5b; the learned obstacle weights then pick the preferred side
 (Fig. 3.5c), the learned w_side which side around it.  The comparison is over rough passages (not optimised), so a side wins only by what its
 features are worth under w: a learned preference must outweigh the longer detour's imitation cost.
 """
 import numpy as np
 
-from manip_learning_ros.adaptation.feedback_trajectories import nudge
+from manip_learning_ros.adaptation.feedback_trajectories import (clearing_step, displace, nearest_approach, nudge,
+                                                                 preferred_direction, taut_lift)
 from manip_learning_ros.adaptation.reward_features import reward, trajectory_features
 
 CANDIDATES = (('above', None), ('around left', 1), ('around right', -1))
-GUIDE_MARGIN = 0.05   # m between the candidate's gripper point and the obstacle sphere
-BODY_MARGIN = 0.005   # m between the 'above' candidate's fingers and hand and the obstacle spheres
+GUIDE_MARGIN = 0.05   # m: an imitation whose gripper point is this far outside every obstacle needs no passage
+BODY_MARGIN = 0.005   # m between the candidates' fingers and hand and the obstacle spheres
 MARGIN_RETRIES = (0.0, 0.02)   # m added to the margin when a candidate's arm enters an obstacle (a finger at a
-# corner of the taut 'above' lift, feedback_trajectories.taut_lift)
-W_COMMIT = 20.0       # least weight of the chosen side's obstacle feature while the MPC adapts (module docstring)
+# corner of a taut passage, feedback_trajectories.taut_lift)
+GUIDE_BACK = 0.015    # m: the candidates stay this close to the imitation where its arm is FREE_REACH clear
+FREE_REACH = 0.02     # m between the imitation's arm and the (grown) obstacle spheres where no detour is needed
 
 
 def passage_candidates(arm, y_D, obstacles, margin=GUIDE_MARGIN, p_D=None):
-    """[(label, joint path (T+1, d))] of the imitation y_D nudged over / left / right of the obstacle
-    nearest to it; [] if the imitation's gripper point is already `margin` clear of every obstacle.
+    """[(label, joint path (T+1, d))] of the imitation y_D moved over / left / right of the obstacle
+    nearest to it (module docstring); [] if the imitation's gripper point is already `margin` clear of
+    every obstacle.
     A candidate whose arm enters an obstacle is nudged again with MARGIN_RETRIES more margin; candidates
     whose IK fails or whose arm still enters an obstacle are left out."""
     obstacles = np.asarray(obstacles, dtype=float).reshape(-1, 4)
@@ -62,12 +59,16 @@ def passage_candidates(arm, y_D, obstacles, margin=GUIDE_MARGIN, p_D=None):
                                     - obstacles[None, :, 3]) >= margin:
         return []
     out = []
+    free = np.array([np.min(arm.body_clearance(q, obstacles)) >= FREE_REACH for q in y_D])
+    ceiling = np.where(free, GUIDE_BACK, np.inf)
     for label, side in CANDIDATES:
         for extra in MARGIN_RETRIES:
             try:
-                above = label == 'above'   # over it, the gripper's body spheres set the lift, not the margin
-                y_c = nudge(arm, y_D, obstacles, label.split()[0], margin=(BODY_MARGIN if above else margin) + extra,
-                            side=side, positions=p_D, body_margin=BODY_MARGIN + extra if above else None)
+                if label == 'above':   # over it, the gripper's body spheres set the lift, not the margin
+                    y_c = nudge(arm, y_D, obstacles, 'above', margin=BODY_MARGIN + extra, positions=p_D,
+                                body_margin=BODY_MARGIN + extra, ceiling=ceiling)
+                else:
+                    y_c = around_guide(arm, y_D, obstacles, BODY_MARGIN + extra, side, p_D, ceiling)
             except ValueError:   # a waypoint out of reach
                 break
             if min(np.min(arm.body_clearance(q, obstacles)) for q in y_c) >= 0.0:
@@ -76,18 +77,32 @@ def passage_candidates(arm, y_D, obstacles, margin=GUIDE_MARGIN, p_D=None):
     return out
 
 
+def around_guide(arm, y_D, obstacles, margin, side, p_D, ceiling):
+    """The imitation y_D moved across its motion where it passes the nearest obstacle (to the left: side +1)
+    along the shortest way around the obstacle spheres (a taut string in the top view, feedback_trajectories.
+    taut_lift, over what the gripper's rigid body spheres need to be margin outside them), at most ceiling off
+    the imitation where that is more than they need."""
+    t_star, k, obs = nearest_approach(p_D, obstacles)
+    u = preferred_direction(p_D, t_star, obs[k], 'around', side)
+    rigid = [i for i, label in enumerate(arm.body_labels) if label not in ('elbow', 'forearm', 'wrist')]
+    need = np.zeros(len(y_D))
+    for t, q in enumerate(y_D):
+        need[t] = max(clearing_step(c, u, o, rho + margin) for c, rho in zip(arm.body_points(q)[rigid],
+                                                                               arm.body_radii[rigid]) for o in obs)
+    return displace(arm, y_D, taut_lift(p_D, need, u, ceiling)[:, None] * u[None, :])
+
+
 def committed_weights(w, layout, label, k):
-    """The weights the MPC uses on passage `label` of obstacle k: around it, w with w_Ok_beside at least
-    W_COMMIT; over it (where the guide is the MPC's reference, mpc_adapter) w_Ok_above and the signed
-    w_Ok_side 0 and w_Ok_beside at least 0 (module docstring)."""
+    """The weights the MPC uses on passage `label` of obstacle k, whose guide is the MPC's reference
+    (mpc_adapter): around it w_Ok_beside and w_Ok_side 0; over it w_Ok_above and w_Ok_side 0 and w_Ok_beside
+    at least 0 (module docstring)."""
     w = np.array(w, dtype=float)
     if label == 'above':
         beside = layout.obstacle(k, 'beside')
         w[[layout.obstacle(k, 'above'), layout.obstacle(k, 'side')]] = 0.0
         w[beside] = max(w[beside], 0.0)
     elif label is not None:
-        beside = layout.obstacle(k, 'beside')
-        w[beside] = max(w[beside], W_COMMIT)
+        w[[layout.obstacle(k, 'beside'), layout.obstacle(k, 'side')]] = 0.0
     return w
 
 

@@ -44,6 +44,7 @@ bench: setup
 
 # chapter 4's held-out table per task: the loop's evidence_ch4 is the microwave's, pick-and-place's follows
 evidence: setup
+	$(VENV)/bin/python -m pip install -q --disable-pip-version-check -r requirements-bench.txt
 	$(ENV) status=0; for s in scripts/evidence_*.py; do echo "== $$s"; python $$s || status=1; done; \
 		echo "== scripts/evidence_ch4.py --task pick_place"; \
 		python scripts/evidence_ch4.py --task pick_place --parts held_out perception --out report/ch4/pick_place || status=1; \

@@ -15,7 +15,7 @@ Licence
     None given: the repository's README says "intended for research purposes only" (commercial use: ask the
     author). Nothing of it is committed here: this script reads a local clone (--repo or the environment
     variable GRASP_SURFACE_REPO) and writes the sessions to --out; without the clone it exits with code 2
-    and a message. Reading the MCOS objects needs the PyPI package mat-io (`pip install mat-io`, module
+    and a message. Reading the MCOS objects needs the PyPI package mat-io (in requirements-bench.txt, module
     matio; it pulls pandas and h5py): scipy.io.loadmat returns them as opaque bytes.
 Frame rate
     Not stated anywhere in the repository or in the Study objects (HMCL_lib reads the trajectories from
@@ -115,7 +115,7 @@ def read_study(path):
     try:
         from matio import load_from_mat
     except ImportError as exc:
-        raise SystemExit(f'{path}: the Study objects need the PyPI package mat-io (pip install mat-io): {exc}')
+        raise SystemExit(f'{path}: the Study objects need the PyPI package mat-io (pip install -r requirements-bench.txt): {exc}')
     variables = load_from_mat(path, raw_data=True)
     if 'st' not in variables or getattr(variables['st'], 'classname', None) != 'Study':
         raise ValueError(f'{path}: no Study object "st" (found {sorted(k for k in variables if k[0] != "_")})')

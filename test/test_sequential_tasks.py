@@ -187,13 +187,24 @@ def test_reachable_and_feasible_poses(runner):
 
 
 def test_pick_place_task_runs_with_the_same_machinery():
+    """The bottle's flat neck (80 x 26 mm, the gripper opens 58 mm) takes grasp angles near its yaw only: at
+    yaw 1 mu0's grasp angle 0 puts the fingers on the neck, 0.75 grasps it (with the round neck of before, any
+    angle did)."""
     runner = EpisodeRunner('pick_place')
-    runner.set_state(np.array([0.6, 0.2, -0.1, 0.0]))
-    res = runner.run(load_task('pick_place').mu0)
-    pos = runner.sim.object_pose('bottle')[0]
-    runner.close()
-    assert res.success, res.reason
-    assert np.linalg.norm(pos[:2] - np.array([0.75, 0.45])) < 0.05
+    try:
+        runner.set_state(np.array([0.6, 0.2, -0.1, 0.0]))
+        res = runner.run(load_task('pick_place').mu0)
+        pos = runner.sim.object_pose('bottle')[0]
+        assert res.success, res.reason
+        assert np.linalg.norm(pos[:2] - np.array([0.75, 0.45])) < 0.05
+        runner.set_state(np.array([0.7, 0.3, -0.1, 1.0]))
+        turned = load_task('pick_place').mu0
+        assert not runner.run(turned).success
+        turned[1] = 0.75
+        res = runner.run(turned)
+        assert res.success, res.reason
+    finally:
+        runner.close()
 
 
 def test_a_path_planned_from_elsewhere_is_joined_to_the_measured_configuration(runner):

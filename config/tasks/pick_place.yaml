@@ -1,5 +1,9 @@
 # Second task model (thesis 4.3.3): pick a bottle and place it at a target area. Same machinery as the
-# microwave: a sequence of primitives, one subgoal each.
+# microwave: a sequence of primitives, one subgoal each. The bottle's neck is flat (models/flat_bottle.urdf,
+# 80 x 26 mm: the gripper opens 58 mm), so the grasp angle must follow the bottle's yaw: one-episode sweeps at
+# [0.7, 0.3, -0.1] grasped with grasp angles within about 0.5 rad of the yaw only (README, chapter 4); with
+# the round neck of before and the yaw fixed at 0 every policy succeeded everywhere and no subgoal depended on
+# the state. The yaw range is [-1, 1] rad: the fixed mu0 (0) grasps in its middle only.
 name: pick_place
 scene: pick_place
 object: bottle
@@ -15,9 +19,9 @@ training:
   position_min: [0.6, 0.2, -0.1]
   position_max: [0.8, 0.4, -0.1]
   position_step: 0.1
-  yaw_min: 0.0
-  yaw_max: 0.0
-  yaw_step: 0.25
+  yaw_min: -1.0
+  yaw_max: 1.0
+  yaw_step: 0.5
 costs: {w_T: 10.0, w_c: 0.1}
 success: {place_tolerance: 0.05}  # m: bottle within this distance of the target, upright
 # Perception with error (task_model.PoseEstimator): every perception is a fresh measurement, the simulator's truth

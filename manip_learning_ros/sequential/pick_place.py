@@ -1,12 +1,13 @@
 """The pick-and-place task of thesis 4.3.3 (reach, grasp, transport, place, withdraw): a bottle on the table is
 picked up at its neck and placed upright at the target area of the task model (`target`, x and y in the
-base frame). Its primitives are defined once, as a planning model (PickPlaceScene), and the episodes execute
+base frame). Its neck is flat (models/flat_bottle.urdf: 80 x 26 mm, the gripper opens 58 mm), so the fingers
+must close across it: the grasp angle has to follow the bottle's yaw (within about 0.5 rad). Its primitives are defined once, as a planning model (PickPlaceScene), and the episodes execute
 them from it (episodes.planned_primitive), so Algorithm 3 learns what Algorithm 4 plans:
 
 - reach(h): transit (`reach` planner) to h above the bottle's grasp point (its neck, 0.18 m above its base),
   gripper pointing down;
-- grasp(a): turn the gripper to a about the vertical while descending to the neck, close the gripper (it
-  must hold the bottle), lift back to the reach height;
+- grasp(a): turn the gripper to a (rad, base frame) about the vertical while descending to the neck (in the
+  descent's first half: TURN), close the gripper (it must hold the bottle), lift back to the reach height;
 - transport(h): transit (`transport` planner; the carried bottle is no obstacle) to h above the target;
 - place(a): descend to the table while turning by a, open the gripper;
 - withdraw(h): straight up by h.
@@ -22,6 +23,9 @@ from manip_learning_ros.sequential.task_model import (PlanScene, PrimitiveOutcom
 NECK = 0.18  # m: grasp point above the bottle's base
 PARKED = ([0.0, -2.0, -0.5], 0.0)  # where the collision checker keeps the carried bottle: out of the way
 PRIMITIVES = ('reach', 'grasp', 'transport', 'place', 'withdraw')
+# fractions of the grasp angle the gripper has turned at the grasp descent's waypoints (from the reach height
+# to the neck): it turns in the first half, so that its fingers are aligned before they reach the bottle's neck
+TURN = (0.0, 0.5, 1.0, 1.0, 1.0)
 
 
 def top_grasp(yaw):
@@ -96,7 +100,8 @@ class PickPlaceScene(PlanScene):
             self._bottle('table')
             top = self.neck + [0.0, 0.0, g[self.R]]
             R = top_grasp(g[self.G])
-            down, why = self.runner.cartesian(np.linspace(top, self.neck, 5), [R] * 5, q_start, self.allowed)
+            turns = [top_grasp(f * g[self.G]) for f in TURN]  # turned in the first half, straight down after
+            down, why = self.runner.cartesian(np.linspace(top, self.neck, len(TURN)), turns, q_start, self.allowed)
             if down is None:
                 return None, None, f'grasp: {why}'
             up, why = self.runner.cartesian([top], [R], down[-1], self.allowed)

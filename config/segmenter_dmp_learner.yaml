@@ -16,6 +16,7 @@
     departure_fraction: 0.02       # carried: grasp where the palm leaves the dwell, above this of its p95 speed
     arrival_fraction: 0.01         # carried: release where the palm reaches the dwell, below this of its p95 speed
     rest_factor: 8.0               # carried: + this many times the palm speed's noise (both levels)
+    rest_speed: 0.015              # carried: both levels at least this palm speed (m/s), above a holding hand's drift
     dwell_window: 17
     dwell_speed: 0.15
     event_window: 0.6

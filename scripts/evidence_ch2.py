@@ -7,7 +7,7 @@ Writes report/ch2/: table_2_1.md/.csv (whole-trajectory error per task and lambd
 keypoint_vs_single_dmp.md, fig_2_5_<task>.png (generated vs held-out test sequence), fig_2_6.png and
 fig_2_6.md (object shifted), grammar.md and fig_2_8.png (DMP clusters, induced grammar), real_data.md
 (ingest and segmentation of the vMCI pick-and-place motion capture, scripts/import_vmci_pnp.py, against
-the box-marker ground truth; see real_data_report), real_data_grasp_surface.md (the clean hold-out of
+the box-marker ground truth; see real_data_report), real_data_grasp_surface.md (the second source,
 scripts/import_grasp_surface.py, when $GRASP_SURFACE_REPO names a clone; see grasp_surface_report).  Prints
 every table and exits non-zero if a check fails.
 
@@ -264,9 +264,10 @@ def grammar_report(demos, seg, out, check):
 
 REAL = share_path('data', 'real_demonstrations', 'vmci_pnp')
 REAL_SUBJECTS = (1, 2, 3)
-HELD_OUT = 3            # subject3: never used while choosing a threshold; reported (ninth look)
+HELD_OUT = 3            # subject3: never used while choosing a threshold; reported (tenth look)
 NOISE_LEVELS = (0.003, 0.005)
 NOISE_SEEDS = 5
+GRASP_SURFACE_TUNING = ('129F', '995W', 'AJZ8', 'F413')   # by name order, before tuning on it
 
 
 def segment_real(demo):
@@ -363,12 +364,12 @@ def real_data_report(out, check):
     (3 people, Qualisys 60 Hz resampled to 30 Hz, placed in the camera frame of the shipped set-up) against
     the box-marker ground truth, decided before any run (grasp = the box starts moving, release = it comes to
     rest); the authors' manual phase labels as an unscored second truth. subject3 was held out: every
-    threshold was chosen on subject1 and subject2 only; this is its ninth look, not a clean hold-out."""
+    threshold was chosen on subject1 and subject2 only; this is its tenth look, not a clean hold-out."""
     if not os.path.isfile(os.path.join(REAL, 'vmci_pnp_subject1.csv')):
         print(f'\n== real_data.md skipped: no imported recordings in {REAL} '
               '(run scripts/import_vmci_pnp.py with the raw files in place)')
         return
-    sessions = [(f'subject{subject}' + (' (held out, ninth look)' if subject == HELD_OUT else ''),
+    sessions = [(f'subject{subject}' + (' (held out, tenth look)' if subject == HELD_OUT else ''),
                  os.path.join(REAL, f'vmci_pnp_subject{subject}.csv'), 1000 * subject) for subject in REAL_SUBJECTS]
     write(out, 'real_data.md', real_sessions_report(real_data_report.__doc__, sessions, check, 'real data'))
 
@@ -420,12 +421,14 @@ def real_sessions_report(doc, sessions, check, what):
 
 
 def grasp_surface_report(out, check):
-    """Clean hold-out (issue 17), first look: the TUM grasp-surface VICON recordings (7 people, one grasp -
-    lift - put back per trial, 15 trials; scripts/import_grasp_surface.py: 100 Hz assumed, resampled to
-    30 Hz, placed in the camera frame) against the object-marker ground truth written down before any run
-    (grasp = the object starts moving, release = it is back on the table and at rest). Nothing of the
-    segmentation or of its thresholds was chosen or changed on it. Not shipped (no open licence): read from
-    the clone named by $GRASP_SURFACE_REPO, imported into a temporary folder."""
+    """Second source (issue 17): the TUM grasp-surface VICON recordings (7 people, one grasp - lift - put back
+    per trial, 15 trials; scripts/import_grasp_surface.py: 100 Hz assumed, resampled to 30 Hz, placed in the
+    camera frame) against the object-marker ground truth written down before any run (grasp = the object
+    starts moving, release = it is back on the table and at rest). Split by name order before any tuning on
+    it: rest_speed of the segmentation was chosen on the tuning people (GRASP_SURFACE_TUNING); the held-out
+    three were seen once in aggregate before (the code of 9c64d63), so their table is a second look. Not
+    shipped (no open licence): read from the clone named by $GRASP_SURFACE_REPO, imported into a temporary
+    folder."""
     repo = os.environ.get(import_grasp_surface.ENV_REPO)
     if not repo or not glob.glob(os.path.join(repo, 'Trials', 'MT_*.mat')):
         print(f'\n== real_data_grasp_surface.md skipped: set {import_grasp_surface.ENV_REPO} to a clone of '
@@ -437,8 +440,14 @@ def grasp_surface_report(out, check):
             return
         paths = sorted(glob.glob(os.path.join(folder, 'grasp_surface_*.csv')))
         sessions = [(os.path.basename(p)[len('grasp_surface_'):-4], p, 7000 + 100 * k) for k, p in enumerate(paths)]
+        tuning = [row for row in sessions if row[0] in GRASP_SURFACE_TUNING]
+        held_out = [(name + ' (held out, second look)', p, seed) for name, p, seed in sessions
+                    if name not in GRASP_SURFACE_TUNING]
         write(out, 'real_data_grasp_surface.md',
-              real_sessions_report(grasp_surface_report.__doc__, sessions, check, 'grasp-surface hold-out'))
+              real_sessions_report(grasp_surface_report.__doc__, tuning, check, 'grasp-surface tuning')
+              + '\n## Held out\n\n'
+              + real_sessions_report(f'People {", ".join(row[0].split()[0] for row in held_out)}, held out.',
+                                     held_out, check, 'grasp-surface held-out'))
 
 
 def main(argv=None):

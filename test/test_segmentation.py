@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from manip_learning_ros.paths import share_path
-from manip_learning_ros.demonstration.segmentation import (ManipulationSegmenter, carried_events, count_strokes,
+from manip_learning_ros.demonstration.segmentation import (ManipulationSegmenter, carried_events, carried_speed,
+                                                            count_strokes,
                                                             gap_episodes, gap_events, gap_instant, gap_range,
                                                             local_maxima, local_minima,
                                                             motion_reference, moving_average, noise_level,
@@ -190,6 +191,24 @@ def test_the_release_arrival_is_searched_after_the_grasp_departure():
     c_grasp, c_release = carried_events(speed, (0.05, 0.05), 35, [66], window, persist)
     assert 40 <= c_grasp[0] <= 42                                    # the palm leaves the grasp dwell
     assert c_release[0] >= c_grasp[0] + persist and 60 <= c_release[0] <= 70   # on the way into the set-down
+
+
+def test_a_slow_lift_is_timed_on_the_lift_not_on_the_hand_adjusting_its_grip():
+    """A slow mover on a low-noise tracker (the grasp-surface VICON people: 95th-percentile speed ~0.2 m/s,
+    0.1 mm noise) adjusts its grip in the grasp dwell (a 2 mm, 1 Hz sway, up to 12.6 mm/s) and then lifts
+    slowly from sample 120 (15 mm/s at 129): 0.02 x p95 + 8 x noise is ~7 mm/s, below the sway, and timed the sway; the
+    level is at least rest_speed (15 mm/s), so the departure is the lift."""
+    t = np.arange(300) / FPS
+    x = 0.25 * (1 - np.cos(np.pi * np.clip(np.arange(300) / 60.0, 0, 1))) / 2      # reach, 0.2 m/s peak
+    lift = np.clip((t - 4.0) / 2.0, 0, 1)
+    z = 0.15 * (lift - np.sin(2 * np.pi * lift) / (2 * np.pi))                       # from sample 120, slow
+    sway = np.where((t > 2.0) & (t < 4.0), 0.002 * np.sin(2 * np.pi * (t - 2.0)), 0.0)
+    palm = np.stack([x + sway, np.zeros_like(t), z], 1) + np.random.default_rng(0).normal(0, 1e-4, (300, 3))
+    speed, levels = carried_speed(palm, 1.0 / FPS)
+    assert 0.0035 < carried_speed(palm, 1.0 / FPS, rest_speed=0.0)[1][0] < 0.0126 <= levels[0]
+    old = carried_events(speed, carried_speed(palm, 1.0 / FPS, rest_speed=0.0)[1], 100, [250], 18, 7)[0][0]
+    c_grasp = carried_events(speed, levels, 100, [250], 18, 7)[0]     # the hand closed at sample 100
+    assert old < 115 and 120 <= c_grasp[0] <= 132
 
 
 def test_a_small_closing_beside_a_large_relaxing_is_a_grasp():

@@ -63,7 +63,11 @@ Readings chosen where the thesis leaves room (each one needed for the method to 
   noise's bias (about 1.1 x noise / dt on a resting hand), which on noisier recordings pushed the level up
   and the release early.  Levels (carried_speed): departure_fraction 0.02 (grasp) / arrival_fraction 0.01
   (release) of the demonstration's 95th-percentile speed + rest_factor 8 x the speed's noise (velocity_noise:
-  the noise_level seen through the smoothing).  The object starts moving once the hand has clearly left
+  the noise_level seen through the smoothing), and at least rest_speed = 15 mm/s each: on a low-noise
+  tracker (VICON) a slow mover's fractions are 2-7 mm/s, below the drift of a hand that adjusts its grip on
+  the object still on its support, and timed that drift (grasps up to 1.1 s early, releases up to 1 s late; the 4
+  tuning people of the grasp-surface recordings); the vMCI box carriers' levels are above 15 mm/s anyway.
+  The object starts moving once the hand has clearly left
   (lifted off its support) and comes to rest as the hand comes nearly to rest, hence the lower arrival
   level.  Measured with the box time known (subject1-2 of the vMCI recordings, 30 cycles): the gap's
   closing end is within 3 frames of the box starting to move in at most 60 % for any threshold; for the
@@ -80,8 +84,9 @@ Readings chosen where the thesis leaves room (each one needed for the method to 
   event_fraction 0.5, noise width 35, departure_fraction 0.02, arrival_fraction 0.01, rest_factor 8, depth
   0.6, min_extent 0.2) were chosen on the shipped synthetic sets plus the generated failure cases (one-dwell,
   back-to-back, finger dropouts) and on two of the three people of the real vMCI recordings
-  (scripts/evidence_ch2.py, real_data.md); the third person was held out (it has been looked at nine times
-  since, see the README).
+  (scripts/evidence_ch2.py, real_data.md); the third person was held out (it has been looked at ten times
+  since, see the README).  rest_speed 15 mm/s was chosen on those plus four of the seven people of the
+  grasp-surface recordings (129F, 995W, AJZ8, F413, by name order); HKRD, T895, A5C6B22C1EE8D are held out.
 * Eq. 2.8 candidates come from the motion of the palm as a whole, sum_i s^i(t), moving-averaged over the
   dwell time scale (dwell_window = 17 frames, ~0.55 s): C_grasp = the first up to three of its local minima
   after the grasp anchor, C_release = the last up to three before the release anchor; pairs need
@@ -141,6 +146,7 @@ DEFAULT_GAP_STILL = 0.1
 DEFAULT_DEPARTURE_FRACTION = 0.02
 DEFAULT_ARRIVAL_FRACTION = 0.01
 DEFAULT_REST_FACTOR = 8.0
+DEFAULT_REST_SPEED = 0.015
 
 
 def moving_average(y, window):
@@ -376,16 +382,20 @@ def velocity_noise(palm, dt, smoothing):
 
 
 def carried_speed(palm, dt, smoothing=DEFAULT_SMOOTHING, departure_fraction=DEFAULT_DEPARTURE_FRACTION,
-                  arrival_fraction=DEFAULT_ARRIVAL_FRACTION, rest_factor=DEFAULT_REST_FACTOR):
+                  arrival_fraction=DEFAULT_ARRIVAL_FRACTION, rest_factor=DEFAULT_REST_FACTOR,
+                  rest_speed=DEFAULT_REST_SPEED):
     """The palm speed a carried hold is timed on (velocity_speed smoothed over noise_width) and its levels
     (departure, arrival): departure_fraction (grasp) / arrival_fraction (release) of the 95th-percentile
-    speed + rest_factor x velocity_noise. The object starts moving once the hand has clearly left (it is
-    lifted off its support), and comes to rest as the hand comes nearly to rest: the arrival level is the
-    lower one."""
+    speed + rest_factor x velocity_noise, and at least rest_speed (m/s) each. The object starts moving once
+    the hand has clearly left (it is lifted off its support), and comes to rest as the hand comes nearly to
+    rest: the arrival level is the lower one. rest_speed: a hand that holds an object on its support is not
+    still, it drifts and adjusts its grip at up to about 1 cm/s; a level below that drift, which a fraction
+    of a slow mover's speed on a low-noise tracker is (2-7 mm/s), times the drift instead of the lift."""
     width = noise_width(palm, smoothing)
     speed = velocity_speed(palm, dt, width)
     p95, floor = float(np.percentile(speed, 95)), rest_factor * velocity_noise(palm, dt, width)
-    return speed, (departure_fraction * p95 + floor, arrival_fraction * p95 + floor)
+    return speed, (max(departure_fraction * p95 + floor, rest_speed),
+                   max(arrival_fraction * p95 + floor, rest_speed))
 
 
 def carried_events(speed, levels, grasp, releases, window, persist):
@@ -661,7 +671,8 @@ def segment_demonstration(stamps, palm, finger_gap, lam=0.5, lam_gap=None, n_bas
                           min_segment_time=DEFAULT_MIN_SEGMENT_TIME, dwell_window=DEFAULT_DWELL_WINDOW,
                           n_candidates=3, dwell_speed=DEFAULT_DWELL_SPEED, event_window=DEFAULT_EVENT_WINDOW,
                           event_fraction=DEFAULT_EVENT_FRACTION, departure_fraction=DEFAULT_DEPARTURE_FRACTION,
-                          arrival_fraction=DEFAULT_ARRIVAL_FRACTION, rest_factor=DEFAULT_REST_FACTOR, hold=None,
+                          arrival_fraction=DEFAULT_ARRIVAL_FRACTION, rest_factor=DEFAULT_REST_FACTOR,
+                          rest_speed=DEFAULT_REST_SPEED, hold=None,
                           **dmp_kwargs):
     """Segment one demonstration (Sec. 2.3.3) and fit the n + 3 DMPs of the result (Sec. 2.3.4).
 
@@ -699,7 +710,8 @@ def segment_demonstration(stamps, palm, finger_gap, lam=0.5, lam_gap=None, n_bas
             c_release = np.array([gap_instant(v_gap, letting_go, event_fraction, closing=False)]) \
                 if letting_go is not None else np.asarray(releases, dtype=int)
         else:           # carried: the palm leaving the grasp dwell / arriving at the release dwell
-            speed, levels = carried_speed(palm, dt, smoothing, departure_fraction, arrival_fraction, rest_factor)
+            speed, levels = carried_speed(palm, dt, smoothing, departure_fraction, arrival_fraction, rest_factor,
+                                          rest_speed)
             c_grasp, c_release = carried_events(speed, levels, g, releases, w, min_segment)
             if not np.any(c_release >= c_grasp[0] + min_segment - 1):
                 # a finger-gap event during the transport (noise) ended the hold or posed as the letting go:

@@ -69,6 +69,9 @@ class SegmenterDmpLearnerNode(Node):
              'plus rest_factor x its noise', 0.0, 1.0),
             ('rest_factor', sg.DEFAULT_REST_FACTOR, 'carried object: multiples of the palm speed\'s noise (the '
              'tracker noise seen through the smoothing) added to the departure and arrival levels', 0.0, 50.0),
+            ('rest_speed', sg.DEFAULT_REST_SPEED, 'carried object: the departure and arrival levels are at least '
+             'this palm speed (m/s); a hand holding an object on its support drifts and adjusts its grip at up to '
+             'about 1 cm/s', 0.0, 1.0),
             ('dwell_window', sg.DEFAULT_DWELL_WINDOW, 'palm-motion smoothing over the dwell time scale (frames)',
              1, 121),
             ('dwell_speed', sg.DEFAULT_DWELL_SPEED, 'the palm dwells below this fraction of its 95th-percentile '

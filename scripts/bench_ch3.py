@@ -31,7 +31,9 @@ import evidence_ch3  # noqa: E402  (its situation generator, for the side-by-sid
 from manip_learning_ros import storage  # noqa: E402
 from manip_learning_ros.robot.kinematics import BaxterArm  # noqa: E402
 from manip_learning_ros.robot.scenes import COVER_SPACING, collision_balls, models_dir, sphere_cover  # noqa: E402
+from manip_learning_ros.adaptation.feedback_trajectories import nearest_approach  # noqa: E402
 from manip_learning_ros.adaptation.mpc_adapter import STRIDE, MPCAdapter  # noqa: E402
+from manip_learning_ros.adaptation.passages import committed_weights  # noqa: E402
 from manip_learning_ros.paths import share_path  # noqa: E402
 from manip_learning_ros.adaptation.promp import ProMP  # noqa: E402
 from manip_learning_ros.adaptation.reward_features import (CASADI_OPS, WeightLayout, casadi_step_reward,  # noqa: E402
@@ -60,16 +62,19 @@ def covers(centres, radii, n=COVER_SPHERES):
 
 
 def opti_rebuild_adapt(arm, y_D, sigma_D, obstacles, w, horizon=11, stride=STRIDE, margin=1e-3, n_steps=None,
-                       groups=None):
+                       groups=None, reference=None):
     """Same MPC (Eq. 3.12: nodes t + 1 and then every `stride` steps, body spheres kept out of the obstacles),
     but a new casadi Opti problem is built and solved at every step (first n_steps steps only when given).
-    groups: the object (weight slot of w) of each obstacle sphere (default: sphere k is object k)."""
+    groups: the object (weight slot of w) of each obstacle sphere (default: sphere k is object k); reference:
+    the joint path the imitation terms track (default y_D; MPCAdapter.adapt: the chosen passage)."""
     T, d = y_D.shape[0] - 1, y_D.shape[1]
     lay = WeightLayout(d)
     groups = np.arange(len(obstacles)) if groups is None else np.asarray(groups)
     n_max = max(lay.n_obstacles, len(obstacles))
     spheres = WeightLayout(d, n_max)   # one weight slot per sphere, its object's weights (zero: no sphere)
     P_D = arm.fk_positions(y_D)
+    y_ref = y_D if reference is None else reference
+    P_ref = arm.fk_positions(y_ref)
     ev = np.exp(-sigma_D)
     obs = np.tile([10.0, 10.0, 10.0, 1.0, 1.0, 0.0], (n_max, 1))
     obs[:len(obstacles), :4], obs[:len(obstacles), 4:] = obstacles, obstacle_lefts(P_D, obstacles)
@@ -89,8 +94,8 @@ def opti_rebuild_adapt(arm, y_D, sigma_D, obstacles, w, horizon=11, stride=STRID
         f = 0
         for j, tt in enumerate(nodes):
             prev = ca.DM(y[-1]) if j == 0 else Y[:, j - 1]
-            f += steps[j] * casadi_step_reward(Y[:, j], Y[:, j], ca.DM(y_D[tt]), ca.DM(ev[tt]), fk(Y[:, j]),
-                                               ca.DM(P_D[tt]), ca.DM(obs), ca.DM(w_eff), spheres)
+            f += steps[j] * casadi_step_reward(Y[:, j], Y[:, j], ca.DM(y_ref[tt]), ca.DM(ev[tt]), fk(Y[:, j]),
+                                               ca.DM(P_ref[tt]), ca.DM(obs), ca.DM(w_eff), spheres)
             f += w_eff[spheres.C] * control_step(CASADI_OPS, Y[:, j], prev, d) / max(steps[j], 1)
             points = body(Y[:, j])
             for k in range(n_max):
@@ -101,7 +106,7 @@ def opti_rebuild_adapt(arm, y_D, sigma_D, obstacles, w, horizon=11, stride=STRID
                 opti.subject_to(Y[:, j] == ca.DM(y_D[T]))
             else:
                 opti.subject_to(opti.bounded(arm.lower, Y[:, j], arm.upper))
-            opti.set_initial(Y[:, j], y_D[tt])
+            opti.set_initial(Y[:, j], y_ref[tt])
         opti.minimize(-f)
         opti.solver('ipopt', {'print_time': False}, {'print_level': 0, 'sb': 'yes', 'tol': 1e-6})
         sol = opti.solve()
@@ -203,7 +208,8 @@ def run_case(args, arm, y_D, sigma_D, w, adapters, label, obstacles, groups):
     row = {'case': label, 'n_obstacles': len(obstacles) if groups is None else len(set(groups)),
            'n_spheres': len(obstacles)}
     for name, adapter in adapters:
-        res = adapter.adapt(y_D, sigma_D, adapter.make_context(y_D, sigma_D, obstacles, groups), w)
+        ctx = adapter.make_context(y_D, sigma_D, obstacles, groups)
+        res = adapter.adapt(y_D, sigma_D, ctx, w)   # sets ctx's passage and reference
         if not res.success:
             raise RuntimeError(f'{label}, MPCAdapter[{name}]: {res.reason}')
         row[name] = r = timing(res)
@@ -216,7 +222,10 @@ def run_case(args, arm, y_D, sigma_D, w, adapters, label, obstacles, groups):
               f'{load()}')
     if not args.no_opti:
         n_opt = args.opti_steps or None
-        y_o, times_o = opti_rebuild_adapt(arm, y_D, sigma_D, obstacles, w, n_steps=n_opt, groups=groups)
+        w_used = w if ctx.passage is None else committed_weights(   # the weights MPCAdapter.adapt used
+            w, adapters[0][1].layout, ctx.passage, ctx.groups[nearest_approach(ctx.p_D, ctx.obstacles)[1]])
+        y_o, times_o = opti_rebuild_adapt(arm, y_D, sigma_D, obstacles, w_used, n_steps=n_opt, groups=groups,
+                                          reference=ctx.y_ref)
         k = len(times_o)
         row['opti_rebuild'] = {'steps': k, 'total_s': float(times_o.sum()), 'mean_ms': 1e3 * float(times_o.mean()),
                                'max_diff_to_adapter_rad': float(np.max(np.abs(y_o - row['compiled_ipopt_y'][:k + 1])))}

@@ -270,41 +270,48 @@ class SpatiotemporalRoadmap:
 
     # ---------------------------------------------------------------- lazy evaluation
     def _evaluate(self, edge):
-        """Evaluate an edge in the current scene: a straight segment of the p1 roadmap (collision check), the
-        transit into a later primitive's entry (IK of the entry, query of its PRM* planner), or a primitive's
-        motion (PlanScene.motion)."""
+        """Evaluate an edge in the current scene (_evaluate_motion): whether it is feasible. A ValueError of the
+        scene's own input checks (e.g. a non-finite pose or path) makes the edge infeasible rather than ending
+        the closed loop."""
         self.stats['evaluations'] += 1
         edge.evaluated = True
-        a, b = edge.src, edge.dst
         try:
-            if b[0] == 'r' or (b[0] == 'E' and b[1] == 0):
-                if b[0] == 'E' and self._entry(b) is None:
-                    raise ValueError('no entry')
-                path = self._straight_path(edge)
-                self.scene.setup_transit(0, {})
-                edge.feasible = self.runner.checker.path_valid(path)
-                edge.steps = [('move', path, (), 0.03)]
-            elif b[0] == 'E':
-                i = b[1]
-                edge.feasible = self._entry(b) is not None
-                if edge.feasible:
-                    touching = self.scene.setup_transit(i, self.values(b))
-                    res = self.runner.plan_between(self.plans[i].transit, self.exits[a], self.entries[b],
-                                                   allowed=self.runner.checker.allowed, time_limit=self.plan_time)
-                    edge.feasible = res.success
-                    edge.steps = [('move', res.path, touching, 0.03)] if res.success else []
-            else:
-                q_start = self._config(a)
-                if q_start is None:
-                    raise ValueError('no entry')
-                steps, q_end, _ = self.scene.motion(b[1], self.values(b), q_start)
-                edge.feasible = steps is not None
-                if edge.feasible:
-                    edge.steps, self.exits[b] = steps, q_end
-            edge.length = sum(path_length(s[1]) for s in edge.steps if s[0] == 'move')
+            edge.feasible = self._evaluate_motion(edge)
         except ValueError:
             edge.feasible = False
         return edge.feasible
+
+    def _evaluate_motion(self, edge):
+        """Whether an edge is feasible, its steps and length set: a straight segment of the p1 roadmap (collision
+        check), the transit into a later primitive's entry (IK of the entry, query of its PRM* planner), or a
+        primitive's motion (PlanScene.motion); False at once into or from an entry without IK."""
+        a, b = edge.src, edge.dst
+        if b[0] == 'r' or (b[0] == 'E' and b[1] == 0):
+            if b[0] == 'E' and self._entry(b) is None:
+                return False
+            path = self._straight_path(edge)
+            self.scene.setup_transit(0, {})
+            feasible = self.runner.checker.path_valid(path)
+            edge.steps = [('move', path, (), 0.03)]
+        elif b[0] == 'E':
+            i = b[1]
+            feasible = self._entry(b) is not None
+            if feasible:
+                touching = self.scene.setup_transit(i, self.values(b))
+                res = self.runner.plan_between(self.plans[i].transit, self.exits[a], self.entries[b],
+                                               allowed=self.runner.checker.allowed, time_limit=self.plan_time)
+                feasible = res.success
+                edge.steps = [('move', res.path, touching, 0.03)] if res.success else []
+        else:
+            q_start = self._config(a)
+            if q_start is None:
+                return False
+            steps, q_end, _ = self.scene.motion(b[1], self.values(b), q_start)
+            feasible = steps is not None
+            if feasible:
+                edge.steps, self.exits[b] = steps, q_end
+        edge.length = sum(path_length(s[1]) for s in edge.steps if s[0] == 'move')
+        return feasible
 
     def _cost(self, edge, estimates):
         if edge.evaluated:

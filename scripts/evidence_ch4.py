@@ -64,8 +64,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 from manip_learning_ros.paths import share_path  # noqa: E402
 from manip_learning_ros.sequential.episodes import EpisodeRunner  # noqa: E402
 from manip_learning_ros.sequential.spatiotemporal_roadmap import run_closed_loop  # noqa: E402
-from manip_learning_ros.sequential.subgoal_learning import (SubgoalPolicy, first_iteration_successes,  # noqa: E402
-                                                             learn_state)
+from manip_learning_ros.sequential.subgoal_learning import (SubgoalPolicy, learn_state,  # noqa: E402
+                                                             state_anova)
 from manip_learning_ros.sequential.task_model import load_task, random_states, training_states  # noqa: E402
 from manip_learning_ros.storage import atomic_write_bytes, atomic_write_json, read_json  # noqa: E402
 
@@ -258,30 +258,6 @@ def summarise(rows, part, rng):
     return out
 
 
-def state_dependence(records, names):
-    """Is there a state-dependent optimum to learn? In the first iteration of Algorithm 3 every training state
-    samples from the same N(mu0, Sigma_g), so differences between the states' successful subgoals come from
-    the state or from sampling alone. Per subgoal: one-way ANOVA over the states (>= 2 successes) of the
-    successful samples, the share of their variance the state explains (eta^2), the spread of the per-state
-    means, and the standard error that sampling alone gives a per-state mean (sd / sqrt(successes)); {} with
-    fewer than 2 such states."""
-    from scipy.stats import f_oneway
-    out = {}
-    groups = first_iteration_successes(records)
-    if len(groups) < 2:  # e.g. a learning run that has just started: nothing to compare
-        return out
-    for i, name in enumerate(names):
-        g = [x[:, i] for x in groups]
-        allv = np.concatenate(g)
-        means = np.array([x.mean() for x in g])
-        eta2 = sum(len(x) * (x.mean() - allv.mean()) ** 2 for x in g) / np.sum((allv - allv.mean()) ** 2)
-        F, p = f_oneway(*g)
-        out[name] = {'states': len(g), 'successful_samples': len(allv), 'F': float(F), 'p': float(p),
-                     'eta2': float(eta2), 'sd_of_state_means': float(means.std()),
-                     'sampling_se_of_a_state_mean': float(np.mean([x.std(ddof=1) / np.sqrt(len(x)) for x in g]))}
-    return out
-
-
 def savefig(fig, path):
     import io
     buf = io.BytesIO()
@@ -392,8 +368,8 @@ def main():
     path = os.path.join(args.out, 'results.json')
     results = read_json(path) if os.path.isfile(path) and set(args.parts) != set(PARTS) else {}
     results.update({'policy': args.policy, 'constant_mean': constant, 'args': vars(args),
-                    'state_dependence': state_dependence(read_json(args.policy + '.states.json')['states'],
-                                                         [p.subgoal for p in task.primitives])})
+                    'state_dependence': dict(zip([p.subgoal for p in task.primitives],
+                                                 state_anova(read_json(args.policy + '.states.json')['states'])))})
     t0 = time.time()
     parts = set(args.parts)
     with concurrent.futures.ProcessPoolExecutor(args.workers) as ex:

@@ -165,15 +165,37 @@ def first_iteration_successes(records):
     return groups
 
 
-def state_explained(records, alpha=0.05):
-    """(N,) bool: the subgoals whose successful first-iteration samples differ between the states (one-way
-    ANOVA over first_iteration_successes, p < alpha); all True when fewer than 2 states qualify (no test)."""
+def state_anova(records):
+    """Is there a state-dependent optimum to learn? In the first iteration of Algorithm 3 every training state
+    samples from the same N(mu0, Sigma_g), so differences between the states' successful subgoals come from
+    the state or from sampling alone. Per subgoal, a one-way ANOVA over first_iteration_successes: a list of
+    dicts with the states and successful samples compared, F, p, the share of the variance the state explains
+    (eta2), the spread of the per-state means and the standard error that sampling alone gives a per-state
+    mean (sd / sqrt(successes)); [] with fewer than 2 such states (no test)."""
     from scipy.stats import f_oneway
     groups = first_iteration_successes(records)
-    n = len(records[0]['mu'])
     if len(groups) < 2:
-        return np.ones(n, bool)
-    return np.array([f_oneway(*[g[:, i] for g in groups]).pvalue < alpha for i in range(n)])
+        return []
+    out = []
+    for i in range(groups[0].shape[1]):
+        g = [x[:, i] for x in groups]
+        allv = np.concatenate(g)
+        means = np.array([x.mean() for x in g])
+        eta2 = sum(len(x) * (x.mean() - allv.mean()) ** 2 for x in g) / np.sum((allv - allv.mean()) ** 2)
+        F, p = f_oneway(*g)
+        out.append({'states': len(g), 'successful_samples': len(allv), 'F': float(F), 'p': float(p),
+                    'eta2': float(eta2), 'sd_of_state_means': float(means.std()),
+                    'sampling_se_of_a_state_mean': float(np.mean([x.std(ddof=1) / np.sqrt(len(x)) for x in g]))})
+    return out
+
+
+def state_explained(records, alpha=0.05):
+    """(N,) bool: the subgoals whose successful first-iteration samples differ between the states (state_anova
+    p < alpha); all True when fewer than 2 states qualify (no test)."""
+    anova = state_anova(records)
+    if not anova:
+        return np.ones(len(records[0]['mu']), bool)
+    return np.array([d['p'] < alpha for d in anova])
 
 
 def fit_policy(phi, mu, test_fraction=0.2, seed=0, ridge=0.0, bandwidth=None, keep=None):

@@ -528,9 +528,10 @@ def _reach_entry(runner, st, info, perturb, update_period, n_samples, max_cycles
                 if failed > int(retries):
                     info['reason'] = 'no plan'
                     return None, None
-                t0 = sim.sim_time
-                sim.run(update_period)  # the arm holds (or runs the last plan's transit on); look again
-                if _collided(runner, t0, touching, info):
+                # the arm holds (or runs the last plan's transit on) and looks again
+                held = runner.wait(update_period, touching, 'waiting for a plan')
+                if not held.success:
+                    info['reason'] = held.reason
                     return None, None
                 continue
             failed = 0

@@ -56,9 +56,10 @@ class EpisodeResult:
 class EpisodeRunner:
     """Plans and executes episodes of one task in one BaxterSimulation, reusing per-state roadmaps.
 
-    set_state(state) loads the scene with the object at the state and builds the collision checker and
-    one PRM* roadmap per primitive (kept for all episodes of that state); run(subgoals) executes one episode
-    from the home posture and returns an EpisodeResult.
+    set_state(state) loads the scene with the object at the state (in a BaxterSimulation of its own unless a
+    robot was given) and builds the collision checker and one PRM* roadmap per primitive (kept for all
+    episodes of that state); run(subgoals) executes one episode from the home posture and returns an
+    EpisodeResult.
     """
 
     def __init__(self, task, delta=DELTA, plan_time=None, speed=0.6, transit_speed=0.9, robot=None,
@@ -70,9 +71,9 @@ class EpisodeRunner:
         noise = self.task.perception if perception == 'task' else dict(perception or {})
         self.estimator = PoseEstimator(self.task.object, **noise, seed=seed)
         self.arm = BaxterArm(LIMB)
-        # robot: an in-process BaxterSimulation (default, for learning episodes) or any object with its
-        # interface, e.g. ros_robot.RosRobot for the robot on the ROS graph
-        self.sim = BaxterSimulation(self.task.scene, limbs=(LIMB,)) if robot is None else robot
+        # robot: any object with the interface of BaxterSimulation, e.g. ros_robot.RosRobot for the robot on the
+        # ROS graph; None (the default, for learning episodes): an in-process BaxterSimulation, built by set_state
+        self.sim = robot
         self.own_sim = robot is None
         # plan_time: a wall-time bound of the PRM* queries (None: only their sample budget, so that an episode
         # does not depend on the machine's load)
@@ -88,7 +89,8 @@ class EpisodeRunner:
         """Disconnect the collision checker and the simulator."""
         if self.checker is not None:
             self.checker.close()
-        self.sim.close()
+        if self.sim is not None:
+            self.sim.close()
 
     def set_state(self, state, seed=None):
         """Load the scene with the object at `state`; the collision checker is built once and re-posed.
@@ -105,7 +107,8 @@ class EpisodeRunner:
         if self.own_sim:
             # the simulator is built anew for each state: pybullet's results depend on how its world came about
             # (a state learned after another one differed from the same state learned first)
-            self.sim.close()
+            if self.sim is not None:
+                self.sim.close()
             self.sim = BaxterSimulation(self.task.scene, scene_overrides=overrides, limbs=(LIMB,))
         else:
             self.sim.load_scene(self.task.scene, overrides)

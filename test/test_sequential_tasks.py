@@ -207,6 +207,27 @@ def test_pick_place_task_runs_with_the_same_machinery():
         runner.close()
 
 
+def test_pick_place_planner_rejects_a_grasp_angle_that_puts_the_open_fingers_on_the_neck():
+    """The grasp descent is checked for contacts of the open fingers with the bottle: at yaw 1 mu0's grasp
+    angle 0 puts them on the flat neck (the planner accepted it while the gripper could touch the bottle, and
+    the executed grasp failed), 0.75 straddles the neck."""
+    runner = EpisodeRunner('pick_place')
+    try:
+        runner.set_state(np.array([0.7, 0.3, -0.1, 1.0]))
+        runner.sim.reset()
+        ctx = runner.sim.task_context()
+        runner.checker.update_from_context(ctx)
+        scene = runner.task.impl.plan_scene(runner, ctx)
+        reach, grasp = scene.R, scene.G
+        q_above = scene.entry(reach, {reach: 0.12})[0]
+        steps, _, why = scene.motion(grasp, {reach: 0.12, grasp: 0.0}, q_above)
+        assert steps is None and 'bottle' in why, why
+        steps, _, why = scene.motion(grasp, {reach: 0.12, grasp: 0.75}, q_above)
+        assert steps is not None, why
+    finally:
+        runner.close()
+
+
 def test_a_path_planned_from_elsewhere_is_joined_to_the_measured_configuration(runner):
     """The arm stopped 0.2 rad away from where the next path starts (a door held it back): the path is
     joined to the measured configuration instead of being rejected for the jump."""

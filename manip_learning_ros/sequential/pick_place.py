@@ -101,7 +101,8 @@ class PickPlaceScene(PlanScene):
             top = self.neck + [0.0, 0.0, g[self.R]]
             R = top_grasp(g[self.G])
             turns = [top_grasp(f * g[self.G]) for f in TURN]  # turned in the first half, straight down after
-            down, why = self.runner.cartesian(np.linspace(top, self.neck, len(TURN)), turns, q_start, self.allowed)
+            # the open fingers straddle the neck until they close: no contact with the bottle on the way down
+            down, why = self.runner.cartesian(np.linspace(top, self.neck, len(TURN)), turns, q_start)
             if down is None:
                 return None, None, f'grasp: {why}'
             up, why = self.runner.cartesian([top], [R], down[-1], self.allowed)

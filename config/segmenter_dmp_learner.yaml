@@ -9,6 +9,7 @@
     smoothing: 5
     prominence: 0.02
     depth: 0.6                     # extrema of s(t): a valley this part of the way down, a peak this part of its height
+    noise_prominence: 4.0          # extrema of s(t): prominence in sqrt(s) at least this many x the velocity noise
     min_extent: 0.2                # Algorithm 1: each part spans at least this fraction of the split segment's extent
     gap_smoothing: 3               # frames, the smallest; widened with the noise estimated from the data
     gap_prominence: 0.15           # of the demonstration's own finger-gap range

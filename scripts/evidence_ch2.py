@@ -264,7 +264,7 @@ def grammar_report(demos, seg, out, check):
 
 REAL = share_path('data', 'real_demonstrations', 'vmci_pnp')
 REAL_SUBJECTS = (1, 2, 3)
-HELD_OUT = 3            # subject3: never used while choosing a threshold; reported (tenth look)
+HELD_OUT = 3            # subject3: never used while choosing a threshold; reported (eleventh look)
 NOISE_LEVELS = (0.003, 0.005)
 NOISE_SEEDS = 5
 GRASP_SURFACE_TUNING = ('129F', '995W', 'AJZ8', 'F413')   # by name order, before tuning on it
@@ -364,12 +364,12 @@ def real_data_report(out, check):
     (3 people, Qualisys 60 Hz resampled to 30 Hz, placed in the camera frame of the shipped set-up) against
     the box-marker ground truth, decided before any run (grasp = the box starts moving, release = it comes to
     rest); the authors' manual phase labels as an unscored second truth. subject3 was held out: every
-    threshold was chosen on subject1 and subject2 only; this is its tenth look, not a clean hold-out."""
+    threshold was chosen on subject1 and subject2 only; this is its eleventh look, not a clean hold-out."""
     if not os.path.isfile(os.path.join(REAL, 'vmci_pnp_subject1.csv')):
         print(f'\n== real_data.md skipped: no imported recordings in {REAL} '
               '(run scripts/import_vmci_pnp.py with the raw files in place)')
         return
-    sessions = [(f'subject{subject}' + (' (held out, tenth look)' if subject == HELD_OUT else ''),
+    sessions = [(f'subject{subject}' + (' (held out, eleventh look)' if subject == HELD_OUT else ''),
                  os.path.join(REAL, f'vmci_pnp_subject{subject}.csv'), 1000 * subject) for subject in REAL_SUBJECTS]
     write(out, 'real_data.md', real_sessions_report(real_data_report.__doc__, sessions, check, 'real data'))
 
@@ -425,8 +425,9 @@ def grasp_surface_report(out, check):
     per trial, 15 trials; scripts/import_grasp_surface.py: 100 Hz assumed, resampled to 30 Hz, placed in the
     camera frame) against the object-marker ground truth written down before any run (grasp = the object
     starts moving, release = it is back on the table and at rest). Split by name order before any tuning on
-    it: rest_speed of the segmentation was chosen on the tuning people (GRASP_SURFACE_TUNING); the held-out
-    three were seen once in aggregate before (the code of 9c64d63), so their table is a second look. Not
+    it: rest_speed and noise_prominence of the segmentation were chosen on the tuning people
+    (GRASP_SURFACE_TUNING); the held-out three were seen in aggregate with the code of 9c64d63 and of
+    9a58415, so their table is a third look. Not
     shipped (no open licence): read from the clone named by $GRASP_SURFACE_REPO, imported into a temporary
     folder."""
     repo = os.environ.get(import_grasp_surface.ENV_REPO)
@@ -441,7 +442,7 @@ def grasp_surface_report(out, check):
         paths = sorted(glob.glob(os.path.join(folder, 'grasp_surface_*.csv')))
         sessions = [(os.path.basename(p)[len('grasp_surface_'):-4], p, 7000 + 100 * k) for k, p in enumerate(paths)]
         tuning = [row for row in sessions if row[0] in GRASP_SURFACE_TUNING]
-        held_out = [(name + ' (held out, second look)', p, seed) for name, p, seed in sessions
+        held_out = [(name + ' (held out, third look)', p, seed) for name, p, seed in sessions
                     if name not in GRASP_SURFACE_TUNING]
         write(out, 'real_data_grasp_surface.md',
               real_sessions_report(grasp_surface_report.__doc__, tuning, check, 'grasp-surface tuning')

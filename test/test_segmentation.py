@@ -9,6 +9,7 @@ from manip_learning_ros.demonstration.segmentation import (ManipulationSegmenter
                                                             count_strokes,
                                                             gap_episodes, gap_events, gap_instant, gap_range,
                                                             local_maxima, local_minima,
+                                                            DEFAULT_NOISE_PROMINENCE, motion_noise,
                                                             motion_reference, moving_average, noise_level,
                                                             noise_width, palm_extrema, palm_speed,
                                                             segment_demonstration, segment_repetitions,
@@ -166,6 +167,29 @@ def test_algorithm_1_splits_off_no_part_smaller_than_min_extent():
     keys, _ = ManipulationSegmenter(palm, minima, maxima, min_extent=0.0, **kwargs).segment(0, n - 1)
     assert keys and abs(keys[0] - 100) <= 3                 # the literal algorithm splits off the adjustment
     assert ManipulationSegmenter(palm, minima, maxima, min_extent=0.2, **kwargs).segment(0, n - 1)[0] == ()
+
+
+def test_a_slow_lift_and_put_back_under_tracker_noise_is_two_sub_movements():
+    """3 mm white noise, smoothed over 5 frames as the tracker does, on a 0.15 m lift and put back of 2 s
+    each: without the noise-aware prominence noise minima of s(t) split the movements in some seeds."""
+    n = 150
+    clean = np.zeros((n, 3)) + [0.6, 0.2, 0.0]
+    clean[:60, 2] = _mj(np.zeros(1), [0.15], 60)[:, 0]
+    clean[60:90, 2] = 0.15
+    clean[90:, 2] = 0.15 - _mj(np.zeros(1), [0.15], 60)[:, 0]
+    split_more = 0
+    for seed in range(8):
+        palm = moving_average(clean + np.random.default_rng(seed).normal(0.0, 0.003, clean.shape), 5)
+        s = motion_reference(palm)
+        floor = DEFAULT_NOISE_PROMINENCE * np.sqrt(0.5) * motion_noise(palm)
+        assert motion_noise(palm) > 0.0002           # m per frame; the clean lift has none (below)
+        keys, _ = ManipulationSegmenter(palm, *palm_extrema(s, root_prominence=floor), min_segment=7,
+                                        n_basis=30).segment(0, n - 1)
+        assert len(keys) == 1 and 50 <= keys[0] <= 95, (seed, keys)     # at the top, between the two
+        literal, _ = ManipulationSegmenter(palm, *palm_extrema(s), min_segment=7, n_basis=30).segment(0, n - 1)
+        split_more += len(literal) > 1
+    assert split_more >= 2
+    assert motion_noise(clean) < 1e-6
 
 
 def test_velocity_speed_of_a_resting_hand_is_its_smoothed_noise():

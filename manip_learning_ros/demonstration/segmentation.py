@@ -24,7 +24,18 @@ Readings chosen where the thesis leaves room (each one needed for the method to 
   lower of its two bounding peaks (the motion really slows down between two movements), a maximum when its
   prominence is at least 0.6 of its height.  Noise splits the top of a speed bell into two bumps with a
   shallow dip between them; such dips passed the absolute prominence and Algorithm 1 kept them (the
-  fitting error of a noisy phase is mostly noise, and two DMPs fit more of it than one).
+  fitting error of a noisy phase is mostly noise, and two DMPs fit more of it than one).  Both depths are
+  scale-free, so on a slow movement (a lift and put back at 0.1 m/s) the noise's own bumps and dips pass
+  them too: an extremum also needs a prominence in sqrt(s^i) (~ sqrt(lam) |v^i|) of at least
+  noise_prominence = 4 x sqrt(lam) x the velocity noise the data has (motion_noise: the spread of the
+  smoothed velocity about its 1 s moving average; noise_level's second differences do not see noise the
+  tracker's smoothing has correlated).  Measured on the grasp-surface tuning four (8 trials, clean 2
+  manipulation segments each) with 3 / 5 mm added noise, 5 seeds: the same structure in >= 4 of 5 seeds
+  for 4 / 0 trials without it, 5 / 7 with it (6 seed sets: 2-4 / 0 -> 5-8 / 6-8); vMCI subject1-2 15 / 15
+  of 15 either way (6 seed sets, both levels: 163 -> 172 of 180); factors 3 and 5 and a 17-frame window
+  were scanned too.  A 1 s window counts part of a fast periodic motion as noise: one generated
+  Chop of 66 loses half its strokes (6 -> 3); the 17-frame window keeps it but held 7 fewer vMCI runs
+  (165 of 180).
 * s_gap (Eq. 2.7, lambda_gap = 0.5 whatever the palm's lambda): its events are the closing and opening
   episodes of the finger gap (gap_episodes: the gap moves in one direction faster than 0.1 of its own
   95th-percentile speed and changes by at least gap_prominence = 0.15 of the demonstration's own range,
@@ -82,9 +93,10 @@ Readings chosen where the thesis leaves room (each one needed for the method to 
   in the middle half between a hold's end and the next grasp (where the withdraw turns into the reach).
 * The thresholds (dwell_speed 0.15, event_window 0.6 s, gap_prominence 0.15, gap_smoothing 3,
   event_fraction 0.5, noise width 35, departure_fraction 0.02, arrival_fraction 0.01, rest_factor 8, depth
-  0.6, min_extent 0.2) were chosen on the shipped synthetic sets plus the generated failure cases (one-dwell,
+  0.6, min_extent 0.2; noise_prominence 4 also on the grasp-surface tuning four) were chosen on the
+  shipped synthetic sets plus the generated failure cases (one-dwell,
   back-to-back, finger dropouts) and on two of the three people of the real vMCI recordings
-  (scripts/evidence_ch2.py, real_data.md); the third person was held out (it has been looked at ten times
+  (scripts/evidence_ch2.py, real_data.md); the third person was held out (it has been looked at eleven times
   since, see the README).  rest_speed 15 mm/s was chosen on those plus four of the seven people of the
   grasp-surface recordings (129F, 995W, AJZ8, F413, by name order); HKRD, T895, A5C6B22C1EE8D are held out.
 * Eq. 2.8 candidates come from the motion of the palm as a whole, sum_i s^i(t), moving-averaged over the
@@ -98,7 +110,7 @@ Readings chosen where the thesis leaves room (each one needed for the method to 
   Measured on 66 synthetic Place / Chop / Saw demonstrations (the shipped six plus 60 other seeds, truth =
   the generator's object-motion start / stop): grasp and release within 3 frames in 64 (the misses: a Place of
   the slower test demonstrator, release 4 frames early; a Saw, release 4 frames late), stroke count right in
-  all 66.
+  65 (one Chop 3 of 6, see noise_prominence).
 * Algorithm 1 is implemented as written (per dimension the smallest local minimum of s^i after the
   first local maximum of s^i inside (t_start, t_end); a split is kept when it lowers the error), but
   memoised: SEGMENT(t_start, t_end) and FITDMP(t_start, t_end) are each computed once.  Extrema are those
@@ -147,6 +159,7 @@ DEFAULT_DEPARTURE_FRACTION = 0.02
 DEFAULT_ARRIVAL_FRACTION = 0.01
 DEFAULT_REST_FACTOR = 8.0
 DEFAULT_REST_SPEED = 0.015
+DEFAULT_NOISE_PROMINENCE = 4.0
 
 
 def moving_average(y, window):
@@ -181,30 +194,50 @@ def motion_reference(y, lam=0.5, smoothing=DEFAULT_SMOOTHING):
     return lam * v ** 2 + (1.0 - lam) * a ** 2
 
 
-def local_minima(s, min_prominence=0.0, depth=0.0):
-    """Indices of the local minima of the 1-D signal s with at least this prominence, and whose prominence
+def local_minima(s, min_prominence=0.0, depth=0.0, root_prominence=0.0):
+    """Indices of the local minima of the 1-D signal s (>= 0) with at least this prominence, whose prominence
     is at least `depth` times the lower of the two peaks that bound it (the valley goes that part of the
-    way down)."""
+    way down), and whose prominence in sqrt(s) is at least root_prominence."""
     s = np.asarray(s, dtype=float)
     idx, props = scipy.signal.find_peaks(-s, prominence=max(min_prominence, 0.0))
-    return idx[props['prominences'] >= depth * (props['prominences'] + s[idx])]
+    keep = props['prominences'] >= depth * (props['prominences'] + s[idx])
+    if root_prominence > 0.0 and idx.size:
+        keep &= scipy.signal.peak_prominences(-np.sqrt(np.maximum(s, 0.0)), idx)[0] >= root_prominence
+    return idx[keep]
 
 
-def local_maxima(s, min_prominence=0.0, depth=0.0):
-    """Indices of the local maxima of the 1-D signal s with at least this prominence, and whose prominence
-    is at least `depth` times their height."""
+def local_maxima(s, min_prominence=0.0, depth=0.0, root_prominence=0.0):
+    """Indices of the local maxima of the 1-D signal s (>= 0) with at least this prominence, whose prominence
+    is at least `depth` times their height, and whose prominence in sqrt(s) is at least root_prominence."""
     s = np.asarray(s, dtype=float)
     idx, props = scipy.signal.find_peaks(s, prominence=max(min_prominence, 0.0))
-    return idx[props['prominences'] >= depth * s[idx]]
+    keep = props['prominences'] >= depth * s[idx]
+    if root_prominence > 0.0 and idx.size:
+        keep &= scipy.signal.peak_prominences(np.sqrt(np.maximum(s, 0.0)), idx)[0] >= root_prominence
+    return idx[keep]
 
 
-def palm_extrema(s, prominence=DEFAULT_PROMINENCE, depth=DEFAULT_DEPTH):
+def palm_extrema(s, prominence=DEFAULT_PROMINENCE, depth=DEFAULT_DEPTH, root_prominence=0.0):
     """Per-dimension (minima, maxima) of s (n, D), prominence relative to the largest s of all dims, relative
-    depth `depth` (local_minima, local_maxima)."""
+    depth `depth`, prominence in sqrt(s) root_prominence (local_minima, local_maxima)."""
     scale = float(np.max(s)) if s.size else 0.0
     p = prominence * scale
-    return ([local_minima(s[:, i], p, depth) for i in range(s.shape[1])],
-            [local_maxima(s[:, i], p, depth) for i in range(s.shape[1])])
+    return ([local_minima(s[:, i], p, depth, root_prominence) for i in range(s.shape[1])],
+            [local_maxima(s[:, i], p, depth, root_prominence) for i in range(s.shape[1])])
+
+
+def motion_noise(y, smoothing=DEFAULT_SMOOTHING, window=MAX_WIDTH):
+    """Noise of the per-frame velocity of y (n, D) as s(t) sees it (moving-averaged over `smoothing`): its
+    spread about its own moving average over `window` frames (~1 s at 30 fps), the lower quartile of the
+    absolute deviation / 0.3186 (the quartile of |N(0, 1)|), the median over the dimensions. noise_level
+    (second differences) misses noise that the tracker's smoothing has made correlated over a few frames:
+    3 mm of white noise added to the grasp-surface recordings reads 0.5 mm there, while it moves the palm's
+    smoothed velocity by about as much as a slow lift's."""
+    v = moving_average(np.gradient(np.asarray(y, dtype=float), axis=0), smoothing)
+    v = v.reshape(v.shape[0], -1)
+    deviation = v - moving_average(v, window)
+    spread = np.percentile(np.abs(deviation - np.median(deviation, axis=0)), 25.0, axis=0) / 0.3186
+    return float(np.median(spread))
 
 
 def noise_level(y):
@@ -672,7 +705,7 @@ def segment_demonstration(stamps, palm, finger_gap, lam=0.5, lam_gap=None, n_bas
                           n_candidates=3, dwell_speed=DEFAULT_DWELL_SPEED, event_window=DEFAULT_EVENT_WINDOW,
                           event_fraction=DEFAULT_EVENT_FRACTION, departure_fraction=DEFAULT_DEPARTURE_FRACTION,
                           arrival_fraction=DEFAULT_ARRIVAL_FRACTION, rest_factor=DEFAULT_REST_FACTOR,
-                          rest_speed=DEFAULT_REST_SPEED, hold=None,
+                          rest_speed=DEFAULT_REST_SPEED, noise_prominence=DEFAULT_NOISE_PROMINENCE, hold=None,
                           **dmp_kwargs):
     """Segment one demonstration (Sec. 2.3.3) and fit the n + 3 DMPs of the result (Sec. 2.3.4).
 
@@ -689,7 +722,9 @@ def segment_demonstration(stamps, palm, finger_gap, lam=0.5, lam_gap=None, n_bas
     stamps, palm, finger_gap, dt = check_demonstration(stamps, palm, finger_gap)
     n = palm.shape[0]
     s_palm = motion_reference(palm, lam, smoothing)
-    minima, maxima = palm_extrema(s_palm, prominence, depth)
+    # an extremum of s^i = lam v^2 + ... must stand out of the velocity noise: sqrt(s^i) ~ sqrt(lam) |v^i|
+    minima, maxima = palm_extrema(s_palm, prominence, depth,
+                                  noise_prominence * np.sqrt(lam) * motion_noise(palm, smoothing))
     lam_gap = DEFAULT_LAM_GAP if lam_gap is None else lam_gap
     closing, opening = gap_events(finger_gap, lam_gap, gap_smoothing, gap_prominence)
     holds = [tuple(hold)] if hold is not None else find_holds(

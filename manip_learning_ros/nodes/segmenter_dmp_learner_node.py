@@ -52,6 +52,9 @@ class SegmenterDmpLearnerNode(Node):
             ('prominence', sg.DEFAULT_PROMINENCE, 'extremum prominence, fraction of the largest s(t)', 0.0, 1.0),
             ('depth', sg.DEFAULT_DEPTH, 'a minimum of s(t) counts when its prominence is at least this fraction '
              'of the lower bounding peak, a maximum when at least this fraction of its height', 0.0, 1.0),
+            ('noise_prominence', sg.DEFAULT_NOISE_PROMINENCE, 'an extremum of s(t) counts when its prominence in '
+             'sqrt(s) is at least this many times the palm velocity\'s noise (estimated from the demonstration)',
+             0.0, 50.0),
             ('min_extent', sg.DEFAULT_MIN_EXTENT, 'Algorithm 1 splits a segment only into parts that each span '
              'at least this fraction of its spatial extent (bounding-box diagonal)', 0.0, 1.0),
             ('gap_smoothing', sg.DEFAULT_GAP_SMOOTHING, 'smallest moving average of the finger-gap derivatives '

@@ -302,10 +302,12 @@ def scenario(name, mode, kinds, box_size, promp, arm, adapter, out, iterations, 
     folder = os.path.join(out, f'{name}_models')
     os.makedirs(folder, exist_ok=True)
     world = World(folder)
-    rng = np.random.default_rng(seed)
+    # three independent streams: the test situations are the same whatever the search for the learning and
+    # the correction situations consumed (it depends on the method: the first where the robot is wrong)
+    rng, test_rng, correction_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3))
 
-    def situation():
-        return make_situation(rng, promp, arm, world, kinds, box_size)
+    def situation(stream=rng):
+        return make_situation(stream, promp, arm, world, kinds, box_size)
 
     # Fig. 3.6b: Algorithm 2 with one fixed feedback in one situation where the robot is not as preferred
     fixed = CoactiveLearner(None, arm=arm)
@@ -354,19 +356,20 @@ def scenario(name, mode, kinds, box_size, promp, arm, adapter, out, iterations, 
     path = os.path.join(out, f'{name}_learner.json')
     storage.discard(path)                       # every scenario starts from the initial weights
     learner = CoactiveLearner(path, arm=arm)
-    tests = [situation() for _ in range(n_new)]
+    tests = [situation(test_rng) for _ in range(n_new)]
     stages = [evaluate(arm, adapter, tests, learner.weights, mode)]
     given = []
     for _ in range(corrections):
         for _ in range(20):
-            yp, sp, tp, pp, _ = situation()
+            yp, sp, tp, pp, _ = situation(correction_rng)
             res = adapt(adapter, yp, sp, pp, learner.weights)
             if res.success and path_quality.passage_side(arm.fk_positions(res.y), tp) != mode:
                 break
         else:
             break   # the robot already passes as preferred wherever it was tried
         learner.set_adapted(res.y, yp, sp, model(pp), groups=np.zeros(len(pp), int))
-        record = learner.feedback(nudge(arm, res.y, seen(rng, tp, OPERATOR_NOISE), mode, margin=FEEDBACK_MARGIN))
+        record = learner.feedback(nudge(arm, res.y, seen(correction_rng, tp, OPERATOR_NOISE), mode,
+                                        margin=FEEDBACK_MARGIN))
         given.append({'error': record['error'], 'side_before': path_quality.passage_side(arm.fk_positions(res.y), tp)})
         stages.append(evaluate(arm, adapter, tests, learner.weights, mode))
     learn.update(corrections=given, weight_names=learner.layout.names(), weights=[w0.tolist(), learner.weights.tolist()],

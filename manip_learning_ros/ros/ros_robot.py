@@ -24,6 +24,7 @@ from manip_learning_ros.robot.kinematics import BaxterArm
 from manip_learning_ros.ros.node_tools import subscribe, wait_for
 from manip_learning_ros.ros.trajectory_client import TrajectoryClient, feedback_clock
 
+GRIPPER_ACK_TIMEOUT = 1.0   # s of wall time command_gripper waits for the robot to act on the command
 MAX_CONTACT_EVENTS = 20_000  # kept (newest): resting against an object sends ~100 events a second for as long
 
 
@@ -169,9 +170,23 @@ class RosRobot:
 
     # ------------------------------------------------------------------ gripper
     def command_gripper(self, limb, position, max_force=None):
+        """Command the opening (%) and return once the robot reports acting on it: the opening moved towards
+        the command by 0.5 % or more, is within 2 % of it, or the gripper grips (at most GRIPPER_ACK_TIMEOUT s
+        of wall time, for a gripper that cannot move). The callers time the grasp in sim time from here, as on
+        the in-process simulator: without the wait the command could reach baxter_sim after the 0.35 s of
+        sim time a grasp waits (3 x real time), and the check read a gripper still at 100, 47 or 33 %
+        (test_ch4_pick_place_nodes failed 2 of 6 runs on a quiet machine)."""
         self._check(limb)
+        start = self._fresh('_gripper', 'gripper state').position
+        toward = 1.0 if position > start else -1.0
         self._gripper_command = float(position)
         self._gripper_pub.publish(GripperCommand(position=float(position), force=float(max_force or 0.0)))
+
+        def acted():
+            g = self._gripper
+            return g.gripping or abs(g.position - position) <= 2.0 or toward * (g.position - start) >= 0.5
+
+        self._wait(acted, GRIPPER_ACK_TIMEOUT)
 
     def gripper_state(self, limb):
         """The gripper as reported after the current sim time (a grip is detected while it closes)."""

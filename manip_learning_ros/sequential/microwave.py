@@ -61,8 +61,10 @@ DOOR_RANGE = (0.1, 1.6)  # rad: door angles a pull may aim at (the door's limit 
 # after pulling to 1.10)
 BAR_TURN = 0.3
 PULL_SHORTFALL = 0.15  # rad: a pull whose door stays this far short of its target failed
-# 0.1 s waits a closing gripper gets after the first 0.35 s (while it still moves): over ROS at a load of 9-12
-# it was still at 56-87 % after 0.35 s of sim time ('grasp failed' in make demo's stage 6)
+# 0.1 s waits a closing gripper gets after the first 0.35 s (while it still moves). Added when over ROS at a
+# load of 9-12 it was still at 56-87 % after 0.35 s of sim time ('grasp failed' in make demo's stage 6); that
+# was the command reaching baxter_sim late, which ros_robot.command_gripper now waits out for every task (it
+# returns once the robot acts on the command); these waits remain for a gripper still moving after 0.35 s
 GRASP_WAITS = 10
 
 
@@ -243,7 +245,7 @@ def close_on_handle(runner):
     if not hold.success:
         return hold
     st = runner.sim.gripper_state(LIMB)
-    for _ in range(GRASP_WAITS):  # still closing (over ROS the command arrives late on a loaded machine)
+    for _ in range(GRASP_WAITS):  # still closing
         if st['attached'] or st['position'] < 2.0:
             break
         before = st['position']
